@@ -1,0 +1,74 @@
+"""The ``ortho-drake`` command line.
+
+    ortho-drake simulate [--scenario_file F --scenario_name N] [--scenario_text YAML]
+                         [--setting robot|human|schedule] [--out DIR] [--graphviz FILE]
+
+Scenarios follow Drake's ``hardware_sim``: a file of named scenarios, one name in it, and YAML
+text that overrides fields, e.g. ``--scenario_text "{attention: {alpha0: 0.2}}"``. Without a
+file the built-in defaults (the paper's Table I) are used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ortho_drake.scenario import Scenario, ScenarioError, load_scenario, validate
+
+
+def _add_scenario_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario_file", type=Path, default=None,
+                        help="YAML file of named scenarios (e.g. diagrams/scenarios.yaml)")
+    parser.add_argument("--scenario_name", default=None, help="scenario name in the file")
+    parser.add_argument("--scenario_text", default="{}",
+                        help="YAML overriding scenario fields, e.g. \"{haptic: {v_drill: 0.002}}\"")
+    parser.add_argument("--setting", default=None,
+                        help="override the scenario's setting (robot, human, schedule)")
+    parser.add_argument("--out", type=Path, default=Path("out"),
+                        help="output folder for logs and summaries (default: out)")
+    parser.add_argument("--graphviz", type=Path, default=None,
+                        help="write the Diagram's wiring (Graphviz dot) to this file")
+
+
+def _scenario(args: argparse.Namespace) -> Scenario:
+    scenario = load_scenario(args.scenario_file, args.scenario_name, args.scenario_text)
+    if args.setting is not None:
+        scenario.setting = args.setting
+        validate(scenario)
+    return scenario
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from ortho_drake.haptic_demo import build_haptic_demo, run_haptic_demo
+
+    scenario = _scenario(args)
+    if args.graphviz is not None:
+        args.graphviz.write_text(build_haptic_demo(scenario).diagram.GetGraphvizString())
+    summary = run_haptic_demo(scenario, args.out)
+    print(f"haptic demo, setting = {scenario.setting}, seed = {scenario.seed}")
+    for key, value in summary.items():
+        print(f"  {key:24s} {value: .6g}")
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"logs: {args.out / 'haptic_demo.npz'}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="ortho-drake", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser("simulate", help="simulate one run of the default scenario")
+    _add_scenario_args(sim)
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return _simulate(args)
+    except ScenarioError as e:
+        print(f"ortho-drake: scenario error: {e}", file=sys.stderr)
+        return 2
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,386 @@
+"""Scenario configuration: every parameter of a run, with the paper's Table I as defaults.
+
+A scenario is a tree of dataclasses loaded with Drake's ``yaml_load_typed`` and dumped with
+``yaml_dump_typed`` (the pattern of Drake's ``examples/hardware_sim``). Numeric fields carry
+their unit and valid range in ``field(metadata=...)``; :func:`validate` checks them, and
+:func:`load_scenario` checks the raw YAML against the schema first so that an unknown key or a
+wrong type is reported with its full dotted path (``haptic.k_x``), which Drake's loader does not.
+
+Table I of the paper: k_x = k_y = 1000 N/m, k_z,max = 50 N/m, D = diag(10, 10, 50) N·s/m,
+v_drill = 0.001 m/s, T = 2 s, k_scale = 3, alpha0 = 0.1, alpha1 = 0.9.
+"""
+
+
+import dataclasses as dc
+import math
+import typing
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.systems.analysis import SimulatorConfig
+
+
+class ScenarioError(ValueError):
+    """A scenario value is invalid; the message names the field, the value and the rule."""
+
+
+def _num(default: float, unit: str, *, lo: float | None = None, hi: float | None = None,
+         lo_open: bool = False, hi_open: bool = False) -> Any:
+    """A float field with its unit and valid interval (closed unless *_open)."""
+    return dc.field(default=default, metadata=dict(unit=unit, lo=lo, hi=hi,
+                                                   lo_open=lo_open, hi_open=hi_open))
+
+
+def _vec(default: list[float], unit: str, *, n: int, lo: float | None = None,
+         lo_open: bool = False) -> Any:
+    """A fixed-length list-of-float field; every element must satisfy the bound."""
+    return dc.field(default_factory=lambda: list(default),
+                    metadata=dict(unit=unit, n=n, lo=lo, hi=None, lo_open=lo_open,
+                                  hi_open=False))
+
+
+@dc.dataclass
+class HapticControllerConfig:
+    """The shared interaction controller on the haptic device (paper Sec. III.C.2, Table I)."""
+
+    # Lateral stiffness along task x, N/m (Table I: 1000).
+    k_x: float = _num(1000.0, "N/m", lo=0.0)
+    # Lateral stiffness along task y, N/m (Table I: 1000).
+    k_y: float = _num(1000.0, "N/m", lo=0.0)
+    # Axial stiffness at w = 1, N/m; K(w) uses w * k_z_max (Table I: 50).
+    k_z_max: float = _num(50.0, "N/m", lo=0.0, lo_open=True)
+    # Virtual damping diag(D_x, D_y, D_z), N*s/m (Table I: diag(10, 10, 50)).
+    D: list[float] = _vec([10.0, 10.0, 50.0], "N*s/m", n=3, lo=0.0, lo_open=True)
+    # Handle speed down the drilling axis under full robot control, m/s (Table I: 0.001).
+    v_drill: float = _num(0.001, "m/s", lo=0.0, lo_open=True)
+    # c in f_fdbk = (1 - c*w) f_sensor; the paper uses 0.5.
+    feedback_reduction: float = _num(0.5, "1", lo=0.0, hi=1.0)
+    # g in the additional drilling force f_add,z = -g*w*f_fdbk,z (docs/drilling_force.md);
+    # 1 makes the handle hold v_drill through bone at w = 1, 0 is the paper taken literally.
+    drilling_force_gain: float = _num(1.0, "1", lo=0.0, hi=1.0)
+    # Time constant of the first-order low-pass on f_sensor before it is fed back, s (0: none).
+    # Bone thrust rises steeply with feed, so the unfiltered feedback loop through the robot's
+    # servo lag limit-cycles (stick-slip); F/T signals are low-passed in practice anyway.
+    feedback_filter_time: float = _num(0.05, "s", lo=0.0, hi=1.0)
+    # Controller period, s (the paper's interaction controller runs at 1 kHz).
+    period: float = _num(0.001, "s", lo=0.0, lo_open=True, hi=0.1)
+
+
+@dc.dataclass
+class AttentionConfig:
+    """The gaze-based attention model and allocation weight (paper Sec. III.B, Table I)."""
+
+    # Attention window length T, s (Table I: 2).
+    T: float = _num(2.0, "s", lo=0.0, lo_open=True)
+    # Attention level below which w = 0 (Table I: 0.1).
+    alpha0: float = _num(0.1, "1", lo=0.0, hi=1.0)
+    # Attention level above which w = 1 (Table I: 0.9).
+    alpha1: float = _num(0.9, "1", lo=0.0, hi=1.0)
+
+
+@dc.dataclass
+class MapConfig:
+    """The affine map from the haptic task frame to the robot (paper eq. 3)."""
+
+    # Scale of the AR vertebra model; handle motion is divided by it (Table I: 3).
+    k_scale: float = _num(3.0, "1", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
+class DeviceConfig:
+    """The simulated Force Dimension omega.3: a 3-DOF rotary delta (see haptic_plant.py).
+
+    Linkage lengths are the published Novint Falcon delta (libnifalcon, after Stamper) scaled by
+    ``geometry_scale``; 1.6 gives the omega.3's ~160 mm x 110 mm cylindrical workspace.
+    """
+
+    # Factor applied to the template lengths below.
+    geometry_scale: float = _num(1.6, "1", lo=0.0, lo_open=True)
+    # Template upper-arm (actuated link) length a, m (Falcon: 0.060).
+    upper_arm: float = _num(0.060, "m", lo=0.0, lo_open=True)
+    # Template parallelogram (forearm) length b, m (Falcon: 0.1025).
+    parallelogram: float = _num(0.1025, "m", lo=0.0, lo_open=True)
+    # Template base-radius minus effector-radius e = R - r, m.
+    radius_offset: float = _num(0.025, "m", lo=0.0)
+    # Mass of one upper arm, kg, uniform rod about the motor axis.
+    arm_mass: float = _num(0.08, "kg", lo=0.0)
+    # Mass of one parallelogram, kg, lumped half at the elbow and half at the effector.
+    parallelogram_mass: float = _num(0.03, "kg", lo=0.0)
+    # Mass of the effector platform with the handle, kg.
+    effector_mass: float = _num(0.15, "kg", lo=0.0, lo_open=True)
+    # Rotor inertia of each motor with its capstan reduction, reflected to the joint, kg*m^2.
+    motor_inertia: float = _num(2e-5, "kg*m^2", lo=0.0)
+    # Viscous friction at each joint, N*m*s/rad.
+    joint_damping: float = _num(1e-4, "N*m*s/rad", lo=0.0)
+    # Lower and upper joint limits, rad (0 = upper arm horizontal, + = arm down).
+    joint_lower: float = _num(math.radians(-50.0), "rad", lo=-math.pi / 2)
+    joint_upper: float = _num(math.radians(90.0), "rad", hi=math.pi)
+    # Stiffness and damping of the joint-limit stops (unilateral), N*m/rad and N*m*s/rad.
+    limit_stiffness: float = _num(50.0, "N*m/rad", lo=0.0)
+    limit_damping: float = _num(0.5, "N*m*s/rad", lo=0.0)
+    # Ceiling on the commanded handle force, N (omega.3: 12 N continuous).
+    max_force: float = _num(12.0, "N", lo=0.0, lo_open=True)
+    # Origin of the haptic task frame (entry point) in the device base H, m; H has +z down.
+    p_HTo: list[float] = _vec([0.0, 0.0, 0.095], "m", n=3)
+    # Step of the device model (semi-implicit Euler), s; the omega.3 servo loop runs at 1 kHz.
+    time_step: float = _num(0.001, "s", lo=0.0, lo_open=True, hi=0.002)
+    # Gravitational acceleration along +z of H (down), m/s^2.
+    gravity: float = _num(9.81, "m/s^2", lo=0.0)
+    # Whether the device adds g(theta) to the command, as the SDK does.
+    gravity_compensation: bool = True
+
+
+@dc.dataclass
+class HandConfig:
+    """The simulated participant's hand on the handle (see surgeon_hand.py)."""
+
+    # Grip stiffness between the hand and the handle, N/m.
+    grip_stiffness: float = _num(300.0, "N/m", lo=0.0, lo_open=True)
+    # Damping of the relaxed hand and arm, N*s/m.
+    grip_damping: float = _num(0.5, "N*s/m", lo=0.0)
+    # Time constant with which the relaxed arm follows the handle, s (passive compliance);
+    # grip_stiffness * grip_follow_time is the passive hand's drag per m/s.
+    grip_follow_time: float = _num(0.01, "s", lo=0.0, lo_open=True)
+    # Preferred handle feed speed along the drilling axis while pushing, m/s.
+    preferred_speed: float = _num(0.0015, "m/s", lo=0.0, lo_open=True)
+    # Rate at which the push force grows per unit of speed shortfall, N/s per m/s = N/m.
+    push_gain: float = _num(3000.0, "N/m", lo=0.0, lo_open=True)
+    # Delay between a change the participant sees (attention, depth) and the hand's reaction, s.
+    reaction_delay: float = _num(0.15, "s", lo=0.0, hi=1.0)
+    # Largest push force along the axis, N.
+    force_limit: float = _num(10.0, "N", lo=0.0, lo_open=True)
+    # Time the push takes to fade from force_limit to zero when not attending or done, s.
+    fade_time: float = _num(0.2, "s", lo=0.0, lo_open=True)
+    # RMS of the physiological tremor force per axis, N; 0 disables it.
+    tremor_rms: float = _num(0.05, "N", lo=0.0)
+    # Tremor band, Hz (physiological tremor: 8-12 Hz).
+    tremor_band: list[float] = _vec([8.0, 12.0], "Hz", n=2, lo=0.0, lo_open=True)
+    # Period of the hand model, s.
+    period: float = _num(0.001, "s", lo=0.0, lo_open=True, hi=0.1)
+
+
+@dc.dataclass
+class ProtocolConfig:
+    """The drilling task (paper Sec. IV.A)."""
+
+    # Depth of the pilot hole, m (paper: 0.03).
+    target_depth: float = _num(0.03, "m", lo=0.0, lo_open=True)
+    # Longest simulated time of one run, s.
+    duration: float = _num(120.0, "s", lo=0.0, lo_open=True)
+    # Start of the distraction phase, s.
+    distraction_start: float = _num(30.0, "s", lo=0.0)
+    # Length of the distraction phase, s (paper: 20); 0 disables it.
+    distraction_duration: float = _num(20.0, "s", lo=0.0)
+
+
+@dc.dataclass
+class DemoConfig:
+    """The haptic-only demo (before the robot side exists): w schedule and stand-in bone force."""
+
+    # Breakpoint times of the piecewise-constant w schedule, s (used when setting = "schedule").
+    w_times: list[float] = dc.field(default_factory=lambda: [0.0, 20.0, 40.0])
+    # w on each interval starting at the matching time.
+    w_values: list[float] = dc.field(default_factory=lambda: [1.0, 0.0, 1.0])
+    # Magnitude of the stand-in thrust that resists the handle moving down past the entry, N.
+    thrust: float = _num(3.0, "N", lo=0.0)
+    # Simulated time of the demo, s.
+    duration: float = _num(60.0, "s", lo=0.0, lo_open=True)
+
+
+SETTINGS = ("robot", "human", "schedule")
+
+
+def _default_simulator() -> SimulatorConfig:
+    # Fixed-step RK2 at the controller rate: deterministic, and accurate for the device's
+    # slowest-to-fastest modes (the stiffest, the 1000 N/m lateral spring on ~0.3 kg, is ~9 Hz).
+    return SimulatorConfig(integration_scheme="runge_kutta2", max_step_size=0.001,
+                           use_error_control=False, target_realtime_rate=0.0)
+
+
+@dc.dataclass
+class Scenario:
+    """Everything a run needs. Defaults are the paper's Table I and a default participant."""
+
+    # Seed for every random element (tremor, sensor noise, ...), through SetRandomContext.
+    seed: int = 0
+    # Who controls: "robot" (w = 1), "human" (w = 0), "schedule" (demo.w_* breakpoints).
+    setting: str = "robot"
+    # Sampling period of the logged signals written to the output folder, s.
+    log_period: float = _num(0.01, "s", lo=0.0, lo_open=True)
+    haptic: HapticControllerConfig = dc.field(default_factory=HapticControllerConfig)
+    attention: AttentionConfig = dc.field(default_factory=AttentionConfig)
+    map: MapConfig = dc.field(default_factory=MapConfig)
+    device: DeviceConfig = dc.field(default_factory=DeviceConfig)
+    hand: HandConfig = dc.field(default_factory=HandConfig)
+    protocol: ProtocolConfig = dc.field(default_factory=ProtocolConfig)
+    demo: DemoConfig = dc.field(default_factory=DemoConfig)
+    simulator: SimulatorConfig = dc.field(default_factory=_default_simulator)
+
+
+# ----------------------------------------------------------------------------------------------
+# Validation
+
+
+def _check_bound(path: str, value: float, meta: dict) -> None:
+    if not math.isfinite(value):
+        raise ScenarioError(f"{path} = {value!r}: must be a finite number")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    unit = meta.get("unit", "")
+    if lo is not None and (value <= lo if meta.get("lo_open") else value < lo):
+        op = ">" if meta.get("lo_open") else ">="
+        raise ScenarioError(f"{path} = {value!r}: must be {op} {lo} ({unit})")
+    if hi is not None and (value >= hi if meta.get("hi_open") else value > hi):
+        op = "<" if meta.get("hi_open") else "<="
+        raise ScenarioError(f"{path} = {value!r}: must be {op} {hi} ({unit})")
+
+
+def _validate_fields(obj: Any, prefix: str) -> None:
+    for f in dc.fields(obj):
+        value = getattr(obj, f.name)
+        path = f"{prefix}{f.name}"
+        if dc.is_dataclass(value):
+            _validate_fields(value, path + ".")
+        elif "unit" in f.metadata:
+            if "n" in f.metadata:
+                if len(value) != f.metadata["n"]:
+                    raise ScenarioError(
+                        f"{path} = {value!r}: must have {f.metadata['n']} elements")
+                for i, v in enumerate(value):
+                    _check_bound(f"{path}[{i}]", float(v), f.metadata)
+            else:
+                _check_bound(path, float(value), f.metadata)
+
+
+def validate(s: Scenario) -> Scenario:
+    """Checks every range and cross-field rule; raises ScenarioError naming field and value."""
+    _validate_fields(s, "")
+    if s.setting not in SETTINGS:
+        raise ScenarioError(f"setting = {s.setting!r}: must be one of {SETTINGS}")
+    a = s.attention
+    if a.alpha0 >= a.alpha1:
+        raise ScenarioError(
+            f"attention.alpha0 = {a.alpha0!r} must be < attention.alpha1 = {a.alpha1!r}")
+    d = s.device
+    if d.joint_lower >= d.joint_upper:
+        raise ScenarioError(
+            f"device.joint_lower = {d.joint_lower!r} must be < device.joint_upper = "
+            f"{d.joint_upper!r}")
+    if d.parallelogram <= d.upper_arm:
+        raise ScenarioError(
+            f"device.parallelogram = {d.parallelogram!r} must be longer than device.upper_arm"
+            f" = {d.upper_arm!r} (delta closure)")
+    lo_hz, hi_hz = s.hand.tremor_band
+    if lo_hz >= hi_hz or hi_hz >= 0.5 / s.hand.period:
+        raise ScenarioError(
+            f"hand.tremor_band = {s.hand.tremor_band!r}: must be increasing and below the "
+            f"Nyquist frequency {0.5 / s.hand.period} Hz of hand.period")
+    dm = s.demo
+    if len(dm.w_times) != len(dm.w_values) or not dm.w_times:
+        raise ScenarioError(
+            f"demo.w_times ({len(dm.w_times)} entries) and demo.w_values "
+            f"({len(dm.w_values)} entries) must be non-empty and of equal length")
+    if any(b <= a_ for a_, b in zip(dm.w_times, dm.w_times[1:], strict=False)):
+        raise ScenarioError(f"demo.w_times = {dm.w_times!r}: must be strictly increasing")
+    for i, w in enumerate(dm.w_values):
+        _check_bound(f"demo.w_values[{i}]", float(w), dict(lo=0.0, hi=1.0, unit="1"))
+    sim = s.simulator
+    if sim.max_step_size <= 0 or not math.isfinite(sim.max_step_size):
+        raise ScenarioError(f"simulator.max_step_size = {sim.max_step_size!r}: must be > 0 (s)")
+    return s
+
+
+# ----------------------------------------------------------------------------------------------
+# Loading and dumping
+
+
+def _check_yaml_against_schema(data: Any, schema: Any, path: str) -> None:
+    """Walks raw YAML data against a dataclass type; names the dotted path of what is wrong."""
+    hints = typing.get_type_hints(schema)
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path.rstrip('.') or 'scenario'}: expected a mapping, got {data!r}")
+    names = {f.name for f in dc.fields(schema)}
+    for key, value in data.items():
+        where = f"{path}{key}"
+        if key not in names:
+            raise ScenarioError(f"{where}: unknown key (known: {sorted(names)})")
+        _check_value(value, hints[key], where)
+
+
+def _check_value(value: Any, hint: Any, where: str) -> None:
+    origin = typing.get_origin(hint)
+    if dc.is_dataclass(hint):
+        _check_yaml_against_schema(value, hint, where + ".")
+    elif origin is list:
+        if not isinstance(value, list):
+            raise ScenarioError(f"{where} = {value!r}: expected a list")
+        (item,) = typing.get_args(hint)
+        for i, v in enumerate(value):
+            _check_value(v, item, f"{where}[{i}]")
+    elif hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ScenarioError(f"{where} = {value!r}: expected a number")
+    elif hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where} = {value!r}: expected an integer")
+    elif hint is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where} = {value!r}: expected true or false")
+    elif hint is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where} = {value!r}: expected a string")
+
+
+def _simulator_schema() -> type:
+    # SimulatorConfig is a pybind class, not a dataclass: describe its fields for the checker.
+    return dc.make_dataclass("SimulatorConfig", [
+        ("integration_scheme", str), ("max_step_size", float), ("accuracy", float),
+        ("use_error_control", bool), ("start_time", float), ("target_realtime_rate", float),
+        ("publish_every_time_step", bool)])
+
+
+def _schema_for_check(schema: type) -> type:
+    """The scenario schema with Drake's SimulatorConfig replaced by a dataclass twin."""
+    fields = []
+    hints = typing.get_type_hints(schema)
+    for f in dc.fields(schema):
+        hint = hints[f.name]
+        if hint is SimulatorConfig:
+            hint = _simulator_schema()
+        fields.append((f.name, hint))
+    return dc.make_dataclass(schema.__name__, fields)
+
+
+def load_scenario(filename: str | Path | None = None, scenario_name: str | None = None,
+                  scenario_text: str = "{}") -> Scenario:
+    """Loads a Scenario: defaults, then ``scenario_name`` from ``filename``, then the overrides
+    in ``scenario_text`` (YAML), then validation.
+
+    ``filename`` holds a mapping from scenario names to scenarios (like hardware_sim's
+    ``example_scenarios.yaml``); without it the built-in defaults are used.
+    """
+    check_schema = _schema_for_check(Scenario)
+    scenario = Scenario()
+    if filename is not None:
+        text = Path(filename).read_text()
+        raw = yaml.safe_load(text) or {}
+        if not isinstance(raw, dict):
+            raise ScenarioError(f"{filename}: expected a mapping of scenario names")
+        if scenario_name is None:
+            raise ScenarioError(f"{filename}: give a scenario name, one of {sorted(raw)}")
+        if scenario_name not in raw:
+            raise ScenarioError(
+                f"scenario name {scenario_name!r} not in {filename} (has {sorted(raw)})")
+        _check_yaml_against_schema(raw[scenario_name] or {}, check_schema, "")
+        scenario = yaml_load_typed(schema=Scenario, filename=str(filename),
+                                   child_name=scenario_name, defaults=scenario)
+    raw_text = yaml.safe_load(scenario_text) or {}
+    _check_yaml_against_schema(raw_text, check_schema, "")
+    scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
+    return validate(scenario)
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The scenario as YAML text that :func:`load_scenario` reads back to an equal Scenario."""
+    return yaml_dump_typed(scenario)

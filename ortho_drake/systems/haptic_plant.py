@@ -1,0 +1,235 @@
+"""The simulated Force Dimension omega.3: a 3-DOF rotary delta mechanism (paper eq. 5).
+
+Geometry. The omega.3's linkage dimensions are unpublished; we scale the published Novint
+Falcon delta (libnifalcon, after Stamper's thesis: upper arm a = 0.060 m, parallelogram
+b = 0.1025 m, legs at 90°, -30°, -150°) by ``DeviceConfig.geometry_scale`` (1.6), which gives
+a reachable cylinder of about Ø160 mm x 110 mm, the omega.3's published workspace
+(tests/test_haptic_plant.py checks it).
+
+Frames. H is the device base: origin at the centre of the motor circle, +z pointing down, so
+the drilling axis of the paper's task frame is +z. The task frame T has the axes of H and its
+origin at ``DeviceConfig.p_HTo``, the handle position that corresponds to the entry point.
+All outputs are in T.
+
+Kinematics. Leg i has its motor axis tangent to the base circle at angle phi_i; the upper arm
+turns in the plane spanned by the radial unit vector u_i and z. With e = R - r (base radius
+minus effector radius) the effector position x satisfies, for each leg,
+
+    |x - c_i(theta_i)|^2 = b^2,   c_i = e u_i + a (cos theta_i u_i + sin theta_i z),
+
+so forward kinematics is the intersection of three spheres (closed form, the lower of the two
+solutions) and inverse kinematics is one equation A cos(theta) + B sin(theta) = C per leg
+(closed form, the elbow-out branch). Differentiating the constraint gives A(x, theta) xdot =
+B(x, theta) thetadot, so J = A^-1 B.
+
+Dynamics (lumped-mass model, as is standard for delta robots since Codourey). Each upper arm is
+a uniform rod (inertia m_arm a^2 / 3) plus its motor rotor; each parallelogram's mass is split
+half to the elbow (adding m_par/2 a^2 to the arm) and half to the effector, which with the
+platform and handle is one point mass m = m_eff + 3 m_par / 2. Then
+
+    M(theta) = I_arm + m J^T J,   C(theta, thetadot) thetadot = m J^T (Jdot thetadot),
+    g(theta) = -J^T m g z - (m_arm/2 + m_par/2) a g cos(theta_i),
+
+and M thetaddot + C thetadot + g = tau_ext + tau (paper eq. 5) with tau_ext = J^T f_ext. Joint
+limits are unilateral spring-dampers; joints have viscous friction.
+
+Command. As the real device's SDK (``dhdSetForce``), the plant takes a Cartesian force command
+on the handle, limits its norm to the device's ceiling (12 N), maps it through J^T and adds
+gravity compensation g(theta). So the paper's u = J^T(...) + g(theta) is split between the
+controller (the bracket) and this device model (J^T and g), as on the hardware.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from ortho_drake.scenario import DeviceConfig
+
+_PHI = np.radians([90.0, -30.0, -150.0])
+_U = np.stack([np.cos(_PHI), np.sin(_PHI), np.zeros(3)], axis=1)  # radial unit vectors u_i
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+class DeltaMechanism:
+    """Closed-form kinematics and lumped dynamics of the delta; positions in the base frame H."""
+
+    def __init__(self, config: DeviceConfig):
+        s = config.geometry_scale
+        self.a = config.upper_arm * s
+        self.b = config.parallelogram * s
+        self.e = config.radius_offset * s
+        self.lower = config.joint_lower
+        self.upper = config.joint_upper
+        self.m = config.effector_mass + 1.5 * config.parallelogram_mass
+        self.I_arm = (config.motor_inertia + config.arm_mass * self.a**2 / 3.0
+                      + 0.5 * config.parallelogram_mass * self.a**2)
+        self.arm_moment = (0.5 * config.arm_mass + 0.5 * config.parallelogram_mass) * self.a
+        self.gravity = config.gravity
+
+    def elbow_centers(self, theta: np.ndarray) -> np.ndarray:
+        """c_i(theta_i), 3x3, one row per leg."""
+        c, s = np.cos(theta), np.sin(theta)
+        return self.e * _U + self.a * (c[:, None] * _U + s[:, None] * _Z)
+
+    def forward(self, theta: np.ndarray) -> np.ndarray:
+        """Effector position p_HE (m) for joint angles theta (rad); raises if not assembled."""
+        c = self.elbow_centers(np.asarray(theta, dtype=float))
+        # Two plane equations from subtracting sphere 0, then the line along their normal.
+        u, v = c[1] - c[0], c[2] - c[0]
+        n = np.array([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],
+                      u[0] * v[1] - u[1] * v[0]])
+        n /= math.sqrt(n @ n)
+        A = np.vstack([2.0 * (c[1:] - c[0]), n])
+        rhs = np.array([c[1] @ c[1] - c[0] @ c[0], c[2] @ c[2] - c[0] @ c[0], n @ c[0]])
+        x0 = np.linalg.solve(A, rhs)
+        d = x0 - c[0]
+        half_b = d @ n
+        disc = half_b**2 - (d @ d - self.b**2)
+        if disc < 0.0:
+            raise ValueError(f"delta forward kinematics: theta = {theta} does not assemble")
+        t = -half_b + math.sqrt(disc) if n[2] > 0 else -half_b - math.sqrt(disc)
+        return x0 + t * n
+
+    def inverse(self, p_HE: np.ndarray) -> np.ndarray:
+        """Joint angles (rad, elbow-out branch) for effector position p_HE; raises if outside
+        the reachable set."""
+        p = np.asarray(p_HE, dtype=float)
+        theta = np.empty(3)
+        for i in range(3):
+            d = p - self.e * _U[i]
+            A, B = d @ _U[i], d[2]
+            C = (d @ d + self.a**2 - self.b**2) / (2.0 * self.a)
+            r = math.hypot(A, B)
+            if r == 0.0 or abs(C) > r:
+                raise ValueError(f"delta inverse kinematics: p_HE = {p} is out of reach")
+            theta[i] = math.atan2(B, A) - math.acos(C / r)
+        return theta
+
+    def _constraint_matrices(self, theta: np.ndarray, p: np.ndarray):
+        c = self.elbow_centers(theta)
+        dc = self.a * (-np.sin(theta)[:, None] * _U + np.cos(theta)[:, None] * _Z)
+        r = p - c  # rows (x - c_i)
+        return c, dc, r
+
+    def jacobian(self, theta: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
+        """J(theta) with xdot = J thetadot (3x3)."""
+        theta = np.asarray(theta, dtype=float)
+        p = self.forward(theta) if p is None else p
+        _, dc, r = self._constraint_matrices(theta, p)
+        B = np.diag(np.einsum("ij,ij->i", r, dc))
+        return np.linalg.solve(r, B)
+
+    def bias_acceleration(self, theta, thetadot, p, xdot) -> np.ndarray:
+        """Jdot thetadot: the effector acceleration at zero joint acceleration."""
+        c, dc, r = self._constraint_matrices(theta, p)
+        ddc = -self.a * (np.cos(theta)[:, None] * _U + np.sin(theta)[:, None] * _Z)
+        rel = xdot[None, :] - dc * thetadot[:, None]
+        h = -np.einsum("ij,ij->i", rel, rel) + np.einsum("ij,ij->i", r, ddc) * thetadot**2
+        return np.linalg.solve(r, h)
+
+    def gravity_torque(self, theta: np.ndarray, J: np.ndarray) -> np.ndarray:
+        """g(theta) of eq. 5: the joint torques that gravity must be opposed with."""
+        return -(J.T @ (self.m * self.gravity * _Z)
+                 + self.arm_moment * self.gravity * np.cos(theta))
+
+    def mass_matrix(self, J: np.ndarray) -> np.ndarray:
+        return self.I_arm * np.eye(3) + self.m * J.T @ J
+
+
+class HapticPlant(LeafSystem):
+    """omega.3 device dynamics with the SDK's force interface, stepped at ``time_step``.
+
+    The state [theta, thetadot] advances by semi-implicit Euler at ``DeviceConfig.time_step``
+    (1 ms, the device's servo rate); the handle position and velocity are kept in the discrete
+    state too, so the outputs cost nothing to evaluate. The command read at step k is the one the
+    controller produced at step k-1: the one-sample read-compute-write delay of the real loop.
+
+    Input ports:
+      - ``f_cmd_T`` (3): handle force command in T, N (as ``dhdSetForce``).
+      - ``f_ext_T`` (3): force of the hand on the handle in T, N.
+    Output ports:
+      - ``x_T`` (3): handle position in T, m.   - ``xdot_T`` (3): handle velocity in T, m/s.
+      - ``theta`` (3): joint angles, rad.        - ``force_saturated`` (1): 1 while the command
+        norm exceeds ``max_force`` and is scaled down to it, else 0.
+
+    A non-finite command or hand force raises (a simulation cannot continue from it); the
+    controller upstream already zeroes its own output on bad input.
+    """
+
+    def __init__(self, config: DeviceConfig, x0_T: np.ndarray | None = None):
+        super().__init__()
+        self.config = config
+        self.mech = DeltaMechanism(config)
+        self.p_HTo = np.array(config.p_HTo, dtype=float)
+        x0 = np.zeros(3) if x0_T is None else np.asarray(x0_T, dtype=float)
+        theta0 = self.mech.inverse(self.p_HTo + x0)
+        self._check_limits(theta0, "initial handle position")
+        self._J = {}  # Jacobian of the last state, reused by the next step
+        self._f_cmd = self.DeclareVectorInputPort("f_cmd_T", 3)
+        self._f_ext = self.DeclareVectorInputPort("f_ext_T", 3)
+        # State: theta (3), thetadot (3), x_T (3), xdot_T (3), saturated (1).
+        x_T0 = self.mech.forward(theta0) - self.p_HTo
+        self._state = self.DeclareDiscreteState(np.concatenate([theta0, np.zeros(3), x_T0,
+                                                                np.zeros(4)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(config.time_step, 0.0, self._step)
+        for name, part in (("theta", slice(0, 3)), ("x_T", slice(6, 9)),
+                           ("xdot_T", slice(9, 12)), ("force_saturated", slice(12, 13))):
+            self.DeclareVectorOutputPort(name, part.stop - part.start, self._slice_of(part),
+                                         {self.xd_ticket()})
+
+    def _slice_of(self, part: slice):
+        def calc(context, output):
+            output.SetFromVector(context.get_discrete_state(self._state).value()[part])
+        return calc
+
+    def _check_limits(self, theta, what):
+        if np.any(theta < self.config.joint_lower) or np.any(theta > self.config.joint_upper):
+            raise ValueError(
+                f"{what}: joint angles {np.degrees(theta).round(2)} deg outside the limits "
+                f"[{math.degrees(self.config.joint_lower):.1f}, "
+                f"{math.degrees(self.config.joint_upper):.1f}] deg")
+
+    def limited_command(self, f_cmd: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The command after the device's force ceiling (direction kept) and whether it bit."""
+        norm = float(np.linalg.norm(f_cmd))
+        if norm > self.config.max_force:
+            return f_cmd * (self.config.max_force / norm), True
+        return f_cmd, False
+
+    def acceleration(self, theta, thetadot, p, J, f_cmd, f_ext) -> np.ndarray:
+        """thetaddot from eq. 5 with the device's command path and the joint-limit stops."""
+        mech, cfg = self.mech, self.config
+        xdot = J @ thetadot
+        g = mech.gravity_torque(theta, J)
+        f_dev, _ = self.limited_command(f_cmd)
+        tau = J.T @ f_dev + (g if cfg.gravity_compensation else 0.0)
+        tau_ext = J.T @ f_ext - cfg.joint_damping * thetadot
+        # Joint-limit stops: one-sided spring-damper beyond each limit.
+        over = np.minimum(theta - cfg.joint_lower, 0.0) + np.maximum(theta - cfg.joint_upper, 0.0)
+        tau_ext -= cfg.limit_stiffness * over + cfg.limit_damping * thetadot * (over != 0.0)
+        coriolis = mech.m * J.T @ mech.bias_acceleration(theta, thetadot, p, xdot)
+        return np.linalg.solve(mech.mass_matrix(J), tau + tau_ext - coriolis - g)
+
+    def _step(self, context, discrete_state):
+        s = context.get_discrete_state(self._state).value()
+        theta, thetadot = s[0:3], s[3:6]
+        f_cmd = self._f_cmd.Eval(context)
+        f_ext = self._f_ext.Eval(context)
+        if not (np.all(np.isfinite(f_cmd)) and np.all(np.isfinite(f_ext))):
+            raise ValueError(f"HapticPlant: non-finite input f_cmd_T = {f_cmd}, "
+                             f"f_ext_T = {f_ext} at t = {context.get_time()}")
+        p = s[6:9] + self.p_HTo
+        key = theta.tobytes()
+        J = self._J[key] if key in self._J else self.mech.jacobian(theta, p)
+        h = self.config.time_step
+        thetadot_new = thetadot + h * self.acceleration(theta, thetadot, p, J, f_cmd, f_ext)
+        theta_new = theta + h * thetadot_new
+        p_new = self.mech.forward(theta_new)
+        J_new = self.mech.jacobian(theta_new, p_new)
+        self._J = {theta_new.tobytes(): J_new}
+        discrete_state.set_value(self._state, np.concatenate([
+            theta_new, thetadot_new, p_new - self.p_HTo, J_new @ thetadot_new,
+            [float(self.limited_command(f_cmd)[1])]]))

@@ -1,0 +1,111 @@
+"""The shared interaction controller on the haptic device (paper eqs. 6-9).
+
+The paper's control law (eq. 9) is
+
+    u_haptic = J^T(theta) (K(w)(x_d - x) - D xdot + f_fdbk) + g(theta),
+    K(w) = diag(k_x, k_y, w k_z,max),                       (stiffness, Sec. III.C.2)
+    x_d  = diag(0, 0, 1)(v_drill K(1)^-1 D z_hat + x),      (eq. 8)
+    f_fdbk = (1 - 0.5 w) f_sensor.
+
+This system computes the bracket, a Cartesian force on the handle in the task frame T; the
+device (HapticPlant, like the omega.3 SDK's ``dhdSetForce``) applies J^T and adds g(theta).
+
+The additional drilling force (docs/drilling_force.md derives it). Along the axis, with the
+hand force f_h and the sensed thrust f_s (negative: bone pushes the drill back), eq. 9 gives
+
+    D_z zdot = w D_z v_drill + (1 - 0.5 w) f_s + f_h,
+
+so at w = 1 with no hand force the handle moves at v_drill + 0.5 f_s / D_z, which is negative
+for any thrust above D_z v_drill / 0.5 = 0.1 N: taken literally the robot cannot drill. The
+paper's Fig. 7 caption says the robot drills "by applying an additional drilling force". We add
+
+    f_add = -g w f_fdbk,z z_hat     (g = HapticControllerConfig.drilling_force_gain, default 1),
+
+which cancels the share w g of the axial feedback, so
+
+    zdot = w v_drill + (1 - g w)(1 - 0.5 w) f_s / D_z + f_h / D_z.
+
+At w = 1, g = 1 the handle moves at exactly v_drill whatever the thrust, with no hand force
+(the paper: "the automatic controller provided almost all the required drilling force"); at
+w = 0 the hand must supply the thrust itself ("the drilling force and the force exerted by the
+surgeon were almost identical"); lateral feedback and stiffness are untouched at every w.
+
+Feedback filter: f_sensor passes a first-order low-pass (``feedback_filter_time``, 50 ms by
+default) before it enters the law. Bone thrust rises steeply with the feed rate, so the force
+fed back to a lightly damped handle through the robot's servo lag is a high-gain loop that
+limit-cycles (stick-slip) without it; real F/T feedback is filtered for the same reason.
+
+Bad input: ``w`` outside [0, 1] raises (it is a wiring error). A non-finite value on any input
+(a sensor glitch, a dropped packet) makes the controller command zero force for that period
+and raise ``fault`` = 1 on its output, so the device goes passive instead of pushing on
+garbage; it recovers at the next finite sample.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ortho_drake.scenario import HapticControllerConfig
+
+
+def shared_impedance_force(config: HapticControllerConfig, w: float, x: np.ndarray,
+                           xdot: np.ndarray, f_sensor: np.ndarray) -> tuple[np.ndarray,
+                                                                            np.ndarray]:
+    """The handle force of eq. 9 (without J^T and g) and the additional drilling force in it."""
+    D = np.asarray(config.D)
+    K = np.array([config.k_x, config.k_y, w * config.k_z_max])
+    x_d = np.array([0.0, 0.0, config.v_drill * D[2] / config.k_z_max + x[2]])
+    f_fdbk = (1.0 - config.feedback_reduction * w) * f_sensor
+    f_add = np.array([0.0, 0.0, -config.drilling_force_gain * w * f_fdbk[2]])
+    return K * (x_d - x) - D * xdot + f_fdbk + f_add, f_add
+
+
+class SharedImpedanceController(LeafSystem):
+    """Discrete (``config.period``, 1 kHz by default) shared impedance law, eq. 9.
+
+    Input ports: ``w`` (1, allocation weight in [0, 1]), ``f_sensor_T`` (3, drilling force felt
+    at the F/T sensor, in T, N), ``x_T`` (3, m) and ``xdot_T`` (3, m/s) of the handle.
+    Output ports: ``f_cmd_T`` (3, N) the handle force command, held between samples;
+    ``f_add_T`` (3, N) the additional drilling force inside it; ``fault`` (1) 1 while the last
+    sample had a non-finite input.
+    """
+
+    def __init__(self, config: HapticControllerConfig):
+        super().__init__()
+        self.config = config
+        self._w = self.DeclareVectorInputPort("w", 1)
+        self._f_sensor = self.DeclareVectorInputPort("f_sensor_T", 3)
+        self._x = self.DeclareVectorInputPort("x_T", 3)
+        self._xdot = self.DeclareVectorInputPort("xdot_T", 3)
+        # State: [f_cmd (3), f_add (3), fault (1), filtered f_sensor (3)]; outputs are a
+        # zero-order hold of the first seven.
+        self._state = self.DeclareDiscreteState(BasicVector(np.zeros(10)))
+        tau = config.feedback_filter_time
+        self._alpha = 1.0 if tau == 0.0 else min(config.period / tau, 1.0)
+        self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
+        for name, part in (("f_cmd_T", slice(0, 3)), ("f_add_T", slice(3, 6)),
+                           ("fault", slice(6, 7))):
+            self.DeclareVectorOutputPort(name, part.stop - part.start, self._slice_of(part),
+                                         {self.xd_ticket()})
+
+    def _slice_of(self, part: slice):
+        def calc(context, output):
+            output.SetFromVector(context.get_discrete_state(self._state).value()[part])
+        return calc
+
+    def _update(self, context, discrete_state):
+        w = float(self._w.Eval(context)[0])
+        f_sensor = self._f_sensor.Eval(context)
+        x = self._x.Eval(context)
+        xdot = self._xdot.Eval(context)
+        f_filt = context.get_discrete_state(self._state).value()[7:10]
+        values = np.concatenate([[w], f_sensor, x, xdot])
+        if not np.all(np.isfinite(values)):
+            discrete_state.set_value(self._state, np.r_[np.zeros(6), 1.0, f_filt])
+            return
+        if not 0.0 <= w <= 1.0:
+            raise ValueError(f"SharedImpedanceController: input w = {w} is outside [0, 1]")
+        f_filt = f_filt + self._alpha * (f_sensor - f_filt)
+        f, f_add = shared_impedance_force(self.config, w, x, xdot, f_filt)
+        discrete_state.set_value(self._state, np.r_[f, f_add, 0.0, f_filt])

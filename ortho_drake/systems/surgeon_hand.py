@@ -1,0 +1,154 @@
+"""The simulated participant's hand on the haptic handle.
+
+Model (all parameters in ``HandConfig``). The hand holds the handle through a grip spring
+around an anchor a (the relaxed arm, which follows the handle with ``grip_follow_time``) plus a
+push P down the drilling axis:
+
+    f_ext = K_g (a - x) + P z_hat - D_g xdot + f_tremor,     P = K_g L.
+
+- Pushing: while the participant attends and the displayed drill depth is short of the target,
+  the push grows with the speed shortfall, Pdot = push_gain (v_pref - zdot) (an integral
+  speed regulator: in steady state the handle moves at the preferred speed v_pref whatever
+  resists it), kept within [0, force_limit]: the hand pushes, it never pulls back, and a stalled
+  hand pushes at its limit without winding up. The speed sense is proprioceptive (fast).
+- Passive: when not attending (or once the target depth is reached) the push ramps down to
+  zero (from the force limit it takes ``fade_time``) and only the relaxed grip remains: it
+  follows the handle, so a passive hand stays on the handle and drags it with
+  K_g * grip_follow_time + D_g per m/s (3.5 N*s/m by default, against the device's
+  D_z = 50 N*s/m).
+- Reaction delay: the attending flag and the displayed depth reach the hand after
+  ``reaction_delay`` (Drake's DiscreteTimeDelay), so the hand starts and stops late.
+- Tremor: Gaussian white noise (RandomSource, seeded through ``SetRandomContext``) through a
+  Butterworth band-pass (a second-order section) on ``tremor_band`` (8-12 Hz, physiological
+  tremor), scaled to ``tremor_rms`` per axis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+from pydrake.common import RandomDistribution
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import (
+    Adder,
+    DiscreteTimeDelay,
+    LinearSystem,
+    Multiplexer,
+    RandomSource,
+)
+
+from ortho_drake.scenario import HandConfig
+
+
+class HandIntent(LeafSystem):
+    """The grip and pushing part of the hand model (no delay, no tremor).
+
+    Input ports: ``x_T`` (3), ``xdot_T`` (3) of the handle; ``cues`` (2): [attending,
+    displayed drill depth (m)] as the participant perceives them. Outputs: ``f_grip_T`` (3, N),
+    ``pushing`` (1, 0 or 1) and ``push`` (1, N), the intent part of the axial force.
+    """
+
+    def __init__(self, config: HandConfig, target_depth: float):
+        super().__init__()
+        self.config = config
+        self.target_depth = target_depth
+        self._x = self.DeclareVectorInputPort("x_T", 3)
+        self._xdot = self.DeclareVectorInputPort("xdot_T", 3)
+        self._cues = self.DeclareVectorInputPort("cues", 2)
+        # State: anchor a (3), push P (1), done (1), pushing (1).
+        self._state = self.DeclareDiscreteState(6)
+        self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclareVectorOutputPort("f_grip_T", 3, self._calc_force)
+        self.DeclareVectorOutputPort("pushing", 1, lambda c, o: o.SetAtIndex(
+            0, c.get_discrete_state(self._state).value()[5]), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("push", 1, lambda c, o: o.SetAtIndex(
+            0, c.get_discrete_state(self._state).value()[3]), {self.xd_ticket()})
+
+    def _initialize(self, context, discrete_state):
+        # The hand grasps the handle where it is, without preload.
+        discrete_state.set_value(self._state, np.r_[self._x.Eval(context), np.zeros(3)])
+
+    def _update(self, context, discrete_state):
+        cfg = self.config
+        dt = cfg.period
+        s = context.get_discrete_state(self._state).value()
+        anchor, push, done = s[:3], s[3], s[4]
+        x = self._x.Eval(context)
+        attending, depth = self._cues.Eval(context)
+        if depth >= self.target_depth:
+            done = 1.0
+        pushing = attending > 0.5 and done == 0.0
+        anchor = anchor + (x - anchor) * min(dt / cfg.grip_follow_time, 1.0)
+        if pushing:
+            shortfall = cfg.preferred_speed - self._xdot.Eval(context)[2]
+            push = float(np.clip(push + cfg.push_gain * shortfall * dt, 0.0, cfg.force_limit))
+        else:
+            push = max(push - cfg.force_limit * dt / cfg.fade_time, 0.0)
+        discrete_state.set_value(self._state, np.r_[anchor, push, done, float(pushing)])
+
+    def _calc_force(self, context, output):
+        cfg = self.config
+        s = context.get_discrete_state(self._state).value()
+        x = self._x.Eval(context)
+        f = cfg.grip_stiffness * (s[:3] - x) - cfg.grip_damping * self._xdot.Eval(context)
+        f[2] += s[3]
+        output.SetFromVector(f)
+
+
+def tremor_filter(config: HandConfig) -> LinearSystem | None:
+    """A discrete LinearSystem that turns unit white noise (3) into tremor force (3, N)."""
+    if config.tremor_rms == 0.0:
+        return None
+    b, a = scipy.signal.butter(1, config.tremor_band, btype="bandpass", fs=1.0 / config.period)
+    A, B, C, D = scipy.signal.tf2ss(b, a)
+    # Scale so the stationary output variance (discrete Lyapunov) gives tremor_rms.
+    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+    std = float(np.sqrt((C @ P @ C.T + D @ D.T)[0, 0]))
+    gain = config.tremor_rms / std
+    eye = np.eye(3)
+    return LinearSystem(np.kron(eye, A), np.kron(eye, B), np.kron(eye, gain * C),
+                        np.kron(eye, gain * D), config.period)
+
+
+class SurgeonHand(Diagram):
+    """The simulated participant's hand (a small Diagram).
+
+    Input ports: ``x_T`` (3, m), ``xdot_T`` (3, m/s) of the handle; ``attending`` (1, 1 or 0);
+    ``depth`` (1, the drill depth the participant sees, m). Output ports: ``f_ext_T`` (3, N) the
+    hand force on the handle; ``pushing`` (1); ``push`` (1, N) its intent part.
+    """
+
+    def __init__(self, config: HandConfig, target_depth: float):
+        super().__init__()
+        builder = DiagramBuilder()
+        intent = builder.AddNamedSystem("intent", HandIntent(config, target_depth))
+        mux = builder.AddNamedSystem("cues_mux", Multiplexer([1, 1]))
+        steps = int(round(config.reaction_delay / config.period))
+        if steps > 0:
+            delay = builder.AddNamedSystem("reaction_delay",
+                                           DiscreteTimeDelay(config.period, steps, 2))
+            builder.Connect(mux.get_output_port(), delay.get_input_port())
+            builder.Connect(delay.get_output_port(), intent.GetInputPort("cues"))
+        else:
+            builder.Connect(mux.get_output_port(), intent.GetInputPort("cues"))
+        builder.ExportInput(mux.get_input_port(0), "attending")
+        builder.ExportInput(mux.get_input_port(1), "depth")
+        builder.ExportInput(intent.GetInputPort("x_T"), "x_T")
+        builder.ExportInput(intent.GetInputPort("xdot_T"), "xdot_T")
+        filt = tremor_filter(config)
+        if filt is None:
+            builder.ExportOutput(intent.GetOutputPort("f_grip_T"), "f_ext_T")
+        else:
+            noise = builder.AddNamedSystem("tremor_noise", RandomSource(
+                RandomDistribution.kGaussian, 3, config.period))
+            builder.AddNamedSystem("tremor_filter", filt)
+            adder = builder.AddNamedSystem("hand_force", Adder(2, 3))
+            builder.Connect(noise.get_output_port(), filt.get_input_port())
+            builder.Connect(filt.get_output_port(), adder.get_input_port(0))
+            builder.Connect(intent.GetOutputPort("f_grip_T"), adder.get_input_port(1))
+            builder.ExportOutput(adder.get_output_port(), "f_ext_T")
+        builder.ExportOutput(intent.GetOutputPort("pushing"), "pushing")
+        builder.ExportOutput(intent.GetOutputPort("push"), "push")
+        builder.BuildInto(self)

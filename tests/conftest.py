@@ -1,0 +1,58 @@
+"""Shared helpers for the tests: small Diagrams around the device and short simulations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+
+from ortho_drake.scenario import Scenario, load_scenario
+from ortho_drake.systems.haptic_plant import HapticPlant
+from ortho_drake.systems.shared_impedance import SharedImpedanceController
+
+
+@pytest.fixture
+def quiet() -> Scenario:
+    """Default scenario without tremor, for tests that measure sub-millimetre motion."""
+    return load_scenario(scenario_text="{hand: {tremor_rms: 0.0}}")
+
+
+def run_device_loop(scenario: Scenario, w: float, f_ext, f_sensor, duration: float,
+                    log_period: float = 0.01) -> dict[str, np.ndarray]:
+    """Device + controller with constant w, hand force and sensed force; returns t, x, xdot."""
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(HapticPlant(scenario.device))
+    ctrl = builder.AddSystem(SharedImpedanceController(scenario.haptic))
+    for name in ("x_T", "xdot_T"):
+        builder.Connect(plant.GetOutputPort(name), ctrl.GetInputPort(name))
+    builder.Connect(ctrl.GetOutputPort("f_cmd_T"), plant.GetInputPort("f_cmd_T"))
+    for port, value in ((ctrl.GetInputPort("w"), [w]),
+                        (ctrl.GetInputPort("f_sensor_T"), f_sensor),
+                        (plant.GetInputPort("f_ext_T"), f_ext)):
+        src = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
+        builder.Connect(src.get_output_port(), port)
+    sinks = {}
+    for name in ("x_T", "xdot_T"):
+        sinks[name] = builder.AddSystem(VectorLogSink(3, log_period))
+        builder.Connect(plant.GetOutputPort(name), sinks[name].get_input_port())
+    sinks["f_cmd_T"] = builder.AddSystem(VectorLogSink(3, log_period))
+    builder.Connect(ctrl.GetOutputPort("f_cmd_T"), sinks["f_cmd_T"].get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    diagram.SetRandomContext(simulator.get_mutable_context(), RandomGenerator(scenario.seed))
+    simulator.AdvanceTo(duration)
+    context = simulator.get_context()
+    out = {}
+    for name, sink in sinks.items():
+        log = sink.FindLog(context)
+        out["t"] = log.sample_times()
+        out[name] = log.data().T
+    return out
+
+
+def slope(t: np.ndarray, y: np.ndarray) -> float:
+    """Least-squares rate of y over t."""
+    return float(np.polyfit(t, y, 1)[0])

@@ -1,0 +1,107 @@
+"""Scenario loading, dumping and validation (one test per rule)."""
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ortho_drake.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_defaults_are_table_one():
+    s = Scenario()
+    assert (s.haptic.k_x, s.haptic.k_y, s.haptic.k_z_max) == (1000.0, 1000.0, 50.0)
+    assert s.haptic.D == [10.0, 10.0, 50.0]
+    assert s.haptic.v_drill == 0.001
+    assert s.attention.T == 2.0
+    assert (s.attention.alpha0, s.attention.alpha1) == (0.1, 0.9)
+    assert s.map.k_scale == 3.0
+    assert s.haptic.period == 0.001  # 1 kHz interaction controller
+
+
+def test_dump_then_load_round_trips():
+    s = load_scenario(scenario_text="{seed: 7, haptic: {k_x: 800.0}, hand: {tremor_rms: 0.1}}")
+    text = dump_scenario(s)
+    again = load_scenario(scenario_text=text)
+    assert dump_scenario(again) == text
+    assert again.haptic.k_x == 800.0 and again.seed == 7
+
+
+def test_every_named_scenario_in_diagrams_loads():
+    path = ROOT / "diagrams" / "scenarios.yaml"
+    names = yaml.safe_load(path.read_text())
+    assert names
+    for name in names:
+        load_scenario(path, name)
+
+
+def test_file_then_text_override_order(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("a: {haptic: {k_x: 900.0, k_y: 900.0}}\n")
+    s = load_scenario(f, "a", "{haptic: {k_y: 700.0}}")
+    assert (s.haptic.k_x, s.haptic.k_y) == (900.0, 700.0)
+
+
+def test_missing_scenario_name_is_named(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("a: {}\n")
+    with pytest.raises(ScenarioError, match="'b' not in"):
+        load_scenario(f, "b")
+
+
+@pytest.mark.parametrize("text, match", [
+    ("{haptic: {kx: 1.0}}", r"haptic\.kx: unknown key"),
+    ("{bogus: 1}", r"bogus: unknown key"),
+    ("{haptic: {k_x: abc}}", r"haptic\.k_x = 'abc': expected a number"),
+    ("{seed: 1.5}", r"seed = 1\.5: expected an integer"),
+    ("{haptic: {D: [1, 2, x]}}", r"haptic\.D\[2\] = 'x': expected a number"),
+    ("{haptic: 3}", r"haptic: expected a mapping"),
+    ("{device: {gravity_compensation: 2}}", r"device\.gravity_compensation = 2: expected true"),
+    ("{simulator: {max_step_size: fast}}", r"simulator\.max_step_size = 'fast'"),
+])
+def test_unknown_keys_and_wrong_types_name_the_field(text, match):
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(scenario_text=text)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("{attention: {alpha0: 0.9, alpha1: 0.9}}", r"attention\.alpha0 = 0\.9 must be < attention"),
+    ("{attention: {alpha0: 0.95}}", r"attention\.alpha0 = 0\.95 must be <"),
+    ("{attention: {T: 0.0}}", r"attention\.T = 0\.0: must be > 0"),
+    ("{attention: {T: -1.0}}", r"attention\.T = -1\.0: must be > 0"),
+    ("{haptic: {k_x: -1.0}}", r"haptic\.k_x = -1\.0: must be >= 0"),
+    ("{haptic: {k_y: -5.0}}", r"haptic\.k_y = -5\.0: must be >= 0"),
+    ("{haptic: {k_z_max: 0.0}}", r"haptic\.k_z_max = 0\.0: must be > 0"),
+    ("{haptic: {D: [10, -1, 50]}}", r"haptic\.D\[1\] = -1\.0: must be > 0"),
+    ("{haptic: {D: [10, 50]}}", r"haptic\.D = \[10\.0, 50\.0\]: must have 3 elements"),
+    ("{map: {k_scale: 0.0}}", r"map\.k_scale = 0\.0: must be > 0"),
+    ("{haptic: {v_drill: 0.0}}", r"haptic\.v_drill = 0\.0: must be > 0"),
+    ("{haptic: {v_drill: -0.001}}", r"haptic\.v_drill = -0\.001: must be > 0"),
+    ("{haptic: {v_drill: .nan}}", r"haptic\.v_drill = nan: must be a finite number"),
+    ("{haptic: {feedback_reduction: 1.5}}", r"haptic\.feedback_reduction = 1\.5: must be <= 1"),
+    ("{haptic: {drilling_force_gain: -0.1}}", r"haptic\.drilling_force_gain = -0\.1"),
+    ("{device: {max_force: 0.0}}", r"device\.max_force = 0\.0: must be > 0"),
+    ("{device: {joint_lower: 1.0, joint_upper: 0.5}}", r"device\.joint_lower = 1\.0 must be <"),
+    ("{device: {parallelogram: 0.05}}", r"device\.parallelogram = 0\.05 must be longer"),
+    ("{hand: {grip_damping: -1.0}}", r"hand\.grip_damping = -1\.0: must be >= 0"),
+    ("{hand: {tremor_band: [12.0, 8.0]}}", r"hand\.tremor_band = \[12\.0, 8\.0\]: must be incr"),
+    ("{hand: {reaction_delay: 2.0}}", r"hand\.reaction_delay = 2\.0: must be <= 1"),
+    ("{setting: robots}", r"setting = 'robots': must be one of"),
+    ("{demo: {w_times: [0.0, 1.0], w_values: [1.0]}}", r"demo\.w_times \(2 entries\)"),
+    ("{demo: {w_times: [0.0, 0.0], w_values: [1.0, 0.0]}}", r"demo\.w_times = .*increasing"),
+    ("{demo: {w_values: [1.0, 2.0, 0.0]}}", r"demo\.w_values\[1\] = 2\.0: must be <= 1"),
+    ("{simulator: {max_step_size: 0.0}}", r"simulator\.max_step_size = 0\.0: must be > 0"),
+    ("{protocol: {target_depth: 0.0}}", r"protocol\.target_depth = 0\.0: must be > 0"),
+])
+def test_out_of_range_values_name_field_and_value(text, match):
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(scenario_text=text)
+
+
+def test_valid_edge_values_are_accepted():
+    s = load_scenario(scenario_text="{haptic: {k_x: 0.0, drilling_force_gain: 0.0}, "
+                                    "attention: {alpha0: 0.0, alpha1: 1.0}}")
+    assert s.haptic.k_x == 0.0 and math.isclose(s.attention.alpha1, 1.0)

@@ -1,0 +1,103 @@
+"""The simulated hand in the haptic loop: feed speed, attention, depth stop, force limit, tremor."""
+
+import numpy as np
+import pytest
+from conftest import slope
+from pydrake.systems.analysis import Simulator
+
+from ortho_drake.haptic_demo import build_haptic_demo, simulate
+from ortho_drake.scenario import load_scenario
+from ortho_drake.systems.surgeon_hand import HandIntent
+
+
+def demo(text: str, duration: float):
+    s = load_scenario(scenario_text=text)
+    return s, simulate(build_haptic_demo(s), s, duration)
+
+
+def test_w0_attending_hand_feeds_at_its_preferred_speed_through_thrust():
+    for thrust in (0.0, 3.0):
+        s, logs = demo("{setting: human, hand: {tremor_rms: 0.0}, protocol: "
+                       f"{{distraction_duration: 0.0}}, demo: {{thrust: {thrust}}}}}", 6.0)
+        keep = logs["t"] > 3.0
+        assert slope(logs["t"][keep], logs["x_T"][keep, 2]) == pytest.approx(
+            s.hand.preferred_speed, rel=0.05)
+        # The hand carries the drilling force itself (paper: at w ~ 0 "the drilling force and
+        # the force exerted by the surgeon were almost identical").
+        f_hand = np.mean(logs["f_hand_T"][keep, 2])
+        assert f_hand == pytest.approx(thrust + 50.0 * s.hand.preferred_speed, abs=0.05)
+
+
+def test_w1_robot_drills_and_the_hand_force_is_nearly_zero():
+    # A hand slower than the robot leaves it to the robot: it does not push, the handle runs at
+    # v_drill less the passive hand's drag (D_z / (D_z + K_g tau + D_g) = 50 / 53.5).
+    s, logs = demo("{setting: robot, hand: {tremor_rms: 0.0, preferred_speed: 0.0005}, "
+                   "protocol: {distraction_duration: 0.0}, demo: {thrust: 3.0}}", 6.0)
+    keep = logs["t"] > 2.0
+    v = slope(logs["t"][keep], logs["x_T"][keep, 2])
+    assert v == pytest.approx(0.001 * 50 / 53.5, rel=0.02)
+    assert np.max(np.abs(logs["f_hand_T"][keep, 2])) < 0.01
+    assert np.mean(logs["f_sensor_T"][keep, 2]) < -2.5  # it is cutting against the thrust
+
+
+def test_hand_stops_within_a_second_when_attention_goes():
+    s, logs = demo("{setting: human, hand: {tremor_rms: 0.0}, protocol: "
+                   "{distraction_start: 4.0, distraction_duration: 10.0}, demo: {thrust: 3.0}}",
+                   7.0)
+    t, z = logs["t"], logs["x_T"][:, 2]
+    before = slope(t[(t > 2.5) & (t < 4.0)], z[(t > 2.5) & (t < 4.0)])
+    assert before == pytest.approx(s.hand.preferred_speed, rel=0.1)
+    after = (t >= 5.0) & (t <= 7.0)  # from 1 s after the distraction starts
+    assert np.ptp(z[after]) < 0.02e-3
+    assert np.all(logs["hand_push"][after] == 0.0)
+    assert np.all(np.abs(logs["f_hand_T"][after, 2]) < 0.05)  # passive: only the grip remains
+
+
+def test_hand_stops_pushing_at_the_target_depth():
+    # 1 mm of drill depth = 3 mm of handle travel at k_scale 3.
+    s, logs = demo("{setting: human, hand: {tremor_rms: 0.0}, protocol: "
+                   "{target_depth: 0.001, distraction_duration: 0.0}, demo: {thrust: 3.0}}", 5.0)
+    z, t = logs["x_T"][:, 2], logs["t"]
+    assert np.max(z) / 3.0 == pytest.approx(0.001, abs=0.1e-3)
+    # On release the rendered thrust kicks the handle back (docs/drilling_force.md); bounded.
+    assert np.max(z) - z[-1] < 2.5e-3
+    assert np.ptp(z[t > 4.0]) < 0.02e-3
+    assert np.all(logs["hand_push"][t > 4.0] == 0.0)
+
+
+def test_a_stalled_hand_pushes_at_its_force_limit_and_no_more():
+    config = load_scenario(scenario_text="{hand: {force_limit: 4.0}}").hand
+    intent = HandIntent(config, target_depth=0.03)
+    sim = Simulator(intent)
+    ctx = sim.get_mutable_context()
+    intent.GetInputPort("x_T").FixValue(ctx, np.zeros(3))
+    intent.GetInputPort("xdot_T").FixValue(ctx, np.zeros(3))  # held: it cannot move
+    intent.GetInputPort("cues").FixValue(ctx, np.array([1.0, 0.0]))
+    # push rate = push_gain * v_pref = 4.5 N/s: 4 N after 0.89 s, then held there.
+    sim.AdvanceTo(0.5)
+    assert intent.GetOutputPort("push").Eval(ctx)[0] == pytest.approx(2.25, rel=0.01)
+    sim.AdvanceTo(3.0)
+    assert intent.GetOutputPort("push").Eval(ctx)[0] == pytest.approx(4.0)
+    assert intent.GetOutputPort("f_grip_T").Eval(ctx)[2] == pytest.approx(4.0)
+    # Attention off: the push ramps to zero in fade_time * 4 / force_limit = 0.2 s.
+    intent.GetInputPort("cues").FixValue(ctx, np.array([0.0, 0.0]))
+    sim.AdvanceTo(3.1)
+    assert intent.GetOutputPort("push").Eval(ctx)[0] == pytest.approx(2.0, abs=0.05)
+    sim.AdvanceTo(3.25)
+    assert intent.GetOutputPort("push").Eval(ctx)[0] == 0.0
+
+
+def test_tremor_is_band_limited_to_8_12_hz_with_the_configured_rms():
+    s = load_scenario(scenario_text="{setting: human, log_period: 0.001, "
+                                    "hand: {tremor_rms: 0.2}, demo: {thrust: 0.0}, "
+                                    "protocol: {distraction_start: 0.0, distraction_duration: 9}}")
+    logs = simulate(build_haptic_demo(s), s, 8.0)
+    f = logs["f_hand_T"][logs["t"] > 1.0, 0]
+    f = f - f.mean()
+    spectrum = np.abs(np.fft.rfft(f)) ** 2
+    freqs = np.fft.rfftfreq(len(f), 0.001)
+    band = (freqs >= 6.0) & (freqs <= 14.0)
+    assert spectrum[band].sum() / spectrum.sum() > 0.6
+    assert 8.0 <= freqs[np.argmax(spectrum)] <= 12.0
+    # The grip carries part of it; the hand force RMS is the tremor's order.
+    assert 0.1 < np.std(f) < 0.3
