@@ -21,3 +21,13 @@ haptic_schedule:
     w_values: [1.0, 0.0, 1.0]
     thrust: 3.0
     duration: 60.0
+
+# A human lumbar vertebra instead of the synthetic bone: cortical 1.8 g/cm^3 shell (1.2 mm),
+# cancellous 0.3 g/cm^3. Thrust at the design feed reaches the human-cortical range.
+human_lumbar:
+  setting: human
+  patient:
+    layers:
+      - {name: cortical, thickness: 0.0012, density: 1.8}
+      - {name: cancellous, thickness: 0.036, density: 0.3}
+      - {name: far_cortical, thickness: 0.0012, density: 1.8}

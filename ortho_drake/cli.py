@@ -2,6 +2,7 @@
 
     ortho-drake simulate [--scenario_file F --scenario_name N] [--scenario_text YAML]
                          [--setting robot|human|schedule] [--out DIR] [--graphviz FILE]
+    ortho-drake haptic-demo [same options]    the haptic side alone, stand-in thrust
 
 Scenarios follow Drake's ``hardware_sim``: a file of named scenarios, one name in it, and YAML
 text that overrides fields, e.g. ``--scenario_text "{attention: {alpha0: 0.2}}"``. Without a
@@ -40,16 +41,34 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     return scenario
 
 
+def _print_summary(title: str, summary: dict) -> None:
+    print(title)
+    for key, value in summary.items():
+        print(f"  {key:28s} {value: .6g}")
+
+
 def _simulate(args: argparse.Namespace) -> int:
+    from ortho_drake.trial import build_trial, run_trial
+
+    scenario = _scenario(args)
+    if args.graphviz is not None:
+        args.graphviz.write_text(build_trial(scenario).diagram.GetGraphvizString(max_depth=2))
+    _, summary = run_trial(scenario, args.out)
+    _print_summary(f"drilling trial, setting = {scenario.setting}, seed = {scenario.seed}",
+                   summary)
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"logs: {args.out / 'trial.npz'}")
+    return 0
+
+
+def _haptic_demo(args: argparse.Namespace) -> int:
     from ortho_drake.haptic_demo import build_haptic_demo, run_haptic_demo
 
     scenario = _scenario(args)
     if args.graphviz is not None:
         args.graphviz.write_text(build_haptic_demo(scenario).diagram.GetGraphvizString())
     summary = run_haptic_demo(scenario, args.out)
-    print(f"haptic demo, setting = {scenario.setting}, seed = {scenario.seed}")
-    for key, value in summary.items():
-        print(f"  {key:24s} {value: .6g}")
+    _print_summary(f"haptic demo, setting = {scenario.setting}, seed = {scenario.seed}", summary)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"logs: {args.out / 'haptic_demo.npz'}")
     return 0
@@ -58,12 +77,16 @@ def _simulate(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ortho-drake", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    sim = sub.add_parser("simulate", help="simulate one run of the default scenario")
+    sim = sub.add_parser("simulate", help="simulate one drilling trial (the whole loop)")
     _add_scenario_args(sim)
+    demo = sub.add_parser("haptic-demo", help="the haptic side alone, with a stand-in thrust")
+    _add_scenario_args(demo)
     args = parser.parse_args(argv)
     try:
         if args.command == "simulate":
             return _simulate(args)
+        if args.command == "haptic-demo":
+            return _haptic_demo(args)
     except ScenarioError as e:
         print(f"ortho-drake: scenario error: {e}", file=sys.stderr)
         return 2

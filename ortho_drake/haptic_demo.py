@@ -15,7 +15,14 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import MatrixGain, TrajectorySource, VectorLogSink
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    MatrixGain,
+    Multiplexer,
+    TrajectorySource,
+    VectorLogSink,
+)
 from pydrake.trajectories import PiecewisePolynomial
 
 from ortho_drake.scenario import Scenario
@@ -27,30 +34,47 @@ from ortho_drake.systems.surgeon_hand import SurgeonHand
 def make_haptic_loop(scenario: Scenario) -> Diagram:
     """HapticPlant + SharedImpedanceController + SurgeonHand, closed.
 
-    Exported inputs: ``w`` (1), ``f_sensor_T`` (3, N), ``attending`` (1), ``depth`` (1, m).
-    Exported outputs: ``x_T``, ``xdot_T``, ``theta``, ``f_cmd_T``, ``f_add_T``, ``f_hand_T``,
-    ``hand_push``, ``force_saturated``, ``fault``.
+    Exported inputs: ``w`` (1), ``f_sensor_T`` (3, N), ``attending`` (1), ``depth`` (1, m),
+    ``f_push_T`` (3, N: any further force a person or a test puts on the handle).
+    Exported outputs: ``x_T``, ``xdot_T``, ``theta``, ``f_cmd_T``, ``f_add_T``, ``f_hand_T``
+    (all force on the handle from outside: the hand plus ``f_push_T``), ``hand_push``,
+    ``force_saturated``, ``fault``. With ``hand.present`` false there is no simulated hand;
+    ``attending`` and ``depth`` are then accepted and unused.
     """
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("haptic_plant", HapticPlant(scenario.device))
-    ctrl = builder.AddNamedSystem("shared_impedance", SharedImpedanceController(scenario.haptic))
-    hand = builder.AddNamedSystem("surgeon_hand", SurgeonHand(
-        scenario.hand, scenario.protocol.target_depth))
+    ctrl = builder.AddNamedSystem("shared_impedance", SharedImpedanceController(
+        scenario.haptic, z_stop=scenario.map.k_scale * scenario.protocol.target_depth))
+    external = builder.AddNamedSystem("external_force", Adder(2, 3))
     for name in ("x_T", "xdot_T"):
         builder.Connect(plant.GetOutputPort(name), ctrl.GetInputPort(name))
-        builder.Connect(plant.GetOutputPort(name), hand.GetInputPort(name))
     builder.Connect(ctrl.GetOutputPort("f_cmd_T"), plant.GetInputPort("f_cmd_T"))
-    builder.Connect(hand.GetOutputPort("f_ext_T"), plant.GetInputPort("f_ext_T"))
+    builder.Connect(external.get_output_port(), plant.GetInputPort("f_ext_T"))
     builder.ExportInput(ctrl.GetInputPort("w"), "w")
     builder.ExportInput(ctrl.GetInputPort("f_sensor_T"), "f_sensor_T")
-    builder.ExportInput(hand.GetInputPort("attending"), "attending")
-    builder.ExportInput(hand.GetInputPort("depth"), "depth")
+    builder.ExportInput(external.get_input_port(1), "f_push_T")
+    if scenario.hand.present:
+        hand = builder.AddNamedSystem("surgeon_hand", SurgeonHand(
+            scenario.hand, scenario.protocol.target_depth))
+        for name in ("x_T", "xdot_T"):
+            builder.Connect(plant.GetOutputPort(name), hand.GetInputPort(name))
+        builder.Connect(hand.GetOutputPort("f_ext_T"), external.get_input_port(0))
+        builder.ExportInput(hand.GetInputPort("attending"), "attending")
+        builder.ExportInput(hand.GetInputPort("depth"), "depth")
+        builder.ExportOutput(hand.GetOutputPort("push"), "hand_push")
+    else:
+        no_hand = builder.AddNamedSystem("no_hand", ConstantVectorSource(np.zeros(3)))
+        builder.Connect(no_hand.get_output_port(), external.get_input_port(0))
+        cues = builder.AddNamedSystem("unused_cues", Multiplexer([1, 1]))
+        builder.ExportInput(cues.get_input_port(0), "attending")
+        builder.ExportInput(cues.get_input_port(1), "depth")
+        builder.ExportOutput(builder.AddNamedSystem("no_push", ConstantVectorSource(
+            np.zeros(1))).get_output_port(), "hand_push")
     for name in ("x_T", "xdot_T", "theta", "force_saturated"):
         builder.ExportOutput(plant.GetOutputPort(name), name)
     for name in ("f_cmd_T", "f_add_T", "fault"):
         builder.ExportOutput(ctrl.GetOutputPort(name), name)
-    builder.ExportOutput(hand.GetOutputPort("f_ext_T"), "f_hand_T")
-    builder.ExportOutput(hand.GetOutputPort("push"), "hand_push")
+    builder.ExportOutput(external.get_output_port(), "f_hand_T")
     diagram = builder.Build()
     diagram.set_name("haptic_loop")
     return diagram
@@ -136,6 +160,8 @@ def build_haptic_demo(scenario: Scenario) -> DemoRun:
     loop = builder.AddNamedSystem("haptic_loop", make_haptic_loop(scenario))
     w = piecewise_constant(builder, "w_schedule", *w_schedule(scenario))
     builder.Connect(w.get_output_port(), loop.GetInputPort("w"))
+    no_push = builder.AddNamedSystem("no_push", ConstantVectorSource(np.zeros(3)))
+    builder.Connect(no_push.get_output_port(), loop.GetInputPort("f_push_T"))
     thrust = builder.AddNamedSystem("stand_in_thrust", StandInThrust(scenario.demo.thrust))
     builder.Connect(loop.GetOutputPort("x_T"), thrust.GetInputPort("x_T"))
     builder.Connect(thrust.get_output_port(), loop.GetInputPort("f_sensor_T"))

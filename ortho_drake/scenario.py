@@ -89,6 +89,96 @@ class MapConfig:
 
 
 @dc.dataclass
+class RobotConfig:
+    """The UR5 side: plant, emulated speedj velocity tracking, and the Cartesian servo."""
+
+    # Step of the discrete MultibodyPlant, s.
+    time_step: float = _num(0.001, "s", lo=0.0, lo_open=True, hi=0.01)
+    # Period of the Cartesian servo (eq. 4), s (CB3 streams speedj at 125 Hz = 8 ms).
+    servo_period: float = _num(0.008, "s", lo=0.0, lo_open=True, hi=0.1)
+    # Proportional gain of the position error, 1/s.
+    kp_position: float = _num(10.0, "1/s", lo=0.0, lo_open=True)
+    # Proportional gain of the orientation error, 1/s.
+    kp_orientation: float = _num(10.0, "1/s", lo=0.0, lo_open=True)
+    # Damped pseudoinverse: smallest singular value below which damping starts.
+    singular_threshold: float = _num(0.04, "1", lo=0.0, lo_open=True)
+    # Damped pseudoinverse: damping at a singularity (lambda_max).
+    max_damping: float = _num(0.04, "1", lo=0.0)
+    # Joint speed limit the servo enforces, rad/s (UR5 hardware: 3.14).
+    joint_velocity_limit: float = _num(1.0, "rad/s", lo=0.0, lo_open=True, hi=3.14)
+    # speedj acceleration: the joint velocity moves toward the command at most this fast, rad/s^2.
+    speedj_acceleration: float = _num(4.0, "rad/s^2", lo=0.0, lo_open=True)
+    # Emulated speedj tracking: closed-loop pole of each joint's PID loop, rad/s.
+    tracking_bandwidth: float = _num(120.0, "rad/s", lo=0.0, lo_open=True, hi=300.0)
+    # Nominal elbow-up configuration that seeds the initial inverse kinematics, rad.
+    q_nominal: list[float] = dc.field(
+        default_factory=lambda: [0.3, -1.9, -1.6, -1.2, 1.57, 0.0])
+
+
+@dc.dataclass
+class BoneLayer:
+    """One layer along the planned path, from the entry point inward."""
+
+    # Name used in logs (e.g. "cortical", "cancellous").
+    name: str = "cancellous"
+    # Thickness along the path, m.
+    thickness: float = _num(0.03, "m", lo=0.0, lo_open=True)
+    # Apparent density, g/cm^3.
+    density: float = _num(0.24, "g/cm^3", lo=0.0, lo_open=True)
+
+
+def _synthetic_bone() -> list[BoneLayer]:
+    # Synthetic vertebra as used in the paper's study: a 30 pcf (0.48 g/cm^3) polyurethane
+    # shell around 15 pcf (0.24 g/cm^3) cancellous foam (ASTM F1839 grades); lumbar pedicle
+    # cortex is 0.6-1.6 mm and pedicle trajectories 37-40 mm long.
+    return [BoneLayer("cortical", 0.0015, 0.48), BoneLayer("cancellous", 0.035, 0.24),
+            BoneLayer("far_cortical", 0.0015, 0.48)]
+
+
+@dc.dataclass
+class PatientConfig:
+    """The vertebra, the planned pilot hole and the drill-bone interaction."""
+
+    # Vertebra frame V in the robot base W: position, m, and roll-pitch-yaw, rad.
+    p_WV: list[float] = _vec([0.42, 0.12, 0.05], "m", n=3)
+    rpy_WV: list[float] = _vec([0.0, 0.0, 0.35], "rad", n=3)
+    # Planned entry point in V, m, and direction into the bone in V (normalised on use).
+    p_VE: list[float] = _vec([0.0, 0.0, 0.0], "m", n=3)
+    d_V: list[float] = _vec([0.26, -0.17, -0.95], "1", n=3)
+    # Layers along the path from the entry point (default: the synthetic bone of the study).
+    layers: list[BoneLayer] = dc.field(default_factory=_synthetic_bone)
+    # Thrust power law F = C * f^a * rho^b (f feed in mm/s, rho in g/cm^3; Jacobs 1976 form).
+    thrust_C: float = _num(36.0, "N", lo=0.0)
+    thrust_a: float = _num(0.6, "1", lo=0.0, lo_open=True, hi=1.0)
+    thrust_b: float = _num(1.0, "1", lo=0.0)
+    # Below this feed the law is linear (the power law's slope is infinite at 0), mm/s.
+    thrust_f0: float = _num(0.05, "mm/s", lo=0.0, lo_open=True)
+    # Contact between the bit and the uncut bone at the cutting front: stiffness, N/m, and
+    # damping, N*s/m (the bone is a wall that yields only by being cut).
+    contact_stiffness: float = _num(1.0e5, "N/m", lo=0.0, lo_open=True)
+    contact_damping: float = _num(500.0, "N*s/m", lo=0.0)
+    # Lateral stiffness of the bone around the bit, N/m, and its tilt stiffness, N*m/rad.
+    lateral_stiffness: float = _num(5000.0, "N/m", lo=0.0)
+    tilt_stiffness: float = _num(1.0, "N*m/rad", lo=0.0)
+    # Depth over which the lateral support builds up after entry, m.
+    engage_depth: float = _num(0.005, "m", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
+class FtSensorConfig:
+    """The ATI Mini40 F/T sensor (SI-80-4 calibration)."""
+
+    # Standard deviation of the force noise per axis, N, and of the torque noise, N*m.
+    force_noise: float = _num(0.02, "N", lo=0.0)
+    torque_noise: float = _num(0.0005, "N*m", lo=0.0)
+    # Sensing ranges: Fx, Fy, Fz, N, and torque, N*m (SI-80-4: 80, 80, 240 N; 4 N*m).
+    force_range: list[float] = _vec([80.0, 80.0, 240.0], "N", n=3, lo=0.0, lo_open=True)
+    torque_range: float = _num(4.0, "N*m", lo=0.0, lo_open=True)
+    # Sample period, s.
+    period: float = _num(0.001, "s", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
 class DeviceConfig:
     """The simulated Force Dimension omega.3: a 3-DOF rotary delta (see haptic_plant.py).
 
@@ -136,6 +226,8 @@ class DeviceConfig:
 class HandConfig:
     """The simulated participant's hand on the handle (see surgeon_hand.py)."""
 
+    # Whether a simulated hand holds the handle (false: nobody touches it).
+    present: bool = True
     # Grip stiffness between the hand and the handle, N/m.
     grip_stiffness: float = _num(300.0, "N/m", lo=0.0, lo_open=True)
     # Damping of the relaxed hand and arm, N*s/m.
@@ -167,6 +259,8 @@ class ProtocolConfig:
 
     # Depth of the pilot hole, m (paper: 0.03).
     target_depth: float = _num(0.03, "m", lo=0.0, lo_open=True)
+    # The hole counts as finished within this distance of target_depth, m.
+    completion_tolerance: float = _num(1e-4, "m", lo=0.0, lo_open=True)
     # Longest simulated time of one run, s.
     duration: float = _num(120.0, "s", lo=0.0, lo_open=True)
     # Start of the distraction phase, s.
@@ -212,6 +306,9 @@ class Scenario:
     haptic: HapticControllerConfig = dc.field(default_factory=HapticControllerConfig)
     attention: AttentionConfig = dc.field(default_factory=AttentionConfig)
     map: MapConfig = dc.field(default_factory=MapConfig)
+    robot: RobotConfig = dc.field(default_factory=RobotConfig)
+    patient: PatientConfig = dc.field(default_factory=PatientConfig)
+    ft_sensor: FtSensorConfig = dc.field(default_factory=FtSensorConfig)
     device: DeviceConfig = dc.field(default_factory=DeviceConfig)
     hand: HandConfig = dc.field(default_factory=HandConfig)
     protocol: ProtocolConfig = dc.field(default_factory=ProtocolConfig)
@@ -276,6 +373,20 @@ def validate(s: Scenario) -> Scenario:
         raise ScenarioError(
             f"hand.tremor_band = {s.hand.tremor_band!r}: must be increasing and below the "
             f"Nyquist frequency {0.5 / s.hand.period} Hz of hand.period")
+    if len(s.robot.q_nominal) != 6:
+        raise ScenarioError(f"robot.q_nominal = {s.robot.q_nominal!r}: must have 6 elements")
+    p = s.patient
+    if not p.layers:
+        raise ScenarioError("patient.layers: at least one bone layer is needed")
+    for i, layer in enumerate(p.layers):
+        _validate_fields(layer, f"patient.layers[{i}].")
+    if math.hypot(*p.d_V) == 0.0:
+        raise ScenarioError(f"patient.d_V = {p.d_V!r}: the planned direction has zero length")
+    path = sum(layer.thickness for layer in p.layers)
+    if s.protocol.target_depth > path:
+        raise ScenarioError(
+            f"protocol.target_depth = {s.protocol.target_depth!r} m is beyond the bone along the "
+            f"plan (patient.layers total {path:.4g} m): the plan leaves the bone")
     dm = s.demo
     if len(dm.w_times) != len(dm.w_values) or not dm.w_times:
         raise ScenarioError(

@@ -36,7 +36,7 @@ def test_w_schedule_switches_the_controller():
 def test_cli_simulate_writes_logs_and_summary(tmp_path, capsys):
     out = tmp_path / "run"
     graph = tmp_path / "diagram.dot"
-    rc = main(["simulate", "--scenario_text", "{demo: {duration: 1.0}}", "--out", str(out),
+    rc = main(["haptic-demo", "--scenario_text", "{demo: {duration: 1.0}}", "--out", str(out),
                "--graphviz", str(graph)])
     assert rc == 0
     printed = capsys.readouterr().out
@@ -49,7 +49,7 @@ def test_cli_simulate_writes_logs_and_summary(tmp_path, capsys):
 
 
 def test_cli_reports_scenario_errors_with_the_field(capsys):
-    rc = main(["simulate", "--scenario_text", "{attention: {alpha0: 0.95}}"])
+    rc = main(["haptic-demo", "--scenario_text", "{attention: {alpha0: 0.95}}"])
     assert rc == 2
     assert "attention.alpha0 = 0.95" in capsys.readouterr().err
     rc = main(["simulate", "--setting", "robotic"])

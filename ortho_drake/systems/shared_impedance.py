@@ -50,12 +50,17 @@ from ortho_drake.scenario import HapticControllerConfig
 
 
 def shared_impedance_force(config: HapticControllerConfig, w: float, x: np.ndarray,
-                           xdot: np.ndarray, f_sensor: np.ndarray) -> tuple[np.ndarray,
-                                                                            np.ndarray]:
-    """The handle force of eq. 9 (without J^T and g) and the additional drilling force in it."""
+                           xdot: np.ndarray, f_sensor: np.ndarray,
+                           z_stop: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """The handle force of eq. 9 (without J^T and g) and the additional drilling force in it.
+
+    ``z_stop`` is the handle depth of the planned hole's bottom: the robot's drive ends there
+    (x_d,z is capped at z_stop, so at w > 0 the handle settles on it, 1 s time constant at
+    w = 1); the surgeon's own motion (w = 0) is not limited by it.
+    """
     D = np.asarray(config.D)
     K = np.array([config.k_x, config.k_y, w * config.k_z_max])
-    x_d = np.array([0.0, 0.0, config.v_drill * D[2] / config.k_z_max + x[2]])
+    x_d = np.array([0.0, 0.0, min(config.v_drill * D[2] / config.k_z_max + x[2], z_stop)])
     f_fdbk = (1.0 - config.feedback_reduction * w) * f_sensor
     f_add = np.array([0.0, 0.0, -config.drilling_force_gain * w * f_fdbk[2]])
     return K * (x_d - x) - D * xdot + f_fdbk + f_add, f_add
@@ -64,6 +69,9 @@ def shared_impedance_force(config: HapticControllerConfig, w: float, x: np.ndarr
 class SharedImpedanceController(LeafSystem):
     """Discrete (``config.period``, 1 kHz by default) shared impedance law, eq. 9.
 
+    ``z_stop`` (m, handle depth of the hole's bottom, k_scale * target depth): where the
+    robot's drive stops (see :func:`shared_impedance_force`).
+
     Input ports: ``w`` (1, allocation weight in [0, 1]), ``f_sensor_T`` (3, drilling force felt
     at the F/T sensor, in T, N), ``x_T`` (3, m) and ``xdot_T`` (3, m/s) of the handle.
     Output ports: ``f_cmd_T`` (3, N) the handle force command, held between samples;
@@ -71,9 +79,10 @@ class SharedImpedanceController(LeafSystem):
     sample had a non-finite input.
     """
 
-    def __init__(self, config: HapticControllerConfig):
+    def __init__(self, config: HapticControllerConfig, z_stop: float = np.inf):
         super().__init__()
         self.config = config
+        self.z_stop = z_stop
         self._w = self.DeclareVectorInputPort("w", 1)
         self._f_sensor = self.DeclareVectorInputPort("f_sensor_T", 3)
         self._x = self.DeclareVectorInputPort("x_T", 3)
@@ -107,5 +116,5 @@ class SharedImpedanceController(LeafSystem):
         if not 0.0 <= w <= 1.0:
             raise ValueError(f"SharedImpedanceController: input w = {w} is outside [0, 1]")
         f_filt = f_filt + self._alpha * (f_sensor - f_filt)
-        f, f_add = shared_impedance_force(self.config, w, x, xdot, f_filt)
+        f, f_add = shared_impedance_force(self.config, w, x, xdot, f_filt, self.z_stop)
         discrete_state.set_value(self._state, np.r_[f, f_add, 0.0, f_filt])

@@ -1,0 +1,51 @@
+"""The simulated UR5 "hardware": a discrete MultibodyPlant whose joints track speedj commands.
+
+The real CB3 controller takes joint velocity commands (speedj) and tracks them. We emulate it
+with Drake's built-in InverseDynamicsController on the plant: the commanded velocity, ramped at
+the speedj acceleration, is integrated to a desired position (``SpeedjIntegrator``), and the
+controller computes
+tau = M(q)(a_d + Kp (q_d - q) + Ki int(q_d - q) + Kd (v_d - v)) + C(q, v) v + g(q) with
+Kp = 3 omega^2, Ki = omega^3, Kd = 3 omega (``RobotConfig.tracking_bandwidth``): a triple
+closed-loop pole at -omega per joint, and no steady error under the drilling load.
+Torques are clipped to the UR5's effort limits (150 N*m, 28 N*m) by a Saturation block.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+
+class SpeedjIntegrator(LeafSystem):
+    """Turns the speedj command into the reference of the joint controller.
+
+    Like ``speedj(qd, a, t)`` on the CB3, the desired joint velocity v_des moves toward the
+    command at most at ``acceleration`` rad/s^2 (the change of all joints is scaled together, so
+    its direction is kept), and q_des integrates it. Input ``v_cmd`` (6, rad/s). Outputs
+    ``x_des`` (12): [q_des, v_des], and ``a_des`` (6, rad/s^2), the ramp's acceleration, which
+    the controller feeds forward; q_des starts at q0.
+    """
+
+    def __init__(self, q0: np.ndarray, period: float, acceleration: float):
+        super().__init__()
+        self.period = period
+        self.dv_max = acceleration * period
+        self._v = self.DeclareVectorInputPort("v_cmd", 6)
+        # State: q_des (6), v_des (6), a_des (6).
+        self._state = self.DeclareDiscreteState(np.concatenate([np.asarray(q0, float),
+                                                                np.zeros(12)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort("x_des", 12, lambda c, o: o.SetFromVector(
+            c.get_discrete_state(self._state).value()[:12]), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("a_des", 6, lambda c, o: o.SetFromVector(
+            c.get_discrete_state(self._state).value()[12:]), {self.xd_ticket()})
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).value()
+        dv = self._v.Eval(context) - x[6:12]
+        peak = float(np.max(np.abs(dv)))
+        if peak > self.dv_max:
+            dv *= self.dv_max / peak
+        v = x[6:12] + dv
+        discrete_state.set_value(self._state, np.concatenate([
+            x[:6] + self.period * v, v, dv / self.period]))

@@ -1,0 +1,125 @@
+"""One drilling trial: the station driven by a setting's w and the distraction schedule.
+
+``run_trial(scenario)`` builds the station, feeds ``w`` (1 for ``robot``, 0 for ``human``, the
+demo schedule for ``schedule``) and the participant's ``attending`` flag, simulates until the
+hole is finished (plus ``SETTLE`` s) or ``protocol.duration``, and returns the logs and a
+summary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import VectorLogSink
+
+from ortho_drake.haptic_demo import attending_schedule, piecewise_constant, w_schedule
+from ortho_drake.scenario import Scenario
+from ortho_drake.station import Station, make_station
+
+SETTLE = 2.0  # s simulated after the hole is finished
+LOGGED = ("x_T", "xdot_T", "f_hand_T", "hand_push", "f_cmd_T", "f_add_T", "fault",
+          "force_saturated", "ur5_state", "v_cmd", "velocity_limited", "p_WD_des", "wrench_S",
+          "ft_saturated", "f_sensor_T", "thrust", "depth", "front", "layer", "lateral_offset")
+
+
+@dataclass
+class Trial:
+    """A built trial Diagram with its station and loggers."""
+
+    station: Station
+    diagram: object
+    loggers: dict = field(default_factory=dict)
+
+
+def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None) -> Trial:
+    """The station with its inputs driven: w by the setting, attending by the distraction
+    schedule, and ``f_push_T`` by ``push`` = (times, forces): piecewise-constant extra force on
+    the handle (N, task frame), none by default."""
+    builder = DiagramBuilder()
+    station = make_station(scenario)
+    st = builder.AddNamedSystem("station", station.diagram)
+    w = piecewise_constant(builder, "w_source", *w_schedule(scenario))
+    builder.Connect(w.get_output_port(), st.GetInputPort("w"))
+    attending = piecewise_constant(builder, "distraction_schedule",
+                                   *attending_schedule(scenario))
+    builder.Connect(attending.get_output_port(), st.GetInputPort("attending"))
+    times, forces = push if push is not None else ([0.0], [[0.0, 0.0, 0.0]])
+    push_src = piecewise_constant(builder, "push_schedule", times, np.asarray(forces).T)
+    builder.Connect(push_src.get_output_port(), st.GetInputPort("f_push_T"))
+    loggers = {}
+    for name in LOGGED:
+        port = st.GetOutputPort(name)
+        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(),
+                                                                   scenario.log_period))
+        builder.Connect(port, sink.get_input_port())
+        loggers[name] = sink
+    for name, src in (("w", w), ("attending", attending)):
+        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(1, scenario.log_period))
+        builder.Connect(src.get_output_port(), sink.get_input_port())
+        loggers[name] = sink
+    diagram = builder.Build()
+    diagram.set_name("trial")
+    return Trial(station, diagram, loggers)
+
+
+def simulate_trial(trial: Trial, scenario: Scenario,
+                   duration: float | None = None) -> dict[str, np.ndarray]:
+    """Simulates from the scenario's seed until the hole is done (+SETTLE) or ``duration``."""
+    simulator = Simulator(trial.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    trial.diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+    st = trial.diagram.GetSubsystemByName("station")
+    depth_port = st.GetOutputPort("depth")
+    target = scenario.protocol.target_depth - scenario.protocol.completion_tolerance
+    done_at: list[float] = []
+
+    def monitor(ctx):
+        if not done_at and depth_port.Eval(st.GetMyContextFromRoot(ctx))[0] >= target:
+            done_at.append(ctx.get_time())
+        if done_at and ctx.get_time() >= done_at[0] + SETTLE:
+            return EventStatus.ReachedTermination(st, "hole finished")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.protocol.duration if duration is None else duration)
+    logs: dict[str, np.ndarray] = {}
+    for name, sink in trial.loggers.items():
+        log = sink.FindLog(context)
+        logs["t"] = log.sample_times().copy()
+        logs[name] = log.data().T.copy()
+    logs["completion_time"] = np.array([done_at[0] if done_at else np.nan])
+    return logs
+
+
+def summarize_trial(logs: dict[str, np.ndarray]) -> dict[str, float]:
+    """Depth reached, completion time, peak thrust, hand impulse, lateral deviation."""
+    t = logs["t"]
+    dt = np.diff(t, append=t[-1])
+    return {
+        "depth_reached_m": float(np.max(logs["front"])),
+        "completion_time_s": float(logs["completion_time"][0]),
+        "simulated_s": float(t[-1]),
+        "peak_thrust_N": float(np.max(logs["thrust"])),
+        "hand_impulse_Ns": float(np.sum(np.linalg.norm(logs["f_hand_T"], axis=1) * dt)),
+        "max_lateral_offset_m": float(np.max(logs["lateral_offset"])),
+        "peak_handle_force_command_N": float(np.max(np.linalg.norm(logs["f_cmd_T"], axis=1))),
+    }
+
+
+def run_trial(scenario: Scenario, out_dir: Path | None = None, duration: float | None = None,
+              push=None) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """Builds and simulates a trial; writes ``trial.npz`` into ``out_dir`` if given."""
+    logs = simulate_trial(build_trial(scenario, push), scenario, duration)
+    summary = summarize_trial(logs)
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        np.savez(out_dir / "trial.npz", **logs)
+    return logs, summary

@@ -1,0 +1,167 @@
+"""The robot side on its own: affine map, Cartesian servo on the simulated UR5, drill-bone and
+F/T sensor models."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource, Multiplexer, VectorLogSink
+
+from ortho_drake.models.ur5 import ur5_model
+from ortho_drake.scenario import PatientConfig, load_scenario
+from ortho_drake.station import add_ur5_hardware, initial_configuration
+from ortho_drake.systems.affine_map import (
+    HapticToRobotMap,
+    plan_rotation,
+    task_frame,
+    vertebra_pose,
+)
+from ortho_drake.systems.drill_bone import feed_for_thrust, layer_at, thrust_steady
+from ortho_drake.systems.ft_sensor import FtToTaskForce
+from ortho_drake.systems.ur5_servo import Ur5CartesianServo
+
+
+def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
+    patient = PatientConfig(d_V=[0.3, -0.4, -0.85], rpy_WV=[0.2, -0.1, 0.7])
+    X_WT = task_frame(patient)
+    axis = X_WT.rotation().col(2)
+    assert np.max(np.abs(axis)) < 0.95  # not along any base axis
+    amap = HapticToRobotMap(patient, 3.0, X_WT.rotation())
+    p0 = amap.p_WD(np.zeros(3))
+    np.testing.assert_allclose(p0, X_WT.translation(), atol=1e-15)  # handle home = entry
+    p1 = amap.p_WD(np.array([0.0, 0.0, 0.003]))
+    np.testing.assert_allclose(p1 - p0, 0.001 * axis, atol=1e-15)
+    lateral = amap.p_WD(np.array([0.003, 0.0, 0.0])) - p0
+    assert abs(lateral @ axis) < 1e-15 and np.linalg.norm(lateral) == pytest.approx(0.001)
+    # The same through the system's ports, as eq. 3 with homogeneous coordinates.
+    ctx = amap.CreateDefaultContext()
+    x = np.array([0.002, -0.001, 0.004])
+    amap.GetInputPort("x_T").FixValue(ctx, x)
+    X_VT = RigidTransform(plan_rotation(patient.d_V), 3.0 * np.asarray(patient.p_VE))
+    h = vertebra_pose(patient).GetAsMatrix4() @ np.diag([1, 1, 1, 3.0]) @ \
+        X_VT.GetAsMatrix4() @ np.r_[x, 1.0]
+    np.testing.assert_allclose(amap.GetOutputPort("p_WD_des").Eval(ctx), h[:3] / h[3],
+                               atol=1e-15)
+
+
+def _servo_rig(scenario, X_target):
+    builder = DiagramBuilder()
+    q0, _ = initial_configuration(scenario)
+    ur5 = add_ur5_hardware(builder, scenario, q0)
+    servo = builder.AddSystem(Ur5CartesianServo(scenario.robot))
+    target = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_target)))
+    builder.Connect(target.get_output_port(), servo.GetInputPort("X_WD_des"))
+    builder.Connect(ur5.q_port, servo.GetInputPort("q"))
+    builder.Connect(servo.GetOutputPort("v_cmd"), ur5.speedj.GetInputPort("v_cmd"))
+    state_log = builder.AddSystem(VectorLogSink(12, 0.002))
+    builder.Connect(ur5.plant.get_state_output_port(ur5.instance), state_log.get_input_port())
+    cmd_log = builder.AddSystem(VectorLogSink(7, 0.002))
+    mux = builder.AddSystem(Multiplexer([6, 1]))
+    builder.Connect(servo.GetOutputPort("v_cmd"), mux.get_input_port(0))
+    builder.Connect(servo.GetOutputPort("velocity_limited"), mux.get_input_port(1))
+    builder.Connect(mux.get_output_port(), cmd_log.get_input_port())
+    return builder.Build(), servo, state_log, cmd_log
+
+
+def _tip_poses(servo, q_log):
+    plant, ctx = servo.plant, servo.plant_context
+    out = []
+    for q in q_log:
+        plant.SetPositions(ctx, q)
+        out.append(plant.CalcRelativeTransform(ctx, plant.world_frame(), servo.tip))
+    return out
+
+
+def test_servo_tracks_a_5_mm_step_along_the_axis_as_its_gain_predicts():
+    s = load_scenario()
+    X_WT = task_frame(s.patient)
+    _, R_WD0 = initial_configuration(s)
+    axis = X_WT.rotation().col(2)
+    X_target = RigidTransform(R_WD0, X_WT.translation() + 0.005 * axis)
+    diagram, servo, state_log, cmd_log = _servo_rig(s, X_target)
+    sim = Simulator(diagram)
+    sim.AdvanceTo(0.8)
+    ctx = sim.get_context()
+    log = state_log.FindLog(ctx)
+    t, x = log.sample_times(), log.data().T
+    poses = _tip_poses(servo, x[:, :6])
+    offset = np.array([X.translation() - X_WT.translation() for X in poses])
+    along = offset @ axis
+    lateral = np.linalg.norm(offset - np.outer(along, axis), axis=1)
+    tilt = np.degrees(np.arccos(np.clip([X.rotation().col(2) @ axis for X in poses], -1, 1)))
+    error = 0.005 - along
+    kp = s.robot.kp_position
+    # First order with time constant 1/Kp (0.1 s) plus the sampling and tracking lag (< 40 ms).
+    at = lambda time: float(np.interp(time, t, error))  # noqa: E731
+    assert at(1.0 / kp) > 0.005 * np.exp(-1.0) * 0.9
+    assert at(1.0 / kp + 0.04) < 0.005 * np.exp(-1.0) * 1.1
+    assert at(3.0 / kp + 0.04) < 0.005 * 0.06
+    assert abs(error[-1]) < 5e-5
+    assert np.max(lateral) < 1e-4 and np.max(tilt) < 0.5
+    v = x[:, 6:]
+    assert np.max(np.abs(v)) <= s.robot.joint_velocity_limit * 1.02
+
+
+def test_servo_scales_commands_to_the_joint_velocity_limit_and_flags_it():
+    s = load_scenario(scenario_text="{robot: {joint_velocity_limit: 0.05}}")
+    X_WT = task_frame(s.patient)
+    _, R_WD0 = initial_configuration(s)
+    X_target = RigidTransform(R_WD0, X_WT.translation() + [0.0, 0.05, 0.0])  # 5 cm away
+    diagram, servo, state_log, cmd_log = _servo_rig(s, X_target)
+    sim = Simulator(diagram)
+    sim.AdvanceTo(0.3)
+    cmd = cmd_log.FindLog(sim.get_context()).data().T
+    assert np.max(np.abs(cmd[:, :6])) == pytest.approx(0.05)
+    assert np.any(cmd[:, 6] == 1.0)
+    # The arm's tracking overshoots the speedj ramp by a few percent, never more than 10 %.
+    v = state_log.FindLog(sim.get_context()).data().T[:, 6:]
+    assert np.max(np.abs(v)) <= 0.05 * 1.1
+    # The direction is kept: the command is the unlimited one scaled.
+    q = state_log.FindLog(sim.get_context()).data().T[-1, :6]
+    u, limited = servo.command(q, X_target)
+    assert limited and np.max(np.abs(u)) == pytest.approx(0.05)
+
+
+def test_bone_layers_and_thrust_law():
+    p = PatientConfig()
+    assert [layer_at(p, d) for d in (-0.001, 0.0005, 0.01, 0.037, 0.05)] == [-1, 0, 1, 2, -1]
+    rho = p.layers[1].density
+    f = thrust_steady(p, 0.5, rho)
+    assert f == pytest.approx(p.thrust_C * 0.5**p.thrust_a * rho**p.thrust_b)
+    assert feed_for_thrust(p, f, rho) == pytest.approx(0.5)
+    small = thrust_steady(p, 0.01, rho)  # linear below f0
+    assert small == pytest.approx(thrust_steady(p, p.thrust_f0, rho) * 0.01 / p.thrust_f0)
+    assert feed_for_thrust(p, small, rho) == pytest.approx(0.01)
+    assert thrust_steady(p, -0.1, rho) == 0.0 and thrust_steady(p, 0.5, 0.0) == 0.0
+    # Cortical vs cancellous at the same feed: the density ratio (b = 1).
+    assert thrust_steady(p, 0.33, 0.48) / thrust_steady(p, 0.33, 0.24) == pytest.approx(2.0)
+    # The synthetic bone lands in the reported artificial-bone range at the design feed.
+    assert 3.9 <= thrust_steady(p, 1.0 / 3.0, rho) <= 5.6
+
+
+def test_ft_to_task_force_compensates_the_tool_weight_and_rotates_to_T():
+    s = load_scenario()
+    X_WT = task_frame(s.patient)
+    q0, _ = initial_configuration(s)
+    conv = FtToTaskForce(X_WT)
+    ctx = conv.CreateDefaultContext()
+    plant, pctx = conv.plant, conv.plant_context
+    plant.SetPositions(pctx, q0)
+    R_SW = plant.CalcRelativeRotationMatrix(pctx, conv.sensor, plant.world_frame()).matrix()
+    weight_W = np.array([0, 0, -9.81 * ur5_model().tool_mass])
+    bone_T = np.array([0.3, -0.2, -5.0])
+    bone_W = X_WT.rotation().matrix() @ bone_T
+    f_S = R_SW @ (weight_W + bone_W)  # what the tool puts on the sensor
+    conv.GetInputPort("wrench_S").FixValue(ctx, np.r_[f_S, 0, 0, 0])
+    conv.GetInputPort("q").FixValue(ctx, q0)
+    np.testing.assert_allclose(conv.GetOutputPort("f_sensor_T").Eval(ctx), bone_T, atol=1e-12)
+    # A NaN measurement is passed on, for the haptic controller's fault response.
+    conv.GetInputPort("wrench_S").FixValue(ctx, np.r_[np.nan, f_S[1:], 0, 0, 0])
+    assert np.all(np.isnan(conv.GetOutputPort("f_sensor_T").Eval(ctx)))
+
+
+def test_unknown_sim_time_step_of_servo_is_rejected():
+    with pytest.raises(Exception, match=r"robot\.servo_period = 0\.0"):
+        load_scenario(scenario_text="{robot: {servo_period: 0.0}}")

@@ -1,0 +1,107 @@
+"""The shipped UR5 model against the published DH kinematics; IK; the servo's pieces."""
+
+import numpy as np
+import pytest
+from pydrake.math import RollPitchYaw
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from ortho_drake.models.ur5 import dh_forward, ur5_model, ur5_urdf_text
+from ortho_drake.scenario import load_scenario
+from ortho_drake.systems.affine_map import task_frame
+from ortho_drake.systems.ur5_servo import damped_pseudoinverse, rotation_error
+from ortho_drake.ur5_ik import (
+    UnreachablePlanError,
+    elbow_up,
+    make_kinematic_ur5,
+    solve_initial_configuration,
+)
+
+
+def test_shipped_urdf_is_the_generators_output():
+    assert ur5_model().path.read_text() == ur5_urdf_text()
+
+
+def test_fk_equals_dh_at_100_random_configurations():
+    plant = make_kinematic_ur5()
+    ctx = plant.CreateDefaultContext()
+    flange = plant.GetFrameByName(ur5_model().flange_frame)
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        plant.SetPositions(ctx, q)
+        X = plant.CalcRelativeTransform(ctx, plant.world_frame(), flange).GetAsMatrix4()
+        # The URDF base is the DH base frame and tool0 the DH flange: no fixed offsets.
+        np.testing.assert_allclose(X, dh_forward(q), atol=1e-12)
+        assert np.linalg.norm(X[:3, 3] - dh_forward(q)[:3, 3]) < 1e-9
+
+
+def test_model_limits_and_tool_frames():
+    plant = make_kinematic_ur5()
+    names = ur5_model()
+    for name in names.joint_names:
+        joint = plant.GetJointByName(name)
+        assert joint.velocity_upper_limits()[0] == pytest.approx(3.14)
+    assert plant.GetJointActuatorByName("elbow_joint_motor").effort_limit() == 150.0
+    assert plant.GetJointActuatorByName("wrist_2_joint_motor").effort_limit() == 28.0
+    ctx = plant.CreateDefaultContext()
+    X_ST = plant.CalcRelativeTransform(ctx, plant.GetFrameByName(names.sensor_frame),
+                                       plant.GetFrameByName(names.tip_frame))
+    np.testing.assert_allclose(X_ST.rotation().matrix(), np.eye(3), atol=1e-12)
+    assert X_ST.translation()[2] == pytest.approx(0.21)  # drill body + bit, along S's z
+
+
+def test_jacobian_matches_finite_differences():
+    plant = make_kinematic_ur5()
+    ctx = plant.CreateDefaultContext()
+    tip = plant.GetFrameByName(ur5_model().tip_frame)
+    q = np.array([0.4, -1.2, -1.9, -1.0, 1.4, 0.3])
+    plant.SetPositions(ctx, q)
+    J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, tip, np.zeros(3),
+                                          plant.world_frame(), plant.world_frame())
+    X0 = plant.CalcRelativeTransform(ctx, plant.world_frame(), tip)
+    h = 1e-6
+    for i in range(6):
+        plant.SetPositions(ctx, q + h * np.eye(6)[i])
+        X = plant.CalcRelativeTransform(ctx, plant.world_frame(), tip)
+        np.testing.assert_allclose((X.translation() - X0.translation()) / h, J[3:, i],
+                                   atol=1e-5)
+        np.testing.assert_allclose(rotation_error(X.rotation(), X0.rotation()) / h, J[:3, i],
+                                   atol=1e-5)
+
+
+def test_initial_configuration_puts_the_tip_on_the_plan_elbow_up():
+    s = load_scenario()
+    X_WT = task_frame(s.patient)
+    q = solve_initial_configuration(X_WT, s.robot.q_nominal)
+    plant = make_kinematic_ur5()
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    X = plant.CalcRelativeTransform(ctx, plant.world_frame(),
+                                    plant.GetFrameByName(ur5_model().tip_frame))
+    assert np.linalg.norm(X.translation() - X_WT.translation()) < 1e-6
+    assert X.rotation().col(2) @ X_WT.rotation().col(2) == pytest.approx(1.0, abs=1e-9)
+    assert elbow_up(plant, q)
+
+
+def test_unreachable_plan_raises_naming_the_entry_point():
+    s = load_scenario(scenario_text="{patient: {p_WV: [1.6, 0.0, 0.0]}}")
+    with pytest.raises(UnreachablePlanError, match=r"entry point p_WT = \[1\.6"):
+        solve_initial_configuration(task_frame(s.patient), s.robot.q_nominal)
+
+
+def test_damped_pseudoinverse_is_exact_away_from_singularities_and_bounded_near_them():
+    rng = np.random.default_rng(2)
+    J = rng.normal(size=(6, 6))
+    np.testing.assert_allclose(damped_pseudoinverse(J, 1e-3, 0.05) @ J, np.eye(6), atol=1e-9)
+    J_sing = J.copy()
+    J_sing[:, 5] = J_sing[:, 4]  # rank 5
+    pinv = damped_pseudoinverse(J_sing, 0.04, 0.04)
+    assert np.all(np.isfinite(pinv))
+    assert np.linalg.norm(pinv, 2) <= 1 / (2 * 0.04) + 1e-9  # sigma/(sigma^2+lambda^2) max
+
+
+def test_rotation_error_is_the_axis_angle_between():
+    R = RollPitchYaw(0.1, -0.2, 0.3).ToRotationMatrix()
+    R_d = RollPitchYaw(0.0, 0.05, 0.0).ToRotationMatrix() @ R
+    e = rotation_error(R_d, R)
+    np.testing.assert_allclose(e, [0.0, 0.05, 0.0], atol=1e-12)
