@@ -128,8 +128,8 @@ def test_work_equals_kinetic_energy_without_losses():
     plant, sim, ctx = _plant_sim(config, f_cmd=F)
     x0 = plant.GetOutputPort("x_T").Eval(ctx).copy()
     sim.AdvanceTo(0.05)
-    s = ctx.get_discrete_state_vector().value()
-    theta, thetadot = s[:3], s[3:6]
+    theta = plant.GetOutputPort("theta").Eval(ctx)
+    thetadot = ctx.get_discrete_state(1).value()  # state group 1: joint rates
     M = plant.mech.mass_matrix(plant.mech.jacobian(theta))
     kinetic = 0.5 * thetadot @ M @ thetadot
     work = F @ (plant.GetOutputPort("x_T").Eval(ctx) - x0)

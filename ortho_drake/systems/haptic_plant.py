@@ -50,7 +50,26 @@ from ortho_drake.scenario import DeviceConfig
 
 _PHI = np.radians([90.0, -30.0, -150.0])
 _U = np.stack([np.cos(_PHI), np.sin(_PHI), np.zeros(3)], axis=1)  # radial unit vectors u_i
+_UX, _UY = tuple(float(v) for v in _U[:, 0]), tuple(float(v) for v in _U[:, 1])
 _Z = np.array([0.0, 0.0, 1.0])
+
+
+def _inv3(m) -> list[list[float]]:
+    """Inverse of a 3x3 matrix given as rows (cofactors)."""
+    (a, b, c), (d, e, f), (g, h, i) = m
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * A + b * B + c * C
+    if det == 0.0:
+        raise ValueError("delta kinematics: singular configuration")
+    k = 1.0 / det
+    return [[A * k, (c * h - b * i) * k, (b * f - c * e) * k],
+            [B * k, (a * i - c * g) * k, (c * d - a * f) * k],
+            [C * k, (b * g - a * h) * k, (a * e - b * d) * k]]
+
+
+def _solve3(m, rhs) -> tuple[float, float, float]:
+    inv = _inv3(m)
+    return tuple(inv[r][0] * rhs[0] + inv[r][1] * rhs[1] + inv[r][2] * rhs[2] for r in range(3))
 
 
 class DeltaMechanism:
@@ -69,29 +88,46 @@ class DeltaMechanism:
         self.arm_moment = (0.5 * config.arm_mass + 0.5 * config.parallelogram_mass) * self.a
         self.gravity = config.gravity
 
+    # The kinematics below are written in scalar arithmetic on purpose: they run several times
+    # per 1 kHz step, and numpy's per-call overhead on 3-vectors dominated the simulation.
+
+    def _legs(self, theta):
+        """Per leg: (c_i, dc_i/dtheta_i) as 3-tuples."""
+        a, e = self.a, self.e
+        legs = []
+        for i in range(3):
+            ct, st = math.cos(theta[i]), math.sin(theta[i])
+            ux, uy = _UX[i], _UY[i]
+            legs.append(((e + a * ct) * ux, (e + a * ct) * uy, a * st,
+                         -a * st * ux, -a * st * uy, a * ct))
+        return legs
+
     def elbow_centers(self, theta: np.ndarray) -> np.ndarray:
         """c_i(theta_i), 3x3, one row per leg."""
-        c, s = np.cos(theta), np.sin(theta)
-        return self.e * _U + self.a * (c[:, None] * _U + s[:, None] * _Z)
+        return np.array([leg[:3] for leg in self._legs(theta)])
 
     def forward(self, theta: np.ndarray) -> np.ndarray:
         """Effector position p_HE (m) for joint angles theta (rad); raises if not assembled."""
-        c = self.elbow_centers(np.asarray(theta, dtype=float))
-        # Two plane equations from subtracting sphere 0, then the line along their normal.
-        u, v = c[1] - c[0], c[2] - c[0]
-        n = np.array([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],
-                      u[0] * v[1] - u[1] * v[0]])
-        n /= math.sqrt(n @ n)
-        A = np.vstack([2.0 * (c[1:] - c[0]), n])
-        rhs = np.array([c[1] @ c[1] - c[0] @ c[0], c[2] @ c[2] - c[0] @ c[0], n @ c[0]])
-        x0 = np.linalg.solve(A, rhs)
-        d = x0 - c[0]
-        half_b = d @ n
-        disc = half_b**2 - (d @ d - self.b**2)
+        (c0x, c0y, c0z, *_), (c1x, c1y, c1z, *_), (c2x, c2y, c2z, *_) = self._legs(theta)
+        # Subtracting sphere 0 from spheres 1 and 2 leaves two planes; their line runs along
+        # n = (c1 - c0) x (c2 - c0) through the point x0 of the plane through c0 normal to n.
+        ux, uy, uz = c1x - c0x, c1y - c0y, c1z - c0z
+        vx, vy, vz = c2x - c0x, c2y - c0y, c2z - c0z
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = nx / norm, ny / norm, nz / norm
+        s0 = c0x * c0x + c0y * c0y + c0z * c0z
+        rows = ((2 * ux, 2 * uy, 2 * uz), (2 * vx, 2 * vy, 2 * vz), (nx, ny, nz))
+        rhs = (c1x * c1x + c1y * c1y + c1z * c1z - s0, c2x * c2x + c2y * c2y + c2z * c2z - s0,
+               nx * c0x + ny * c0y + nz * c0z)
+        x0 = _solve3(rows, rhs)
+        dx, dy, dz = x0[0] - c0x, x0[1] - c0y, x0[2] - c0z
+        half_b = dx * nx + dy * ny + dz * nz
+        disc = half_b * half_b - (dx * dx + dy * dy + dz * dz - self.b * self.b)
         if disc < 0.0:
             raise ValueError(f"delta forward kinematics: theta = {theta} does not assemble")
-        t = -half_b + math.sqrt(disc) if n[2] > 0 else -half_b - math.sqrt(disc)
-        return x0 + t * n
+        t = -half_b + math.sqrt(disc) if nz > 0 else -half_b - math.sqrt(disc)
+        return np.array([x0[0] + t * nx, x0[1] + t * ny, x0[2] + t * nz])
 
     def inverse(self, p_HE: np.ndarray) -> np.ndarray:
         """Joint angles (rad, elbow-out branch) for effector position p_HE; raises if outside
@@ -108,27 +144,38 @@ class DeltaMechanism:
             theta[i] = math.atan2(B, A) - math.acos(C / r)
         return theta
 
-    def _constraint_matrices(self, theta: np.ndarray, p: np.ndarray):
-        c = self.elbow_centers(theta)
-        dc = self.a * (-np.sin(theta)[:, None] * _U + np.cos(theta)[:, None] * _Z)
-        r = p - c  # rows (x - c_i)
-        return c, dc, r
+    def kinematics(self, theta, p) -> tuple[np.ndarray, np.ndarray]:
+        """(J, R^-1) at a state, R the constraint matrix with rows (p - c_i)."""
+        legs = self._legs(theta)
+        R = [(p[0] - c[0], p[1] - c[1], p[2] - c[2]) for c in legs]
+        R_inv = _inv3(R)
+        B = [R[i][0] * legs[i][3] + R[i][1] * legs[i][4] + R[i][2] * legs[i][5]
+             for i in range(3)]
+        J = np.array([[R_inv[r][k] * B[k] for k in range(3)] for r in range(3)])
+        return J, np.array(R_inv)
 
     def jacobian(self, theta: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
         """J(theta) with xdot = J thetadot (3x3)."""
-        theta = np.asarray(theta, dtype=float)
         p = self.forward(theta) if p is None else p
-        _, dc, r = self._constraint_matrices(theta, p)
-        B = np.diag(np.einsum("ij,ij->i", r, dc))
-        return np.linalg.solve(r, B)
+        return self.kinematics(theta, p)[0]
 
-    def bias_acceleration(self, theta, thetadot, p, xdot) -> np.ndarray:
-        """Jdot thetadot: the effector acceleration at zero joint acceleration."""
-        c, dc, r = self._constraint_matrices(theta, p)
-        ddc = -self.a * (np.cos(theta)[:, None] * _U + np.sin(theta)[:, None] * _Z)
-        rel = xdot[None, :] - dc * thetadot[:, None]
-        h = -np.einsum("ij,ij->i", rel, rel) + np.einsum("ij,ij->i", r, ddc) * thetadot**2
-        return np.linalg.solve(r, h)
+    def bias_acceleration(self, theta, thetadot, p, xdot,
+                          R_inv: np.ndarray | None = None) -> np.ndarray:
+        """Jdot thetadot: the effector acceleration at zero joint acceleration (from the
+        constraint differentiated twice: R xddot = B thetaddot + h)."""
+        legs = self._legs(theta)
+        h = []
+        for i in range(3):
+            cx, cy, cz, dcx, dcy, dcz = legs[i]
+            w = thetadot[i]
+            rx, ry, rz = xdot[0] - dcx * w, xdot[1] - dcy * w, xdot[2] - dcz * w
+            # ddc = -a (cos u + sin z) = -(c - e u).
+            ddx, ddy, ddz = -(cx - self.e * _UX[i]), -(cy - self.e * _UY[i]), -cz
+            h.append(-(rx * rx + ry * ry + rz * rz)
+                     + ((p[0] - cx) * ddx + (p[1] - cy) * ddy + (p[2] - cz) * ddz) * w * w)
+        if R_inv is None:
+            R_inv = self.kinematics(theta, p)[1]
+        return R_inv @ np.array(h)
 
     def gravity_torque(self, theta: np.ndarray, J: np.ndarray) -> np.ndarray:
         """g(theta) of eq. 5: the joint torques that gravity must be opposed with."""
@@ -170,20 +217,14 @@ class HapticPlant(LeafSystem):
         self._J = {}  # Jacobian of the last state, reused by the next step
         self._f_cmd = self.DeclareVectorInputPort("f_cmd_T", 3)
         self._f_ext = self.DeclareVectorInputPort("f_ext_T", 3)
-        # State: theta (3), thetadot (3), x_T (3), xdot_T (3), saturated (1).
+        # State groups (each output port is one, so Drake serves the outputs without Python):
+        # theta (3), thetadot (3), x_T (3), xdot_T (3), saturated (1).
         x_T0 = self.mech.forward(theta0) - self.p_HTo
-        self._state = self.DeclareDiscreteState(np.concatenate([theta0, np.zeros(3), x_T0,
-                                                                np.zeros(4)]))
+        self._groups = [self.DeclareDiscreteState(v) for v in (
+            theta0, np.zeros(3), x_T0, np.zeros(3), np.zeros(1))]
         self.DeclarePeriodicDiscreteUpdateEvent(config.time_step, 0.0, self._step)
-        for name, part in (("theta", slice(0, 3)), ("x_T", slice(6, 9)),
-                           ("xdot_T", slice(9, 12)), ("force_saturated", slice(12, 13))):
-            self.DeclareVectorOutputPort(name, part.stop - part.start, self._slice_of(part),
-                                         {self.xd_ticket()})
-
-    def _slice_of(self, part: slice):
-        def calc(context, output):
-            output.SetFromVector(context.get_discrete_state(self._state).value()[part])
-        return calc
+        for name, group in (("theta", 0), ("x_T", 2), ("xdot_T", 3), ("force_saturated", 4)):
+            self.DeclareStateOutputPort(name, self._groups[group])
 
     def _check_limits(self, theta, what):
         if np.any(theta < self.config.joint_lower) or np.any(theta > self.config.joint_upper):
@@ -199,7 +240,8 @@ class HapticPlant(LeafSystem):
             return f_cmd * (self.config.max_force / norm), True
         return f_cmd, False
 
-    def acceleration(self, theta, thetadot, p, J, f_cmd, f_ext) -> np.ndarray:
+    def acceleration(self, theta, thetadot, p, J, f_cmd, f_ext,
+                     R_inv: np.ndarray | None = None) -> np.ndarray:
         """thetaddot from eq. 5 with the device's command path and the joint-limit stops."""
         mech, cfg = self.mech, self.config
         xdot = J @ thetadot
@@ -210,26 +252,28 @@ class HapticPlant(LeafSystem):
         # Joint-limit stops: one-sided spring-damper beyond each limit.
         over = np.minimum(theta - cfg.joint_lower, 0.0) + np.maximum(theta - cfg.joint_upper, 0.0)
         tau_ext -= cfg.limit_stiffness * over + cfg.limit_damping * thetadot * (over != 0.0)
-        coriolis = mech.m * J.T @ mech.bias_acceleration(theta, thetadot, p, xdot)
-        return np.linalg.solve(mech.mass_matrix(J), tau + tau_ext - coriolis - g)
+        coriolis = mech.m * J.T @ mech.bias_acceleration(theta, thetadot, p, xdot, R_inv)
+        return np.array(_solve3(mech.mass_matrix(J).tolist(), (tau + tau_ext - coriolis - g)))
 
     def _step(self, context, discrete_state):
-        s = context.get_discrete_state(self._state).value()
-        theta, thetadot = s[0:3], s[3:6]
+        xd = context.get_discrete_state()
+        theta, thetadot = xd.get_value(0), xd.get_value(1)
         f_cmd = self._f_cmd.Eval(context)
         f_ext = self._f_ext.Eval(context)
-        if not (np.all(np.isfinite(f_cmd)) and np.all(np.isfinite(f_ext))):
+        if not math.isfinite(f_cmd.sum() + f_ext.sum()):
             raise ValueError(f"HapticPlant: non-finite input f_cmd_T = {f_cmd}, "
                              f"f_ext_T = {f_ext} at t = {context.get_time()}")
-        p = s[6:9] + self.p_HTo
+        p = xd.get_value(2) + self.p_HTo
         key = theta.tobytes()
-        J = self._J[key] if key in self._J else self.mech.jacobian(theta, p)
+        J, R_inv = self._J[key] if key in self._J else self.mech.kinematics(theta, p)
         h = self.config.time_step
-        thetadot_new = thetadot + h * self.acceleration(theta, thetadot, p, J, f_cmd, f_ext)
+        thetadot_new = thetadot + h * self.acceleration(theta, thetadot, p, J, f_cmd, f_ext,
+                                                        R_inv)
         theta_new = theta + h * thetadot_new
         p_new = self.mech.forward(theta_new)
-        J_new = self.mech.jacobian(theta_new, p_new)
-        self._J = {theta_new.tobytes(): J_new}
-        discrete_state.set_value(self._state, np.concatenate([
-            theta_new, thetadot_new, p_new - self.p_HTo, J_new @ thetadot_new,
-            [float(self.limited_command(f_cmd)[1])]]))
+        J_new, R_inv_new = self.mech.kinematics(theta_new, p_new)
+        self._J = {theta_new.tobytes(): (J_new, R_inv_new)}
+        for group, value in enumerate((theta_new, thetadot_new, p_new - self.p_HTo,
+                                       J_new @ thetadot_new,
+                                       (float(self.limited_command(f_cmd)[1]),))):
+            discrete_state.set_value(group, value)

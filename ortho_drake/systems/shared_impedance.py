@@ -43,8 +43,10 @@ garbage; it recovers at the next finite sample.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from ortho_drake.scenario import HapticControllerConfig
 
@@ -87,34 +89,28 @@ class SharedImpedanceController(LeafSystem):
         self._f_sensor = self.DeclareVectorInputPort("f_sensor_T", 3)
         self._x = self.DeclareVectorInputPort("x_T", 3)
         self._xdot = self.DeclareVectorInputPort("xdot_T", 3)
-        # State: [f_cmd (3), f_add (3), fault (1), filtered f_sensor (3)]; outputs are a
-        # zero-order hold of the first seven.
-        self._state = self.DeclareDiscreteState(BasicVector(np.zeros(10)))
+        # State groups f_cmd (3), f_add (3), fault (1), filtered f_sensor (3); the first three
+        # are the outputs, held between samples (a zero-order hold).
+        self._groups = [self.DeclareDiscreteState(n) for n in (3, 3, 1, 3)]
         tau = config.feedback_filter_time
         self._alpha = 1.0 if tau == 0.0 else min(config.period / tau, 1.0)
         self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
-        for name, part in (("f_cmd_T", slice(0, 3)), ("f_add_T", slice(3, 6)),
-                           ("fault", slice(6, 7))):
-            self.DeclareVectorOutputPort(name, part.stop - part.start, self._slice_of(part),
-                                         {self.xd_ticket()})
-
-    def _slice_of(self, part: slice):
-        def calc(context, output):
-            output.SetFromVector(context.get_discrete_state(self._state).value()[part])
-        return calc
+        for name, group in (("f_cmd_T", 0), ("f_add_T", 1), ("fault", 2)):
+            self.DeclareStateOutputPort(name, self._groups[group])
 
     def _update(self, context, discrete_state):
         w = float(self._w.Eval(context)[0])
         f_sensor = self._f_sensor.Eval(context)
         x = self._x.Eval(context)
         xdot = self._xdot.Eval(context)
-        f_filt = context.get_discrete_state(self._state).value()[7:10]
-        values = np.concatenate([[w], f_sensor, x, xdot])
-        if not np.all(np.isfinite(values)):
-            discrete_state.set_value(self._state, np.r_[np.zeros(6), 1.0, f_filt])
+        if not math.isfinite(w + f_sensor.sum() + x.sum() + xdot.sum()):
+            for group, value in ((0, np.zeros(3)), (1, np.zeros(3)), (2, (1.0,))):
+                discrete_state.set_value(group, value)
             return
         if not 0.0 <= w <= 1.0:
             raise ValueError(f"SharedImpedanceController: input w = {w} is outside [0, 1]")
+        f_filt = context.get_discrete_state(3).value()
         f_filt = f_filt + self._alpha * (f_sensor - f_filt)
         f, f_add = shared_impedance_force(self.config, w, x, xdot, f_filt, self.z_stop)
-        discrete_state.set_value(self._state, np.r_[f, f_add, 0.0, f_filt])
+        for group, value in enumerate((f, f_add, (0.0,), f_filt)):
+            discrete_state.set_value(group, value)

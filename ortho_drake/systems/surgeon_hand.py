@@ -68,7 +68,8 @@ class HandIntent(LeafSystem):
 
     def _initialize(self, context, discrete_state):
         # The hand grasps the handle where it is, without preload.
-        discrete_state.set_value(self._state, np.r_[self._x.Eval(context), np.zeros(3)])
+        discrete_state.set_value(self._state, np.concatenate([self._x.Eval(context),
+                                                              np.zeros(3)]))
 
     def _update(self, context, discrete_state):
         cfg = self.config
@@ -86,7 +87,7 @@ class HandIntent(LeafSystem):
             push = float(np.clip(push + cfg.push_gain * shortfall * dt, 0.0, cfg.force_limit))
         else:
             push = max(push - cfg.force_limit * dt / cfg.fade_time, 0.0)
-        discrete_state.set_value(self._state, np.r_[anchor, push, done, float(pushing)])
+        discrete_state.set_value(self._state, np.append(anchor, (push, done, float(pushing))))
 
     def _calc_force(self, context, output):
         cfg = self.config

@@ -100,4 +100,4 @@ class Ur5CartesianServo(LeafSystem):
             raise ValueError(f"Ur5CartesianServo: non-finite input q = {q} or target "
                              f"{X_des.translation()} at t = {context.get_time()}")
         u, limited = self.command(q, X_des)
-        discrete_state.set_value(self._state, np.r_[u, float(limited)])
+        discrete_state.set_value(self._state, np.append(u, float(limited)))

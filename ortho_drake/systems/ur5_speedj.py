@@ -31,21 +31,20 @@ class SpeedjIntegrator(LeafSystem):
         self.period = period
         self.dv_max = acceleration * period
         self._v = self.DeclareVectorInputPort("v_cmd", 6)
-        # State: q_des (6), v_des (6), a_des (6).
-        self._state = self.DeclareDiscreteState(np.concatenate([np.asarray(q0, float),
-                                                                np.zeros(12)]))
+        # State groups x_des = [q_des, v_des] (12) and a_des (6), served as the outputs.
+        self._x_des = self.DeclareDiscreteState(np.concatenate([np.asarray(q0, float),
+                                                                np.zeros(6)]))
+        self._a_des = self.DeclareDiscreteState(6)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareVectorOutputPort("x_des", 12, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._state).value()[:12]), {self.xd_ticket()})
-        self.DeclareVectorOutputPort("a_des", 6, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._state).value()[12:]), {self.xd_ticket()})
+        self.DeclareStateOutputPort("x_des", self._x_des)
+        self.DeclareStateOutputPort("a_des", self._a_des)
 
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).value()
-        dv = self._v.Eval(context) - x[6:12]
+        x = context.get_discrete_state(self._x_des).value()
+        dv = self._v.Eval(context) - x[6:]
         peak = float(np.max(np.abs(dv)))
         if peak > self.dv_max:
             dv *= self.dv_max / peak
-        v = x[6:12] + dv
-        discrete_state.set_value(self._state, np.concatenate([
-            x[:6] + self.period * v, v, dv / self.period]))
+        v = x[6:] + dv
+        discrete_state.set_value(self._x_des, np.concatenate([x[:6] + self.period * v, v]))
+        discrete_state.set_value(self._a_des, dv / self.period)
