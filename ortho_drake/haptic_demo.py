@@ -129,7 +129,9 @@ def w_schedule(scenario: Scenario) -> tuple[list[float], list[float]]:
         return [0.0], [1.0]
     if scenario.setting == "human":
         return [0.0], [0.0]
-    return list(scenario.demo.w_times), list(scenario.demo.w_values)
+    if scenario.setting == "schedule":
+        return list(scenario.demo.w_times), list(scenario.demo.w_values)
+    raise ValueError(f"setting {scenario.setting!r} has no fixed w schedule (w comes from gaze)")
 
 
 def attending_schedule(scenario: Scenario) -> tuple[list[float], list[float]]:

@@ -78,6 +78,67 @@ class AttentionConfig:
     alpha0: float = _num(0.1, "1", lo=0.0, hi=1.0)
     # Attention level above which w = 1 (Table I: 0.9).
     alpha1: float = _num(0.9, "1", lo=0.0, hi=1.0)
+    # Time constant of the exponential moving average applied to alpha, s (0: none).
+    ema_time: float = _num(0.3, "s", lo=0.0)
+
+
+@dc.dataclass
+class SegmenterConfig:
+    """Online fixation/saccade segmentation with a two-component GMM (paper Sec. III.B.1)."""
+
+    # Length of the history of gaze speeds the GMM is fitted on, s.
+    history: float = _num(20.0, "s", lo=0.0, lo_open=True)
+    # Interval between refits, s (the refit runs at the first sample after each multiple).
+    refit_interval: float = _num(1.0, "s", lo=0.0, lo_open=True)
+    # Fewest valid speed samples before the GMM is used (before: the fallback threshold).
+    min_samples: int = 30
+    # Speed threshold used before the GMM exists or when the history is one cluster, deg/s.
+    fallback_threshold: float = _num(40.0, "deg/s", lo=0.0, lo_open=True)
+    # The two components count as one cluster if their means are closer than this, deg/s.
+    min_separation: float = _num(40.0, "deg/s", lo=0.0)
+    # ... or if the smaller weight is below this.
+    min_weight: float = _num(0.02, "1", lo=0.0, hi=0.5)
+    # Longest gap between valid samples that still counts as continuous gaze (a blink), s:
+    # the speed is taken across it and its time can count toward attention; longer gaps
+    # (tracking lost) do neither.
+    max_gap: float = _num(0.3, "s", lo=0.0, lo_open=True)
+    # Rate at which the pipeline polls for new gaze samples, Hz (above the headset's rate).
+    poll_rate: float = _num(240.0, "Hz", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
+class EyeTrackerConfig:
+    """The HoloLens 2 eye tracker as the simulated gaze source produces it."""
+
+    # Sample rate, Hz (30 standard; 60 or 90 with the extended eye-tracking API).
+    rate: float = _num(30.0, "Hz", lo=0.0, lo_open=True, hi=1000.0)
+    # Accuracy: RMS angle between a fixation's mean gaze and the point looked at, deg.
+    accuracy: float = _num(1.5, "deg", lo=0.0)
+    # Precision: RMS sample-to-sample noise of the gaze direction, deg.
+    precision: float = _num(0.15, "deg", lo=0.0)
+
+
+@dc.dataclass
+class GazeBehaviorConfig:
+    """How the simulated surgeon looks (see surgeon_gaze.py for sources of the numbers)."""
+
+    # Fixation durations: log-normal with this median, s, and log-standard deviation.
+    fixation_median: float = _num(0.35, "s", lo=0.05, hi=2.0)
+    fixation_log_sd: float = _num(0.35, "1", lo=0.0, hi=2.0)
+    # Fixational jitter (drift, microsaccades) within a fixation, RMS deg.
+    jitter: float = _num(0.1, "deg", lo=0.0)
+    # Shares of on-task fixations on vertebra, drill, path.
+    target_weights: list[float] = _vec([0.7, 0.15, 0.15], "1", n=3, lo=0.0)
+    # Rate of off-task glances (table, device, wall) while attending, 1/s.
+    offtask_glance_rate: float = _num(0.05, "1/s", lo=0.0)
+    # Share of fixations on the display while distracted (1: fully disengaged).
+    disengagement: float = _num(0.95, "1", lo=0.0, hi=1.0)
+    # Blinks: rate, 1/s, and duration, s.
+    blink_rate: float = _num(0.25, "1/s", lo=0.0)
+    blink_duration: float = _num(0.15, "s", lo=0.0, lo_open=True, hi=1.0)
+    # Head sway amplitude, m; share of a gaze shift to the display made by turning the head.
+    head_sway: float = _num(0.004, "m", lo=0.0)
+    head_turn_share: float = _num(0.5, "1", lo=0.0, hi=1.0)
 
 
 @dc.dataclass
@@ -176,6 +237,24 @@ class FtSensorConfig:
     torque_range: float = _num(4.0, "N*m", lo=0.0, lo_open=True)
     # Sample period, s.
     period: float = _num(0.001, "s", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
+class SceneConfig:
+    """Where things are in the room R (the headset's world: floor origin, +z up, +y away from
+    the seated surgeon). The AR scene is registered to the haptic device's task frame."""
+
+    # Haptic device base H in R: position, m, and roll-pitch-yaw, rad (H has +z down).
+    p_RH: list[float] = _vec([0.0, 0.05, 1.25], "m", n=3)
+    rpy_RH: list[float] = _vec([math.pi, 0.0, 0.0], "rad", n=3)
+    # External display (distraction task) centre and orientation in R.
+    p_RD: list[float] = _vec([0.75, 0.45, 1.30], "m", n=3)
+    rpy_RD: list[float] = _vec([0.0, 0.0, -0.6], "rad", n=3)
+    # Nominal eye position (between the eyes) in R, m, and the head's rest orientation, rad.
+    p_R_eye: list[float] = _vec([0.0, -0.50, 1.45], "m", n=3)
+    rpy_R_head: list[float] = _vec([0.0, 0.0, 0.0], "rad", n=3)
+    # Subdivisions of the room's spatial mesh (each multiplies its triangles by 4).
+    mesh_subdivisions: int = 4
 
 
 @dc.dataclass
@@ -283,7 +362,7 @@ class DemoConfig:
     duration: float = _num(60.0, "s", lo=0.0, lo_open=True)
 
 
-SETTINGS = ("robot", "human", "schedule")
+SETTINGS = ("robot", "human", "shared", "schedule")
 
 
 def _default_simulator() -> SimulatorConfig:
@@ -299,16 +378,24 @@ class Scenario:
 
     # Seed for every random element (tremor, sensor noise, ...), through SetRandomContext.
     seed: int = 0
-    # Who controls: "robot" (w = 1), "human" (w = 0), "schedule" (demo.w_* breakpoints).
+    # Who controls: "robot" (w = 1), "human" (w = 0), "shared" (w from gaze attention),
+    # "schedule" (w from the demo.w_* breakpoints).
     setting: str = "robot"
+    # Recorded gaze to replay in the shared setting (CSV, see systems/gaze_replay.py); empty:
+    # the simulated surgeon's gaze.
+    gaze_replay: str = ""
     # Sampling period of the logged signals written to the output folder, s.
     log_period: float = _num(0.01, "s", lo=0.0, lo_open=True)
     haptic: HapticControllerConfig = dc.field(default_factory=HapticControllerConfig)
     attention: AttentionConfig = dc.field(default_factory=AttentionConfig)
+    segmenter: SegmenterConfig = dc.field(default_factory=SegmenterConfig)
+    eye_tracker: EyeTrackerConfig = dc.field(default_factory=EyeTrackerConfig)
+    gaze: GazeBehaviorConfig = dc.field(default_factory=GazeBehaviorConfig)
     map: MapConfig = dc.field(default_factory=MapConfig)
     robot: RobotConfig = dc.field(default_factory=RobotConfig)
     patient: PatientConfig = dc.field(default_factory=PatientConfig)
     ft_sensor: FtSensorConfig = dc.field(default_factory=FtSensorConfig)
+    scene: SceneConfig = dc.field(default_factory=SceneConfig)
     device: DeviceConfig = dc.field(default_factory=DeviceConfig)
     hand: HandConfig = dc.field(default_factory=HandConfig)
     protocol: ProtocolConfig = dc.field(default_factory=ProtocolConfig)
@@ -373,6 +460,17 @@ def validate(s: Scenario) -> Scenario:
         raise ScenarioError(
             f"hand.tremor_band = {s.hand.tremor_band!r}: must be increasing and below the "
             f"Nyquist frequency {0.5 / s.hand.period} Hz of hand.period")
+    if s.segmenter.min_samples < 2:
+        raise ScenarioError(f"segmenter.min_samples = {s.segmenter.min_samples}: must be >= 2")
+    if s.segmenter.poll_rate < s.eye_tracker.rate:
+        raise ScenarioError(
+            f"segmenter.poll_rate = {s.segmenter.poll_rate} Hz must be >= eye_tracker.rate = "
+            f"{s.eye_tracker.rate} Hz, or samples are missed")
+    if s.scene.mesh_subdivisions < 0 or s.scene.mesh_subdivisions > 6:
+        raise ScenarioError(
+            f"scene.mesh_subdivisions = {s.scene.mesh_subdivisions}: must be in [0, 6]")
+    if sum(s.gaze.target_weights) <= 0.0:
+        raise ScenarioError(f"gaze.target_weights = {s.gaze.target_weights}: must not all be 0")
     if len(s.robot.q_nominal) != 6:
         raise ScenarioError(f"robot.q_nominal = {s.robot.q_nominal!r}: must have 6 elements")
     p = s.patient

@@ -15,11 +15,15 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, VectorLogSink
 
+from ortho_drake.attention_pipeline import AttentionPipeline
 from ortho_drake.haptic_demo import attending_schedule, piecewise_constant, w_schedule
 from ortho_drake.scenario import Scenario
+from ortho_drake.scene import GazeScene
 from ortho_drake.station import Station, make_station
+from ortho_drake.systems.gaze_replay import GazeReplaySource, load_gaze_csv
+from ortho_drake.systems.surgeon_gaze import SurgeonGaze
 
 SETTLE = 2.0  # s simulated after the hole is finished
 LOGGED = ("x_T", "xdot_T", "f_hand_T", "hand_push", "f_cmd_T", "f_add_T", "fault",
@@ -36,18 +40,52 @@ class Trial:
     loggers: dict = field(default_factory=dict)
 
 
+def _add_attention(builder: DiagramBuilder, scenario: Scenario, st, attending) -> dict:
+    """The shared setting: gaze (simulated surgeon or replay) -> attention -> w."""
+    scene = GazeScene(scenario)
+    pipeline = builder.AddNamedSystem("attention", AttentionPipeline(scenario, scene))
+    if scenario.gaze_replay:
+        source = builder.AddNamedSystem("gaze_replay", GazeReplaySource(
+            load_gaze_csv(scenario.gaze_replay)))
+        truth = None
+    else:
+        source = builder.AddNamedSystem("surgeon_gaze", SurgeonGaze(scenario, scene))
+        # The gaze follows the same distraction schedule as the hand: distracted = 1 - attending.
+        distracted = builder.AddNamedSystem("distracted", Adder(2, 1))
+        one = builder.AddNamedSystem("one", ConstantVectorSource([1.0]))
+        flip = builder.AddNamedSystem("not_attending", Gain(-1.0, 1))
+        builder.Connect(attending.get_output_port(), flip.get_input_port())
+        builder.Connect(one.get_output_port(), distracted.get_input_port(0))
+        builder.Connect(flip.get_output_port(), distracted.get_input_port(1))
+        builder.Connect(distracted.get_output_port(), source.GetInputPort("distracted"))
+        builder.Connect(st.GetOutputPort("x_T"), source.GetInputPort("x_T"))
+        truth = source.GetOutputPort("truth")
+    builder.Connect(source.GetOutputPort("gaze_sample"), pipeline.GetInputPort("gaze_sample"))
+    builder.Connect(st.GetOutputPort("x_T"), pipeline.GetInputPort("x_T"))
+    builder.Connect(pipeline.GetOutputPort("w"), st.GetInputPort("w"))
+    ports = {name: pipeline.GetOutputPort(name)
+             for name in ("w", "alpha", "alpha_raw", "classified", "gaze")}
+    if truth is not None:
+        ports["gaze_truth"] = truth
+    return ports
+
+
 def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None) -> Trial:
-    """The station with its inputs driven: w by the setting, attending by the distraction
-    schedule, and ``f_push_T`` by ``push`` = (times, forces): piecewise-constant extra force on
-    the handle (N, task frame), none by default."""
+    """The station with its inputs driven: w by the setting (from gaze attention in the shared
+    setting), attending by the distraction schedule, and ``f_push_T`` by ``push`` = (times,
+    forces): piecewise-constant extra force on the handle (N, task frame), none by default."""
     builder = DiagramBuilder()
     station = make_station(scenario)
     st = builder.AddNamedSystem("station", station.diagram)
-    w = piecewise_constant(builder, "w_source", *w_schedule(scenario))
-    builder.Connect(w.get_output_port(), st.GetInputPort("w"))
     attending = piecewise_constant(builder, "distraction_schedule",
                                    *attending_schedule(scenario))
     builder.Connect(attending.get_output_port(), st.GetInputPort("attending"))
+    if scenario.setting == "shared":
+        extra = _add_attention(builder, scenario, st, attending)
+    else:
+        w = piecewise_constant(builder, "w_source", *w_schedule(scenario))
+        builder.Connect(w.get_output_port(), st.GetInputPort("w"))
+        extra = {"w": w.get_output_port()}
     times, forces = push if push is not None else ([0.0], [[0.0, 0.0, 0.0]])
     push_src = piecewise_constant(builder, "push_schedule", times, np.asarray(forces).T)
     builder.Connect(push_src.get_output_port(), st.GetInputPort("f_push_T"))
@@ -58,9 +96,12 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
                                                                    scenario.log_period))
         builder.Connect(port, sink.get_input_port())
         loggers[name] = sink
-    for name, src in (("w", w), ("attending", attending)):
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(1, scenario.log_period))
-        builder.Connect(src.get_output_port(), sink.get_input_port())
+    extra["attending"] = attending.get_output_port()
+    for name, port in extra.items():
+        # Gaze-rate signals are logged at the scenario's log period too (10 ms < 1/90 s).
+        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(),
+                                                                   scenario.log_period))
+        builder.Connect(port, sink.get_input_port())
         loggers[name] = sink
     diagram = builder.Build()
     diagram.set_name("trial")

@@ -1,0 +1,197 @@
+"""Online fixation segmentation and the attention level: plain algorithms, usable offline.
+
+Both Drake systems in ``systems/attention.py`` run these classes, and :func:`segment_fixations`
+runs the same ``OnlineFixationSegmenter`` over a recorded sequence, so a researcher's offline
+mask equals what the Diagram computed.
+
+Segmentation (paper Sec. III.B.1, after Tafaj et al.): a two-component
+``sklearn.mixture.GaussianMixture`` models the gaze speed; samples of the component with the
+larger mean are saccades, the others fixations. Decisions, documented:
+
+- Speed: the angular speed of the gaze direction in the room, i.e. the angle between successive
+  gaze rays over the time between them (deg/s). A gaze point lies on its ray, so this is the
+  speed of the gaze point as seen from the eye. The 3-D point speed is not used: it jumps when
+  the hit object changes depth (an edge of the vertebra against the wall behind it) and grows
+  with distance, while the angular speed does neither.
+- The GMM is fitted on the speed itself (deg/s), as the paper describes. (Fitted on log speed
+  it separated 30 Hz data slightly better but at 90 Hz split the skewed fixation bulk in two
+  and missed the saccades; on speed, the narrow fixation component and the wide saccade
+  component separate at every headset rate: tests/test_attention.py measures it.)
+- Refit schedule: at the first sample at or after each multiple of ``refit_interval`` (in
+  sample time), on the samples of the last ``history`` seconds; classification of a sample uses
+  the model fitted so far (a refit at a sample happens before it is classified).
+- A sample is a saccade if the saccade component is the more probable one and its speed is
+  above the fixation component's mean: the saccade component is much wider, and without the
+  second condition it would also claim the slowest fixation samples.
+- Before ``min_samples`` speeds exist, and whenever the fitted components are one cluster
+  (means closer than ``min_separation`` deg/s, or a weight below ``min_weight``), the sample
+  is classified by the speed threshold ``fallback_threshold`` (I-VT).
+- Invalid samples (blinks, tracking loss) are ``INVALID``, never fixations, and do not enter
+  the history. Gaze points exist only for valid samples, so the speed of a valid sample is
+  taken from the previous valid one, across a blink, if that is at most ``max_gap`` earlier;
+  after a longer gap (tracking lost) the first valid sample has no speed and is ``INVALID``.
+- Timestamps must increase strictly: a duplicate or backwards timestamp raises ValueError naming
+  the sample. A zero-length or non-finite direction of a sample marked valid raises too.
+
+Attention level (paper eq. 1): alpha(t) = sum over gaze points p_i in [t - T, t] that are
+fixations on surgery objects of (time(p_i) - time(p_{i-1})) / T, p_{i-1} the previous gaze
+point (valid sample), counted only if that interval is at most ``max_gap`` (a blink inside a
+fixation counts, lost tracking does not); then an exponential moving average with time
+constant ``ema_time``: abar_k = abar_{k-1} + (1 - exp(-dt / ema_time)) (alpha_k - abar_{k-1}),
+updated at every sample, valid or not, so alpha decays to 0 when the gaze is lost. The window
+is closed at both ends, so the interval of its oldest sample reaches up to one sample period
+before t - T; alpha is clipped to 1 for that.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import numpy as np
+from sklearn.mixture import GaussianMixture
+
+from ortho_drake.scenario import AttentionConfig, SegmenterConfig
+
+FIXATION, SACCADE, INVALID = 0, 1, -1
+
+
+class OnlineFixationSegmenter:
+    """Classifies gaze samples one at a time (see the module docstring)."""
+
+    def __init__(self, config: SegmenterConfig, seed: int = 0):
+        self.config = config
+        self.seed = seed
+        self.history: collections.deque[tuple[float, float]] = collections.deque()
+        self.model: GaussianMixture | None = None
+        self.saccade_component = 1
+        self.fixation_mean = -np.inf
+        self.single_cluster = True
+        self.next_refit = 0.0
+        self.last_t: float | None = None
+        self.last_valid_t: float | None = None
+        self.last_dir: np.ndarray | None = None
+        self.refits = 0
+
+    def push(self, t: float, direction, valid: bool) -> int:
+        """The class of the sample at time t with gaze direction (3, any length > 0)."""
+        if not math.isfinite(t):
+            raise ValueError(f"gaze sample at t = {t}: the timestamp is not finite")
+        if self.last_t is not None and t <= self.last_t:
+            raise ValueError(f"gaze sample at t = {t!r} s: timestamps must increase "
+                             f"(previous {self.last_t!r} s)")
+        self.last_t = t
+        if not valid:
+            return INVALID
+        prev_t, prev_dir = self.last_valid_t, self.last_dir
+        d = np.asarray(direction, dtype=float)
+        norm = float(np.linalg.norm(d))
+        if not math.isfinite(norm) or norm == 0.0:
+            raise ValueError(f"gaze sample at t = {t!r} s is marked valid but its direction "
+                             f"{d} has no length or is not finite")
+        d = d / norm
+        self.last_dir, self.last_valid_t = d, t
+        if prev_dir is None or t - prev_t > self.config.max_gap:
+            return INVALID
+        angle = math.degrees(math.acos(max(-1.0, min(1.0, float(d @ prev_dir)))))
+        speed = angle / (t - prev_t)
+        return self._classify(t, speed)
+
+    def _classify(self, t: float, speed: float) -> int:
+        cfg = self.config
+        x = speed
+        self.history.append((t, x))
+        while self.history and self.history[0][0] < t - cfg.history:
+            self.history.popleft()
+        if t >= self.next_refit:
+            self.next_refit = (math.floor(t / cfg.refit_interval) + 1) * cfg.refit_interval
+            if len(self.history) >= cfg.min_samples:
+                self._refit()
+        if self.model is None or self.single_cluster:
+            return SACCADE if speed > cfg.fallback_threshold else FIXATION
+        if x <= self.fixation_mean:
+            return FIXATION
+        component = int(self.model.predict(np.array([[x]]))[0])
+        return SACCADE if component == self.saccade_component else FIXATION
+
+    def _refit(self) -> None:
+        cfg = self.config
+        data = np.array([x for _, x in self.history])[:, None]
+        gmm = GaussianMixture(n_components=2, random_state=self.seed, n_init=1,
+                              means_init=[[data.min()], [data.max()]])
+        gmm.fit(data)
+        means = gmm.means_[:, 0]
+        self.model = gmm
+        self.saccade_component = int(np.argmax(means))
+        self.fixation_mean = float(means.min())
+        self.single_cluster = bool(abs(means[1] - means[0]) < cfg.min_separation
+                                   or gmm.weights_.min() < cfg.min_weight)
+        self.refits += 1
+
+
+def segment_fixations(timestamps, directions, valid=None, config: SegmenterConfig | None = None,
+                      seed: int = 0, eye_positions=None) -> np.ndarray:
+    """Classes (FIXATION 0, SACCADE 1, INVALID -1) of a recorded gaze sequence.
+
+    ``timestamps`` (N, s, strictly increasing); ``directions`` (N x 3) gaze directions, or gaze
+    points if ``eye_positions`` (N x 3, the eye in the same frame) is given; ``valid`` (N, bool,
+    default all). Runs the same online algorithm and refit schedule as the FixationSegmenter
+    system. Returns an int array; ``== FIXATION`` is the fixation mask.
+    """
+    t = np.asarray(timestamps, dtype=float)
+    d = np.asarray(directions, dtype=float)
+    if d.ndim != 2 or d.shape[1] != 3 or len(d) != len(t):
+        raise ValueError(f"directions must be N x 3 with N = {len(t)} timestamps, got {d.shape}")
+    if eye_positions is not None:
+        d = d - np.asarray(eye_positions, dtype=float)
+    ok = np.ones(len(t), bool) if valid is None else np.asarray(valid, dtype=bool)
+    seg = OnlineFixationSegmenter(config or SegmenterConfig(), seed)
+    return np.array([seg.push(float(t[i]), d[i], bool(ok[i])) for i in range(len(t))], int)
+
+
+class AttentionLevel:
+    """alpha(t) over the window T and its moving average (paper eq. 1)."""
+
+    def __init__(self, config: AttentionConfig, max_gap: float):
+        self.T = config.T
+        self.ema_time = config.ema_time
+        self.max_gap = max_gap
+        self.window: collections.deque[tuple[float, float]] = collections.deque()
+        self.sum = 0.0
+        self.last_t: float | None = None
+        self.last_valid_t: float | None = None
+        self.alpha = 0.0
+        self.alpha_bar = 0.0
+
+    def push(self, t: float, valid: bool, fixation_on_surgery: bool) -> tuple[float, float]:
+        """Adds the sample at t; returns (alpha, filtered alpha)."""
+        if self.last_t is not None and t <= self.last_t:
+            raise ValueError(f"attention sample at t = {t!r} s: timestamps must increase "
+                             f"(previous {self.last_t!r} s)")
+        dt = 0.0 if self.last_t is None else t - self.last_t
+        self.last_t = t
+        contribution = 0.0
+        if valid:
+            gap = None if self.last_valid_t is None else t - self.last_valid_t
+            if fixation_on_surgery and gap is not None and gap <= self.max_gap:
+                contribution = gap
+            self.last_valid_t = t
+        self.window.append((t, contribution))
+        self.sum += contribution
+        while self.window and self.window[0][0] < t - self.T:
+            self.sum -= self.window.popleft()[1]
+        self.alpha = min(max(self.sum / self.T, 0.0), 1.0)
+        if self.ema_time == 0.0:
+            self.alpha_bar = self.alpha
+        else:
+            self.alpha_bar += (1.0 - math.exp(-dt / self.ema_time)) * (self.alpha - self.alpha_bar)
+        return self.alpha, self.alpha_bar
+
+
+def allocation_weight(alpha_bar: float, alpha0: float, alpha1: float) -> float:
+    """Paper eq. 2: 0 below alpha0, 1 above alpha1, linear between."""
+    if alpha_bar < alpha0:
+        return 0.0
+    if alpha_bar > alpha1:
+        return 1.0
+    return (alpha_bar - alpha0) / (alpha1 - alpha0)

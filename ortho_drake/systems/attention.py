@@ -1,0 +1,85 @@
+"""FixationSegmenter and AttentionEstimator: the Drake systems around ``ortho_drake.fixation``.
+
+Both poll their input at ``SegmenterConfig.poll_rate`` (240 Hz by default, above any headset
+rate) and process a sample only when its timestamp is new, so they follow the headset's own
+clock (30, 60 or 90 Hz, or a replay's irregular timestamps) and never run on the 1 kHz path.
+The estimator polls half a poll period after the segmenter, so it sees each classified sample
+in the same poll cycle. The GMM refit happens inside the segmenter's sample event when due
+(every ``refit_interval`` of sample time).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from ortho_drake.fixation import INVALID, AttentionLevel, OnlineFixationSegmenter
+from ortho_drake.scenario import AttentionConfig, SegmenterConfig
+from ortho_drake.scene import is_surgery
+from ortho_drake.systems.shared_state import SharedHandle
+
+
+class FixationSegmenter(LeafSystem):
+    """Input ``gaze`` (9, from GazeRayCaster). Output ``classified`` (4): [timestamp, class
+    (0 fixation, 1 saccade, -1 invalid), label, valid] of the last sample processed."""
+
+    def __init__(self, config: SegmenterConfig, seed: int = 0):
+        super().__init__()
+        self.config = config
+        self.seed = seed
+        self._gaze = self.DeclareVectorInputPort("gaze", 9)
+        self._algo = self.DeclareAbstractState(AbstractValue.Make(SharedHandle()))
+        self._out = self.DeclareDiscreteState(np.array([-np.inf, INVALID, -1.0, 0.0]))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / config.poll_rate, 0.0, self._poll)
+        self.DeclareStateOutputPort("classified", self._out)
+
+    def _reset(self, context, state):
+        state.get_mutable_abstract_state(self._algo).set_value(
+            SharedHandle(OnlineFixationSegmenter(self.config, self.seed)))
+
+    def _poll(self, context, state):
+        gaze = self._gaze.Eval(context)
+        last_t = context.get_discrete_state(self._out).value()[0]
+        if not gaze[0] > last_t:
+            return
+        algo = state.get_abstract_state(self._algo).get_value().obj
+        label = algo.push(float(gaze[0]), gaze[6:9], gaze[1] > 0.5)
+        state.get_mutable_discrete_state(self._out).set_value(
+            np.array([gaze[0], label, gaze[2], gaze[1]]))
+
+
+class AttentionEstimator(LeafSystem):
+    """Input ``classified`` (4). Outputs ``alpha`` (1, filtered attention level, eq. 1 + EMA)
+    and ``alpha_raw`` (1)."""
+
+    def __init__(self, config: AttentionConfig, segmenter: SegmenterConfig):
+        super().__init__()
+        self.config = config
+        self.max_gap = segmenter.max_gap
+        poll_rate = segmenter.poll_rate
+        self._in = self.DeclareVectorInputPort("classified", 4)
+        self._algo = self.DeclareAbstractState(AbstractValue.Make(SharedHandle()))
+        # [last timestamp, alpha_raw, alpha]
+        self._out = self.DeclareDiscreteState(np.array([-np.inf, 0.0, 0.0]))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / poll_rate, 0.5 / poll_rate,
+                                                    self._poll)
+        self.DeclareVectorOutputPort("alpha", 1, lambda c, o: o.SetAtIndex(
+            0, c.get_discrete_state(self._out).value()[2]), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("alpha_raw", 1, lambda c, o: o.SetAtIndex(
+            0, c.get_discrete_state(self._out).value()[1]), {self.xd_ticket()})
+
+    def _reset(self, context, state):
+        state.get_mutable_abstract_state(self._algo).set_value(
+            SharedHandle(AttentionLevel(self.config, self.max_gap)))
+
+    def _poll(self, context, state):
+        t, cls, label, valid = self._in.Eval(context)
+        last_t = context.get_discrete_state(self._out).value()[0]
+        if not t > last_t:
+            return
+        algo = state.get_abstract_state(self._algo).get_value().obj
+        alpha, alpha_bar = algo.push(float(t), valid > 0.5, cls == 0 and is_surgery(int(label)))
+        state.get_mutable_discrete_state(self._out).set_value(np.array([t, alpha, alpha_bar]))

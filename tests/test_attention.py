@@ -1,0 +1,145 @@
+"""Fixation segmentation, attention level, allocation weight, simulated gaze (paper Sec. III.B)."""
+
+import numpy as np
+import pytest
+from sklearn.metrics import cohen_kappa_score
+
+from ortho_drake.attention_pipeline import run_gaze_only
+from ortho_drake.fixation import (
+    FIXATION,
+    INVALID,
+    SACCADE,
+    AttentionLevel,
+    OnlineFixationSegmenter,
+    allocation_weight,
+    segment_fixations,
+)
+from ortho_drake.scenario import AttentionConfig, SegmenterConfig, load_scenario
+from ortho_drake.systems.surgeon_gaze import TRUTH_FIXATION
+from ortho_drake.systems.weight import AllocationWeight
+
+
+def _aligned(logs):
+    """Truth class and segmenter class for the same samples (by timestamp)."""
+    truth = {round(r[0], 9): r for r in logs["truth"]}
+    rows = [(truth[round(c[0], 9)], c) for c in logs["classified"] if round(c[0], 9) in truth]
+    return (np.array([r[0][1] for r in rows]), np.array([r[1][1] for r in rows]),
+            np.array([r[0] for r in rows]))
+
+
+@pytest.mark.parametrize("rate", [30.0, 90.0])
+def test_segmenter_agrees_with_ground_truth(rate):
+    s = load_scenario(scenario_text=f"{{eye_tracker: {{rate: {rate}}}, protocol: "
+                                    "{distraction_start: 20.0, distraction_duration: 20.0}}")
+    logs = run_gaze_only(s, 60.0)
+    truth, seg, _ = _aligned(logs)
+    assert len(truth) >= 0.99 * 60 * rate
+    kappa = cohen_kappa_score(truth == TRUTH_FIXATION, seg == FIXATION)
+    assert kappa >= 0.8, kappa
+    assert np.sum(truth == 1) > 0.03 * len(truth)  # there are saccades to find
+
+
+def test_plain_function_and_system_give_the_same_mask():
+    s = load_scenario(scenario_text="{eye_tracker: {rate: 60.0}}")
+    logs = run_gaze_only(s, 20.0)
+    g = logs["gaze"]
+    offline = segment_fixations(g[:, 0], g[:, 6:9], g[:, 1] > 0.5, s.segmenter, seed=s.seed)
+    online = {round(c[0], 9): c[1] for c in logs["classified"]}
+    system = np.array([online[round(t, 9)] for t in g[:, 0] if round(t, 9) in online])
+    assert len(system) >= len(g) - 1
+    np.testing.assert_array_equal(offline[:len(system)], system)
+    # Gaze points + eye positions give the same classes as directions.
+    eye = g[:, 3:6] - g[:, 6:9]  # any point on each ray minus its direction
+    ok = ~np.isnan(g[:, 3])
+    a = segment_fixations(g[ok, 0], g[ok, 3:6], None, s.segmenter, eye_positions=eye[ok])
+    b = segment_fixations(g[ok, 0], g[ok, 6:9], None, s.segmenter)
+    np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("weights, disengaged", [([1.0, 0.0, 0.0], False),
+                                                 ([0.6, 0.2, 0.2], True)])
+def test_alpha_matches_the_truth_share_of_fixation_time_on_surgery(weights, disengaged):
+    # Steady patterns: on task throughout; or distracted throughout, half the fixations on the
+    # display. The truth share counts the inter-sample time of truth fixations on surgery.
+    text = (f"{{gaze: {{target_weights: {weights}, offtask_glance_rate: 0.0, "
+            f"disengagement: 0.5}}, protocol: ")
+    text += ("{distraction_start: 0.0, distraction_duration: 100.0}}" if disengaged
+             else "{distraction_duration: 0.0}}")
+    s = load_scenario(scenario_text=text)
+    logs = run_gaze_only(s, 40.0)
+    tr = logs["truth"]
+    dt = np.diff(tr[:, 0], prepend=tr[0, 0])
+    on = (tr[:, 1] == TRUTH_FIXATION) & (tr[:, 3] == 1.0)
+    steady = tr[:, 0] > 5.0
+    share = np.sum(dt[steady & on]) / np.sum(dt[steady])
+    alpha = logs["alpha_raw"][logs["t_alpha_raw"] > 5.0, 0]
+    assert np.mean(alpha) == pytest.approx(share, abs=0.05)
+
+
+def test_attention_level_follows_eq_1_on_a_known_sequence():
+    level = AttentionLevel(AttentionConfig(T=1.0, ema_time=0.0), max_gap=0.3)
+    times = np.arange(0, 2.0001, 0.1)
+    for t in times:
+        alpha, alpha_bar = level.push(t, True, bool(t < 1.05))
+    # W(T) = [t - T, t] is closed: the sample at 1.0 s (interval 0.9-1.0 s) is in it.
+    assert alpha == pytest.approx(0.1)
+    level = AttentionLevel(AttentionConfig(T=1.0, ema_time=0.0), max_gap=0.3)
+    for t in times:
+        alpha, _ = level.push(t, True, True)
+    # 11 samples in [1, 2]: 1.1 by the sum, clipped to 1 (one interval straddles the edge).
+    assert alpha == 1.0
+    ema = AttentionLevel(AttentionConfig(T=1.0, ema_time=0.5), max_gap=0.3)
+    for t in times:
+        _, alpha_bar = ema.push(t, True, True)
+    assert 0.0 < alpha_bar < 1.0
+
+
+def test_weight_is_eq_2_exactly():
+    c = AttentionConfig(alpha0=0.1, alpha1=0.9)
+    system = AllocationWeight(c)
+    ctx = system.CreateDefaultContext()
+    for a in np.linspace(-0.1, 1.1, 49):
+        system.get_input_port().FixValue(ctx, [a])
+        w = system.get_output_port().Eval(ctx)[0]
+        expected = 0.0 if a < 0.1 else 1.0 if a > 0.9 else (a - 0.1) / 0.8
+        assert w == expected == allocation_weight(a, 0.1, 0.9)
+
+
+def test_all_invalid_gaze_drives_alpha_and_w_to_zero_without_error():
+    s = load_scenario()
+    samples = np.zeros((300, 15))
+    samples[:, 0] = np.arange(300) / 30.0
+    samples[:, 5] = 1.0  # valid = 0 everywhere
+    logs = run_gaze_only(s, 10.0, samples=samples)
+    assert np.all(logs["classified"][:, 1] == INVALID)
+    assert np.max(logs["alpha"]) == 0.0 and np.max(logs["w"]) == 0.0
+
+
+def test_segmenter_rejects_bad_timestamps_and_directions():
+    seg = OnlineFixationSegmenter(SegmenterConfig())
+    assert seg.push(0.0, [0, 1, 0], True) == INVALID  # no speed yet
+    assert seg.push(0.033, [0, 1, 0.001], True) == FIXATION  # fallback threshold (no GMM)
+    assert seg.push(0.066, [1, 0, 0], True) == SACCADE
+    with pytest.raises(ValueError, match=r"t = 0\.066 s: timestamps must increase"):
+        seg.push(0.066, [0, 1, 0], True)
+    with pytest.raises(ValueError, match=r"t = 0\.05 s: timestamps must increase"):
+        seg.push(0.05, [0, 1, 0], True)
+    with pytest.raises(ValueError, match="has no length"):
+        seg.push(0.1, [0, 0, 0], True)
+    with pytest.raises(ValueError, match="has no length or is not finite"):
+        seg.push(0.2, [np.nan, 1, 0], True)
+    assert seg.push(0.3, [np.nan, np.nan, np.nan], False) == INVALID  # invalid: not looked at
+    with pytest.raises(ValueError, match="N x 3"):
+        segment_fixations([0.0, 0.1], np.zeros((3, 3)))
+
+
+def test_gmm_refits_on_schedule_and_detects_a_single_cluster():
+    rng = np.random.default_rng(0)
+    cfg = SegmenterConfig(refit_interval=1.0, min_samples=30)
+    seg = OnlineFixationSegmenter(cfg)
+    d = np.array([0.0, 1.0, 0.0])
+    for k in range(1, 301):  # 10 s of pure fixation noise at 30 Hz
+        d = d + rng.normal(0, 0.002, 3)
+        seg.push(k / 30.0, d, True)
+    assert seg.refits == 9  # at 1 s (30 samples there), 2 s, ..., 9 s: each >= min_samples
+    assert seg.single_cluster  # one cluster: classified by the fallback threshold

@@ -1,0 +1,159 @@
+"""Ray casting, the gaze sample, the ray caster system, recorded-gaze replay."""
+
+import numpy as np
+import pytest
+import trimesh
+from pydrake.math import RollPitchYaw
+
+from ortho_drake.scenario import Scenario, load_scenario
+from ortho_drake.scene import LABELS, NONE, GazeScene, LabelledRayCaster, label_id
+from ortho_drake.systems.gaze import (
+    GazeRayCaster,
+    direction_from_quaternion,
+    make_sample,
+    sample_ray,
+)
+from ortho_drake.systems.gaze_replay import (
+    GazeCsvError,
+    GazeReplaySource,
+    load_gaze_csv,
+    write_gaze_csv,
+)
+
+
+def test_ray_hits_a_plane_a_sphere_and_misses_analytically():
+    plane = trimesh.creation.box(extents=[2.0, 2.0, 0.02])
+    plane.apply_translation([0, 0, -0.01])  # top face at z = 0
+    sphere = trimesh.creation.icosphere(subdivisions=6, radius=0.5)
+    sphere.apply_translation([3.0, 0.0, 0.0])
+    caster = LabelledRayCaster([(0, plane), (1, sphere)])
+    o = np.array([0.2, -0.3, 1.0])
+    d = np.array([0.1, 0.2, -1.0]) / np.linalg.norm([0.1, 0.2, -1.0])
+    t, label = caster.first_hit(o, d)
+    assert label == 0
+    np.testing.assert_allclose(o + t * d, o + (1.0 / -d[2]) * d, atol=1e-12)  # exact on z = 0
+    t, label = caster.first_hit(np.array([1.5, 0.1, 0.0]), np.array([1.0, 0.0, 0.0]))
+    assert label == 1
+    # First intersection with the sphere |p - c| = 0.5 (a fine mesh: within its chord error).
+    oc = np.array([1.5, 0.1, 0.0]) - [3.0, 0.0, 0.0]
+    t_exact = -oc[0] - np.sqrt(oc[0] ** 2 - (oc @ oc - 0.25))
+    assert t == pytest.approx(t_exact, abs=1e-3)
+    assert caster.first_hit(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))[1] == NONE
+    # From inside the sphere the ray meets its inner surface: the sphere's label.
+    t, label = caster.first_hit(np.array([3.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    assert label == 1 and t == pytest.approx(0.5, abs=1e-3)
+
+
+def test_default_scene_labels_and_size():
+    s = Scenario()
+    scene = GazeScene(s)
+    assert scene.triangle_count >= 20000
+    eye = np.array(s.scene.p_R_eye)
+    cases = {"display": np.array(s.scene.p_RD), "wall": np.array([0.0, 2.5, 1.6]),
+             "drill": scene.X_RTh @ np.array([0, 0, -0.1]),
+             "vertebra": scene.X_RTh @ np.array([0, 0, 0.05])}
+    for label, target in cases.items():
+        point, hit = scene.cast(eye, target - eye)
+        assert LABELS[hit] == label, label
+        assert np.linalg.norm(np.cross(point - eye, target - eye)) < 1e-9  # on the ray
+    assert scene.cast(eye, [0.0, 0.0, 1.0]) == (None, NONE)  # up: no ceiling in the mesh
+    # The AR drill moves with the handle.
+    target = scene.X_RTh @ np.array([0.0, 0.0, -0.1])
+    moved = scene.cast(eye, target - eye, x_T=np.array([0.05, 0.0, 0.0]))[1]
+    assert moved != label_id("drill")
+
+
+def test_sample_ray_uses_head_pose_and_rejects_bad_samples():
+    R = RollPitchYaw(0.1, -0.2, 0.5).ToRotationMatrix()
+    d_H = np.array([0.0, 0.6, 0.8])
+    s = make_sample(1.0, True, [0.1, 0.2, 1.5], R, [0.0, 0.03, 0.0], d_H)
+    o, d = sample_ray(s)
+    np.testing.assert_allclose(o, np.array([0.1, 0.2, 1.5]) + R.matrix() @ [0, 0.03, 0])
+    np.testing.assert_allclose(d, R.matrix() @ d_H)
+    q = RollPitchYaw(0.3, 0.0, 0.0).ToQuaternion()
+    np.testing.assert_allclose(direction_from_quaternion([q.w(), q.x(), q.y(), q.z()]),
+                               RollPitchYaw(0.3, 0, 0).ToRotationMatrix().col(2))
+    bad = s.copy()
+    bad[5:9] = np.nan
+    with pytest.raises(ValueError, match=r"t = 1\.0: head quaternion"):
+        sample_ray(bad)
+    bad = s.copy()
+    bad[12:15] = 0.0
+    with pytest.raises(ValueError, match=r"t = 1\.0: gaze direction .* no length"):
+        sample_ray(bad)
+    with pytest.raises(ValueError, match="not a rotation"):
+        direction_from_quaternion([0, 0, 0, 0])
+
+
+def test_ray_caster_system_keeps_invalid_samples_invalid():
+    scene = GazeScene(Scenario())
+    caster = GazeRayCaster(scene)
+    ctx = caster.CreateDefaultContext()
+    caster.GetInputPort("x_T").FixValue(ctx, np.zeros(3))
+    eye = np.array(Scenario().scene.p_R_eye)
+    d = scene.X_RTh @ np.array([0, 0, 0.05]) - eye
+    from pydrake.math import RotationMatrix
+    sample = make_sample(0.5, True, eye, RotationMatrix(), np.zeros(3), d)
+    caster.GetInputPort("gaze_sample").FixValue(ctx, sample)
+    out = caster.GetOutputPort("gaze").Eval(ctx)
+    assert out[0] == 0.5 and out[1] == 1.0 and LABELS[int(out[2])] == "vertebra"
+    sample[0], sample[1] = 0.6, 0.0  # a blink
+    caster.GetInputPort("gaze_sample").FixValue(ctx, sample)
+    out = caster.GetOutputPort("gaze").Eval(ctx)
+    assert out[1] == 0.0 and out[2] == NONE and np.all(np.isnan(out[3:]))
+
+
+def _csv(tmp_path, header, rows):
+    path = tmp_path / "gaze.csv"
+    path.write_text(",".join(header) + "\n" + "\n".join(",".join(r) for r in rows) + "\n")
+    return path
+
+
+HEADER = ["timestamp", "valid", "head_px", "head_py", "head_pz", "head_qw", "head_qx",
+          "head_qy", "head_qz", "origin_x", "origin_y", "origin_z", "dir_x", "dir_y", "dir_z"]
+ROW = ["0.0", "1", "0", "-0.5", "1.45", "1", "0", "0", "0", "0", "0", "0", "0", "0.8", "-0.6"]
+
+
+def test_gaze_csv_round_trip_and_quaternion_form(tmp_path):
+    samples = np.array([[float(v) for v in ROW], [0.033, 0, *[0.0] * 13]])
+    samples[1, 5] = 1.0
+    path = tmp_path / "g.csv"
+    write_gaze_csv(path, samples)
+    back = load_gaze_csv(path)
+    np.testing.assert_allclose(back[0], samples[0])
+    assert back[1, 0] == 0.033 and back[1, 1] == 0.0
+    q = RollPitchYaw(-2.2, 0.0, 0.0).ToQuaternion()
+    header = HEADER[:12] + ["gaze_qw", "gaze_qx", "gaze_qy", "gaze_qz"]
+    row = ROW[:12] + [repr(q.w()), repr(q.x()), repr(q.y()), repr(q.z())]
+    got = load_gaze_csv(_csv(tmp_path, header, [row]))
+    np.testing.assert_allclose(got[0, 12:15], RollPitchYaw(-2.2, 0, 0).ToRotationMatrix().col(2))
+
+
+@pytest.mark.parametrize("header, rows, match", [
+    (HEADER[:1] + HEADER[2:], [ROW[:1] + ROW[2:]], r"missing column\(s\) \['valid'\]"),
+    (HEADER[:12], [ROW[:12]], "missing the gaze direction"),
+    (HEADER, [ROW, ["0.1", "1", "x"] + ROW[3:]], r"row 2, column 'head_px': 'x' is not a number"),
+    (HEADER, [ROW, ROW], r"row 2: timestamp 0\.0 does not increase \(row 1: 0\.0\)"),
+    (HEADER, [["0.1"] + ROW[1:], ROW], r"row 2: timestamp 0\.0 does not increase"),
+    (HEADER, [ROW[:12] + ["0", "0", "0"]], r"row 1: direction .* has no length"),
+    (HEADER, [ROW[:5] + ["nan", "0", "0", "0"] + ROW[9:]], r"row 1: head quaternion"),
+])
+def test_malformed_gaze_csv_names_row_and_column(tmp_path, header, rows, match):
+    with pytest.raises(GazeCsvError, match=match):
+        load_gaze_csv(_csv(tmp_path, header, rows))
+
+
+def test_replay_source_holds_the_last_sample():
+    samples = np.zeros((3, 15))
+    samples[:, 0] = [0.0, 0.1, 0.25]
+    samples[:, 5] = 1.0
+    src = GazeReplaySource(samples)
+    ctx = src.CreateDefaultContext()
+    for t, expected in ((0.05, 0.0), (0.1, 0.1), (0.2, 0.1), (9.0, 0.25)):
+        ctx.SetTime(t)
+        assert src.get_output_port().Eval(ctx)[0] == expected
+    ctx.SetTime(-0.5)
+    assert src.get_output_port().Eval(ctx)[0] == -1.0  # before the recording: placeholder
+    with pytest.raises(ValueError, match="N x 15"):
+        GazeReplaySource(np.zeros((3, 14)))
+    assert load_scenario(scenario_text="{gaze_replay: rec.csv}").gaze_replay == "rec.csv"
