@@ -14,6 +14,7 @@ paper_human:
 haptic_schedule:
   setting: schedule
   protocol:
+    distraction_onset: time
     distraction_start: 25.0
     distraction_duration: 10.0
   demo:

@@ -47,11 +47,12 @@ class AttentionPipeline(Diagram):
 def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None = None,
                   samples=None) -> dict[str, np.ndarray]:
     """Simulates gaze -> attention -> w alone (the handle held at home), with the scenario's
-    distraction schedule; replays ``samples`` (N x 15) instead of the simulated surgeon if
-    given. Returns the logs: ``truth`` (simulated only), ``gaze``, ``classified``, ``alpha``,
-    ``alpha_raw``, ``w``, each with its own ``t_<name>``; gaze-rate logs hold one row per
-    sample (deduplicated by timestamp)."""
-    from ortho_drake.haptic_demo import attending_schedule, piecewise_constant
+    distraction schedule (by time: with no drilling a depth onset never comes); replays
+    ``samples`` (N x 15) instead of the simulated surgeon if given. Returns the logs:
+    ``truth`` (simulated only), ``sample``, ``gaze``, ``classified``, ``alpha``, ``alpha_raw``,
+    ``w``, each with its own ``t_<name>``; gaze-rate logs hold one row per sample
+    (deduplicated by timestamp)."""
+    from ortho_drake.systems.distraction import DistractionSchedule
     from ortho_drake.systems.gaze_replay import GazeReplaySource
     from ortho_drake.systems.surgeon_gaze import SurgeonGaze
 
@@ -63,11 +64,11 @@ def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None 
     builder.Connect(home.get_output_port(), pipeline.GetInputPort("x_T"))
     ports = {}
     if samples is None:
-        times, attending = attending_schedule(scenario)
-        distracted = piecewise_constant(builder, "distracted", times,
-                                        [1.0 - a for a in attending])
+        schedule = builder.AddNamedSystem("distraction", DistractionSchedule(scenario.protocol))
+        zero_depth = builder.AddNamedSystem("no_drilling", ConstantVectorSource(np.zeros(1)))
+        builder.Connect(zero_depth.get_output_port(), schedule.GetInputPort("depth"))
         source = builder.AddNamedSystem("surgeon_gaze", SurgeonGaze(scenario, scene))
-        builder.Connect(distracted.get_output_port(), source.GetInputPort("distracted"))
+        builder.Connect(schedule.GetOutputPort("distracted"), source.GetInputPort("distracted"))
         builder.Connect(home.get_output_port(), source.GetInputPort("x_T"))
         ports["truth"] = source.GetOutputPort("truth")
     else:

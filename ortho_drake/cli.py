@@ -3,6 +3,7 @@
     ortho-drake simulate [--scenario_file F --scenario_name N] [--scenario_text YAML]
                          [--setting robot|human|schedule] [--out DIR] [--graphviz FILE]
     ortho-drake haptic-demo [same options]    the haptic side alone, stand-in thrust
+    ortho-drake study [-n P] [--workers W] [same options]    the simulated user study
 
 Scenarios follow Drake's ``hardware_sim``: a file of named scenarios, one name in it, and YAML
 text that overrides fields, e.g. ``--scenario_text "{attention: {alpha0: 0.2}}"``. Without a
@@ -31,6 +32,10 @@ def _add_scenario_args(parser: argparse.ArgumentParser) -> None:
                         help="output folder for logs and summaries (default: out)")
     parser.add_argument("--graphviz", type=Path, default=None,
                         help="write the Diagram's wiring (Graphviz dot) to this file")
+    parser.add_argument("--meshcat", action="store_true",
+                        help="show the scene live in Meshcat at real time (prints the URL)")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="write a self-contained replay of the run to this .html file")
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
@@ -48,17 +53,51 @@ def _print_summary(title: str, summary: dict) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from ortho_drake.trial import build_trial, run_trial
+    from ortho_drake.trial import build_trial, run_trial, simulate_trial, summarize_trial
 
     scenario = _scenario(args)
     if args.graphviz is not None:
         args.graphviz.write_text(build_trial(scenario).diagram.GetGraphvizString(max_depth=2))
-    _, summary = run_trial(scenario, args.out)
+    if args.meshcat or args.record is not None:
+        summary = _simulate_with_meshcat(args, scenario, build_trial, simulate_trial,
+                                         summarize_trial)
+    else:
+        _, summary = run_trial(scenario, args.out)
     _print_summary(f"drilling trial, setting = {scenario.setting}, seed = {scenario.seed}",
                    summary)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"logs: {args.out / 'trial.npz'}")
     return 0
+
+
+def _simulate_with_meshcat(args, scenario, build_trial, simulate_trial, summarize_trial):
+    import numpy as np
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    params = MeshcatParams()
+    params.host = "localhost"
+    meshcat = Meshcat(params)
+    stop = None
+    if args.meshcat:
+        scenario.simulator.target_realtime_rate = 1.0
+        print(f"Meshcat: {meshcat.web_url()}  (slider: push the handle; Stop ends the run)")
+        meshcat.AddButton("Stop")
+
+        def stop():
+            return meshcat.GetButtonClicks("Stop") > 0
+    trial = build_trial(scenario, meshcat=meshcat, interactive=args.meshcat)
+    if args.record is not None:
+        meshcat.StartRecording()
+    logs = simulate_trial(trial, scenario, stop=stop)
+    if args.record is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        args.record.parent.mkdir(parents=True, exist_ok=True)
+        args.record.write_text(meshcat.StaticHtml())
+        print(f"replay: {args.record}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    np.savez(args.out / "trial.npz", **logs)
+    return summarize_trial(logs)
 
 
 def _haptic_demo(args: argparse.Namespace) -> int:
@@ -74,6 +113,22 @@ def _haptic_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _study(args: argparse.Namespace) -> int:
+    from ortho_drake.study import StudyError, format_table, run_study
+
+    scenario = _scenario(args)
+    out = args.out if args.out != Path("out") else Path("out/study")
+    try:
+        summary = run_study(scenario, args.participants, out, args.workers, progress=True)
+    except StudyError as e:
+        print(f"ortho-drake: {e}", file=sys.stderr)
+        return 2
+    print(format_table(summary))
+    print(f"outputs: {out}/ (trials.csv, summary.json, fig_metrics.png, fig_overview.png, "
+          "trials/*.npz)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ortho-drake", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -81,12 +136,20 @@ def main(argv: list[str] | None = None) -> int:
     _add_scenario_args(sim)
     demo = sub.add_parser("haptic-demo", help="the haptic side alone, with a stand-in thrust")
     _add_scenario_args(demo)
+    study = sub.add_parser("study", help="the user study: participants x 3 settings")
+    _add_scenario_args(study)
+    study.add_argument("-n", "--participants", type=int, default=3,
+                       help="number of virtual participants (default 3, as the paper)")
+    study.add_argument("--workers", type=int, default=None,
+                       help="parallel worker processes (default: one per core)")
     args = parser.parse_args(argv)
     try:
         if args.command == "simulate":
             return _simulate(args)
         if args.command == "haptic-demo":
             return _haptic_demo(args)
+        if args.command == "study":
+            return _study(args)
     except ScenarioError as e:
         print(f"ortho-drake: scenario error: {e}", file=sys.stderr)
         return 2

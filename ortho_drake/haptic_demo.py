@@ -26,6 +26,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from ortho_drake.scenario import Scenario
+from ortho_drake.systems.distraction import DistractionSchedule
 from ortho_drake.systems.haptic_plant import HapticPlant
 from ortho_drake.systems.shared_impedance import SharedImpedanceController
 from ortho_drake.systems.surgeon_hand import SurgeonHand
@@ -134,16 +135,6 @@ def w_schedule(scenario: Scenario) -> tuple[list[float], list[float]]:
     raise ValueError(f"setting {scenario.setting!r} has no fixed w schedule (w comes from gaze)")
 
 
-def attending_schedule(scenario: Scenario) -> tuple[list[float], list[float]]:
-    """attending = 0 during the protocol's distraction phase, 1 otherwise."""
-    p = scenario.protocol
-    if p.distraction_duration == 0.0:
-        return [0.0], [1.0]
-    if p.distraction_start == 0.0:
-        return [0.0, p.distraction_duration], [0.0, 1.0]
-    return [0.0, p.distraction_start, p.distraction_start + p.distraction_duration], [1, 0, 1]
-
-
 LOGGED = ("x_T", "xdot_T", "f_cmd_T", "f_add_T", "f_hand_T", "hand_push", "force_saturated",
           "fault")
 
@@ -167,14 +158,14 @@ def build_haptic_demo(scenario: Scenario) -> DemoRun:
     thrust = builder.AddNamedSystem("stand_in_thrust", StandInThrust(scenario.demo.thrust))
     builder.Connect(loop.GetOutputPort("x_T"), thrust.GetInputPort("x_T"))
     builder.Connect(thrust.get_output_port(), loop.GetInputPort("f_sensor_T"))
-    attending = piecewise_constant(builder, "distraction_schedule",
-                                   *attending_schedule(scenario))
-    builder.Connect(attending.get_output_port(), loop.GetInputPort("attending"))
     # The participant sees the drill depth: handle depth over the AR scale.
     depth = builder.AddNamedSystem("displayed_depth", MatrixGain(
         np.array([[0.0, 0.0, 1.0 / scenario.map.k_scale]])))
     builder.Connect(loop.GetOutputPort("x_T"), depth.get_input_port())
     builder.Connect(depth.get_output_port(), loop.GetInputPort("depth"))
+    schedule = builder.AddNamedSystem("distraction", DistractionSchedule(scenario.protocol))
+    builder.Connect(depth.get_output_port(), schedule.GetInputPort("depth"))
+    builder.Connect(schedule.GetOutputPort("attending"), loop.GetInputPort("attending"))
     loggers = {}
     for name in LOGGED:
         port = loop.GetOutputPort(name)

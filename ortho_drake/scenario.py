@@ -328,8 +328,9 @@ class HandConfig:
     tremor_rms: float = _num(0.05, "N", lo=0.0)
     # Tremor band, Hz (physiological tremor: 8-12 Hz).
     tremor_band: list[float] = _vec([8.0, 12.0], "Hz", n=2, lo=0.0, lo_open=True)
-    # Period of the hand model, s.
-    period: float = _num(0.001, "s", lo=0.0, lo_open=True, hi=0.1)
+    # Period of the hand model, s (200 Hz: well above the 8-12 Hz tremor and the hand's
+    # own bandwidth; the grip force itself follows the handle at every device step).
+    period: float = _num(0.005, "s", lo=0.0, lo_open=True, hi=0.1)
 
 
 @dc.dataclass
@@ -342,10 +343,49 @@ class ProtocolConfig:
     completion_tolerance: float = _num(1e-4, "m", lo=0.0, lo_open=True)
     # Longest simulated time of one run, s.
     duration: float = _num(120.0, "s", lo=0.0, lo_open=True)
-    # Start of the distraction phase, s.
+    # What starts the distraction phase: "depth" (the drill reaches distraction_depth) or
+    # "time" (at distraction_start).
+    distraction_onset: str = "depth"
+    # Drill depth that starts the distraction when distraction_onset = "depth", m (mid-hole).
+    distraction_depth: float = _num(0.015, "m", lo=0.0)
+    # Start of the distraction phase when distraction_onset = "time", s.
     distraction_start: float = _num(30.0, "s", lo=0.0)
     # Length of the distraction phase, s (paper: 20); 0 disables it.
     distraction_duration: float = _num(20.0, "s", lo=0.0)
+
+
+@dc.dataclass
+class Spread:
+    """A participant parameter: normal(mean, sd) truncated to [lo, hi] (sd 0: always mean)."""
+
+    mean: float = 0.0
+    sd: float = 0.0
+    lo: float = -math.inf
+    hi: float = math.inf
+
+
+@dc.dataclass
+class PopulationConfig:
+    """Virtual participants: how they differ (see ortho_drake/population.py for the sources)."""
+
+    # Preferred handle feed speed, m/s (drill feed = / k_scale).
+    preferred_speed: Spread = dc.field(default_factory=lambda: Spread(0.0015, 0.0004, 0.0006,
+                                                                      0.003))
+    # Grip stiffness, N/m.
+    grip_stiffness: Spread = dc.field(default_factory=lambda: Spread(300.0, 80.0, 120.0, 600.0))
+    # Visual reaction delay, s.
+    reaction_delay: Spread = dc.field(default_factory=lambda: Spread(0.2, 0.04, 0.12, 0.35))
+    # Push force limit, N.
+    force_limit: Spread = dc.field(default_factory=lambda: Spread(10.0, 1.5, 6.0, 12.0))
+    # Tremor force RMS per axis, N.
+    tremor_rms: Spread = dc.field(default_factory=lambda: Spread(0.05, 0.015, 0.01, 0.12))
+    # Median fixation duration, s.
+    fixation_median: Spread = dc.field(default_factory=lambda: Spread(0.35, 0.06, 0.2, 0.6))
+    # Off-task glances while attending, 1/s.
+    offtask_glance_rate: Spread = dc.field(default_factory=lambda: Spread(0.05, 0.03, 0.0,
+                                                                          0.2))
+    # Share of distraction-phase fixations on the display.
+    disengagement: Spread = dc.field(default_factory=lambda: Spread(0.92, 0.05, 0.75, 1.0))
 
 
 @dc.dataclass
@@ -399,6 +439,7 @@ class Scenario:
     device: DeviceConfig = dc.field(default_factory=DeviceConfig)
     hand: HandConfig = dc.field(default_factory=HandConfig)
     protocol: ProtocolConfig = dc.field(default_factory=ProtocolConfig)
+    population: PopulationConfig = dc.field(default_factory=PopulationConfig)
     demo: DemoConfig = dc.field(default_factory=DemoConfig)
     simulator: SimulatorConfig = dc.field(default_factory=_default_simulator)
 
@@ -460,6 +501,30 @@ def validate(s: Scenario) -> Scenario:
         raise ScenarioError(
             f"hand.tremor_band = {s.hand.tremor_band!r}: must be increasing and below the "
             f"Nyquist frequency {0.5 / s.hand.period} Hz of hand.period")
+    pr = s.protocol
+    if pr.distraction_onset not in ("depth", "time"):
+        raise ScenarioError(f"protocol.distraction_onset = {pr.distraction_onset!r}: must be "
+                            "'depth' or 'time'")
+    if pr.distraction_duration >= pr.duration:
+        raise ScenarioError(
+            f"protocol.distraction_duration = {pr.distraction_duration} s is not shorter than "
+            f"the task (protocol.duration = {pr.duration} s)")
+    if pr.distraction_onset == "time" and pr.distraction_start + pr.distraction_duration \
+            > pr.duration:
+        raise ScenarioError(
+            f"protocol.distraction_start + distraction_duration = "
+            f"{pr.distraction_start + pr.distraction_duration} s ends after the task "
+            f"(protocol.duration = {pr.duration} s)")
+    if pr.distraction_duration > 0.0 and pr.distraction_onset == "depth" \
+            and pr.distraction_depth >= pr.target_depth:
+        raise ScenarioError(
+            f"protocol.distraction_depth = {pr.distraction_depth} m is not short of "
+            f"protocol.target_depth = {pr.target_depth} m: the distraction would never start")
+    for f in dc.fields(s.population):
+        spread = getattr(s.population, f.name)
+        if not (spread.sd >= 0.0 and spread.lo <= spread.mean <= spread.hi):
+            raise ScenarioError(
+                f"population.{f.name} = {spread}: needs sd >= 0 and lo <= mean <= hi")
     if s.segmenter.min_samples < 2:
         raise ScenarioError(f"segmenter.min_samples = {s.segmenter.min_samples}: must be >= 2")
     if s.segmenter.poll_rate < s.eye_tracker.rate:

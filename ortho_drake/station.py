@@ -174,13 +174,14 @@ def make_station(scenario: Scenario) -> Station:
         builder.ExportOutput(haptic.GetOutputPort(name), name)
     builder.ExportOutput(plant.get_state_output_port(instance), "ur5_state")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(ur5.scene_graph.get_query_output_port(), "query_object")
     builder.ExportOutput(servo.GetOutputPort("v_cmd"), "v_cmd")
     builder.ExportOutput(servo.GetOutputPort("velocity_limited"), "velocity_limited")
     builder.ExportOutput(amap.GetOutputPort("p_WD_des"), "p_WD_des")
     builder.ExportOutput(ft.GetOutputPort("wrench_S"), "wrench_S")
     builder.ExportOutput(ft.GetOutputPort("saturated"), "ft_saturated")
     builder.ExportOutput(to_task.GetOutputPort("f_sensor_T"), "f_sensor_T")
-    for name in ("thrust", "depth", "front", "layer", "lateral_offset"):
+    for name in ("thrust", "depth", "front", "layer", "lateral_offset", "p_tip_T"):
         builder.ExportOutput(bone.GetOutputPort(name), name)
     diagram = builder.Build()
     diagram.set_name("station")

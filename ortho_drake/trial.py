@@ -15,20 +15,22 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, VectorLogSink
+from pydrake.systems.primitives import VectorLogSink
 
 from ortho_drake.attention_pipeline import AttentionPipeline
-from ortho_drake.haptic_demo import attending_schedule, piecewise_constant, w_schedule
+from ortho_drake.haptic_demo import piecewise_constant, w_schedule
 from ortho_drake.scenario import Scenario
 from ortho_drake.scene import GazeScene
 from ortho_drake.station import Station, make_station
+from ortho_drake.systems.distraction import DistractionSchedule
 from ortho_drake.systems.gaze_replay import GazeReplaySource, load_gaze_csv
 from ortho_drake.systems.surgeon_gaze import SurgeonGaze
 
 SETTLE = 2.0  # s simulated after the hole is finished
 LOGGED = ("x_T", "xdot_T", "f_hand_T", "hand_push", "f_cmd_T", "f_add_T", "fault",
           "force_saturated", "ur5_state", "v_cmd", "velocity_limited", "p_WD_des", "wrench_S",
-          "ft_saturated", "f_sensor_T", "thrust", "depth", "front", "layer", "lateral_offset")
+          "ft_saturated", "f_sensor_T", "thrust", "depth", "front", "layer", "lateral_offset",
+          "p_tip_T")
 
 
 @dataclass
@@ -40,7 +42,7 @@ class Trial:
     loggers: dict = field(default_factory=dict)
 
 
-def _add_attention(builder: DiagramBuilder, scenario: Scenario, st, attending) -> dict:
+def _add_attention(builder: DiagramBuilder, scenario: Scenario, st, schedule) -> dict:
     """The shared setting: gaze (simulated surgeon or replay) -> attention -> w."""
     scene = GazeScene(scenario)
     pipeline = builder.AddNamedSystem("attention", AttentionPipeline(scenario, scene))
@@ -50,14 +52,8 @@ def _add_attention(builder: DiagramBuilder, scenario: Scenario, st, attending) -
         truth = None
     else:
         source = builder.AddNamedSystem("surgeon_gaze", SurgeonGaze(scenario, scene))
-        # The gaze follows the same distraction schedule as the hand: distracted = 1 - attending.
-        distracted = builder.AddNamedSystem("distracted", Adder(2, 1))
-        one = builder.AddNamedSystem("one", ConstantVectorSource([1.0]))
-        flip = builder.AddNamedSystem("not_attending", Gain(-1.0, 1))
-        builder.Connect(attending.get_output_port(), flip.get_input_port())
-        builder.Connect(one.get_output_port(), distracted.get_input_port(0))
-        builder.Connect(flip.get_output_port(), distracted.get_input_port(1))
-        builder.Connect(distracted.get_output_port(), source.GetInputPort("distracted"))
+        # The gaze follows the same distraction schedule as the hand.
+        builder.Connect(schedule.GetOutputPort("distracted"), source.GetInputPort("distracted"))
         builder.Connect(st.GetOutputPort("x_T"), source.GetInputPort("x_T"))
         truth = source.GetOutputPort("truth")
     builder.Connect(source.GetOutputPort("gaze_sample"), pipeline.GetInputPort("gaze_sample"))
@@ -70,25 +66,34 @@ def _add_attention(builder: DiagramBuilder, scenario: Scenario, st, attending) -
     return ports
 
 
-def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None) -> Trial:
+def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None,
+                meshcat=None, interactive: bool = False) -> Trial:
     """The station with its inputs driven: w by the setting (from gaze attention in the shared
     setting), attending by the distraction schedule, and ``f_push_T`` by ``push`` = (times,
-    forces): piecewise-constant extra force on the handle (N, task frame), none by default."""
+    forces): piecewise-constant extra force on the handle (N, task frame), none by default.
+    With a ``meshcat`` the scene is drawn there (ortho_drake/visualization.py); with
+    ``interactive`` too, a Meshcat slider pushes the handle instead of ``push``."""
     builder = DiagramBuilder()
     station = make_station(scenario)
     st = builder.AddNamedSystem("station", station.diagram)
-    attending = piecewise_constant(builder, "distraction_schedule",
-                                   *attending_schedule(scenario))
-    builder.Connect(attending.get_output_port(), st.GetInputPort("attending"))
+    schedule = builder.AddNamedSystem("distraction", DistractionSchedule(scenario.protocol))
+    builder.Connect(st.GetOutputPort("depth"), schedule.GetInputPort("depth"))
+    builder.Connect(schedule.GetOutputPort("attending"), st.GetInputPort("attending"))
     if scenario.setting == "shared":
-        extra = _add_attention(builder, scenario, st, attending)
+        extra = _add_attention(builder, scenario, st, schedule)
     else:
         w = piecewise_constant(builder, "w_source", *w_schedule(scenario))
         builder.Connect(w.get_output_port(), st.GetInputPort("w"))
         extra = {"w": w.get_output_port()}
-    times, forces = push if push is not None else ([0.0], [[0.0, 0.0, 0.0]])
-    push_src = piecewise_constant(builder, "push_schedule", times, np.asarray(forces).T)
-    builder.Connect(push_src.get_output_port(), st.GetInputPort("f_push_T"))
+    if meshcat is not None and interactive:
+        from ortho_drake.visualization import MeshcatPush
+
+        push_port = builder.AddNamedSystem("meshcat_push", MeshcatPush(meshcat)).get_output_port()
+    else:
+        times, forces = push if push is not None else ([0.0], [[0.0, 0.0, 0.0]])
+        push_port = piecewise_constant(builder, "push_schedule", times,
+                                       np.asarray(forces).T).get_output_port()
+    builder.Connect(push_port, st.GetInputPort("f_push_T"))
     loggers = {}
     for name in LOGGED:
         port = st.GetOutputPort(name)
@@ -96,21 +101,28 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
                                                                    scenario.log_period))
         builder.Connect(port, sink.get_input_port())
         loggers[name] = sink
-    extra["attending"] = attending.get_output_port()
+    extra["attending"] = schedule.GetOutputPort("attending")
     for name, port in extra.items():
         # Gaze-rate signals are logged at the scenario's log period too (10 ms < 1/90 s).
         sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(),
                                                                    scenario.log_period))
         builder.Connect(port, sink.get_input_port())
         loggers[name] = sink
+    if meshcat is not None:
+        from ortho_drake.visualization import add_meshcat
+
+        ports = {name: st.GetOutputPort(name) for name in ("x_T", "front", "depth")}
+        ports.update({k: extra[k] for k in ("w", "alpha", "gaze", "classified") if k in extra})
+        add_meshcat(builder, ports, meshcat, scenario, st.GetOutputPort("query_object"))
     diagram = builder.Build()
     diagram.set_name("trial")
     return Trial(station, diagram, loggers)
 
 
-def simulate_trial(trial: Trial, scenario: Scenario,
-                   duration: float | None = None) -> dict[str, np.ndarray]:
-    """Simulates from the scenario's seed until the hole is done (+SETTLE) or ``duration``."""
+def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = None,
+                   stop=None) -> dict[str, np.ndarray]:
+    """Simulates from the scenario's seed until the hole is done (+SETTLE) or ``duration``;
+    ``stop()`` returning True (a Meshcat Stop button) ends it early."""
     simulator = Simulator(trial.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
@@ -121,6 +133,8 @@ def simulate_trial(trial: Trial, scenario: Scenario,
     done_at: list[float] = []
 
     def monitor(ctx):
+        if stop is not None and stop():
+            return EventStatus.ReachedTermination(st, "stopped by the user")
         if not done_at and depth_port.Eval(st.GetMyContextFromRoot(ctx))[0] >= target:
             done_at.append(ctx.get_time())
         if done_at and ctx.get_time() >= done_at[0] + SETTLE:

@@ -30,7 +30,8 @@ def _aligned(logs):
 @pytest.mark.parametrize("rate", [30.0, 90.0])
 def test_segmenter_agrees_with_ground_truth(rate):
     s = load_scenario(scenario_text=f"{{eye_tracker: {{rate: {rate}}}, protocol: "
-                                    "{distraction_start: 20.0, distraction_duration: 20.0}}")
+                                    "{distraction_onset: time, distraction_start: 20.0, "
+                                    "distraction_duration: 20.0}}")
     logs = run_gaze_only(s, 60.0)
     truth, seg, _ = _aligned(logs)
     assert len(truth) >= 0.99 * 60 * rate
@@ -63,8 +64,8 @@ def test_alpha_matches_the_truth_share_of_fixation_time_on_surgery(weights, dise
     # display. The truth share counts the inter-sample time of truth fixations on surgery.
     text = (f"{{gaze: {{target_weights: {weights}, offtask_glance_rate: 0.0, "
             f"disengagement: 0.5}}, protocol: ")
-    text += ("{distraction_start: 0.0, distraction_duration: 100.0}}" if disengaged
-             else "{distraction_duration: 0.0}}")
+    text += ("{distraction_onset: time, distraction_start: 0.0, distraction_duration: 100.0}}"
+             if disengaged else "{distraction_duration: 0.0}}")
     s = load_scenario(scenario_text=text)
     logs = run_gaze_only(s, 40.0)
     tr = logs["truth"]

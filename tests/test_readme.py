@@ -22,6 +22,6 @@ def test_ci_runs_exactly_the_readme_test_command():
 def test_readme_main_command_installs_and_runs_the_console_script():
     command = _command_after("<!-- main-command -->")
     assert command.startswith("python3 -m venv .venv && .venv/bin/pip install .")
-    assert command.endswith(".venv/bin/ortho-drake simulate")
+    assert command.endswith(".venv/bin/ortho-drake study")
     pyproject = (ROOT / "pyproject.toml").read_text()
     assert 'ortho-drake = "ortho_drake.cli:main"' in pyproject

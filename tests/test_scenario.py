@@ -95,6 +95,17 @@ def test_unknown_keys_and_wrong_types_name_the_field(text, match):
     ("{demo: {w_values: [1.0, 2.0, 0.0]}}", r"demo\.w_values\[1\] = 2\.0: must be <= 1"),
     ("{simulator: {max_step_size: 0.0}}", r"simulator\.max_step_size = 0\.0: must be > 0"),
     ("{protocol: {target_depth: 0.0}}", r"protocol\.target_depth = 0\.0: must be > 0"),
+    ("{protocol: {distraction_onset: soon}}", r"protocol\.distraction_onset = 'soon'"),
+    ("{protocol: {distraction_duration: 130.0}}",
+     r"protocol\.distraction_duration = 130\.0 s is not shorter than the task"),
+    ("{protocol: {distraction_onset: time, distraction_start: 110.0}}",
+     r"distraction_start \+ distraction_duration = 130\.0 s ends after the task"),
+    ("{protocol: {distraction_depth: 0.03}}", r"protocol\.distraction_depth = 0\.03 m is not"),
+    ("{segmenter: {poll_rate: 20.0}}", r"segmenter\.poll_rate = 20\.0 Hz must be >="),
+    ("{segmenter: {min_samples: 1}}", r"segmenter\.min_samples = 1: must be >= 2"),
+    ("{eye_tracker: {rate: 0.0}}", r"eye_tracker\.rate = 0\.0: must be > 0"),
+    ("{gaze: {target_weights: [0, 0, 0]}}", r"gaze\.target_weights = .*must not all be 0"),
+    ("{scene: {mesh_subdivisions: 9}}", r"scene\.mesh_subdivisions = 9: must be in"),
 ])
 def test_out_of_range_values_name_field_and_value(text, match):
     with pytest.raises(ScenarioError, match=match):

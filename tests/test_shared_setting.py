@@ -15,7 +15,8 @@ def shared():
     # Feeds tripled (v_drill 3 mm/s, hand 3 mm/s of handle) to keep the hole short in CI.
     s = load_scenario(scenario_text=(
         "{setting: shared, haptic: {v_drill: 0.003}, hand: {preferred_speed: 0.003}, "
-        f"protocol: {{distraction_start: {START}, distraction_duration: {LENGTH}}}}}"))
+        f"protocol: {{distraction_onset: time, distraction_start: {START}, "
+        f"distraction_duration: {LENGTH}}}}}"))
     logs, summary = run_trial(s)
     return s, logs, summary
 
@@ -47,7 +48,7 @@ def test_distracted_drill_moves_less_than_a_quarter_of_robot_control(shared):
 
 def test_cli_runs_the_shared_setting(tmp_path, capsys):
     rc = main(["simulate", "--setting", "shared", "--out", str(tmp_path), "--scenario_text",
-               "{protocol: {duration: 1.0}}"])
+               "{protocol: {duration: 1.0, distraction_duration: 0.0}}"])
     assert rc == 0
     logs = np.load(tmp_path / "trial.npz")
     assert {"w", "alpha", "classified", "gaze_truth"} <= set(logs.files)

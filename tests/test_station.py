@@ -79,8 +79,8 @@ def test_w0_attending_hand_drills_the_hole_and_carries_the_thrust():
 
 
 def test_w0_passive_hand_leaves_the_drill_still():
-    s = load_scenario(scenario_text="{setting: human, protocol: {distraction_start: 0.0, "
-                                    "distraction_duration: 30.0}}")
+    s = load_scenario(scenario_text="{setting: human, protocol: {distraction_onset: time, "
+                                    "distraction_start: 0.0, distraction_duration: 30.0}}")
     logs, _ = run_trial(s, duration=10.0)
     depth = logs["depth"][:, 0]
     assert np.max(depth) - np.min(depth) < 0.1e-3
@@ -117,7 +117,7 @@ def test_plan_beyond_the_bone_is_a_scenario_error():
 
 def test_cli_simulate_runs_the_drilling_task(tmp_path, capsys):
     rc = main(["simulate", "--setting", "robot", "--out", str(tmp_path), "--scenario_text",
-               "{protocol: {duration: 1.0}}"])
+               "{protocol: {duration: 1.0, distraction_duration: 0.0}}"])
     assert rc == 0
     out = capsys.readouterr().out
     for key in ("depth_reached_m", "completion_time_s", "peak_thrust_N", "hand_impulse_Ns"):

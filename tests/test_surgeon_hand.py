@@ -42,7 +42,8 @@ def test_w1_robot_drills_and_the_hand_force_is_nearly_zero():
 
 def test_hand_stops_within_a_second_when_attention_goes():
     s, logs = demo("{setting: human, hand: {tremor_rms: 0.0}, protocol: "
-                   "{distraction_start: 4.0, distraction_duration: 10.0}, demo: {thrust: 3.0}}",
+                   "{distraction_onset: time, distraction_start: 4.0, distraction_duration: 10.0},"
+                   " demo: {thrust: 3.0}}",
                    7.0)
     t, z = logs["t"], logs["x_T"][:, 2]
     before = slope(t[(t > 2.5) & (t < 4.0)], z[(t > 2.5) & (t < 4.0)])
@@ -90,7 +91,8 @@ def test_a_stalled_hand_pushes_at_its_force_limit_and_no_more():
 def test_tremor_is_band_limited_to_8_12_hz_with_the_configured_rms():
     s = load_scenario(scenario_text="{setting: human, log_period: 0.001, "
                                     "hand: {tremor_rms: 0.2}, demo: {thrust: 0.0}, "
-                                    "protocol: {distraction_start: 0.0, distraction_duration: 9}}")
+                                    "protocol: {distraction_onset: time, distraction_start: 0.0,"
+                                    " distraction_duration: 9}}")
     logs = simulate(build_haptic_demo(s), s, 8.0)
     f = logs["f_hand_T"][logs["t"] > 1.0, 0]
     f = f - f.mean()

@@ -69,11 +69,12 @@ class DrillBoneForce(LeafSystem):
     """Input ports: ``body_poses``, ``body_spatial_velocities`` (from the MultibodyPlant).
     Output ports: ``applied_spatial_force`` (to the plant), ``thrust`` (1, N), ``depth`` (1, m,
     tip depth along the plan), ``front`` (1, m, deepest cut), ``layer`` (1, index, -1 outside),
-    ``lateral_offset`` (1, m, tip distance from the planned axis).
+    ``lateral_offset`` (1, m, tip distance from the planned axis), ``p_tip_T`` (3, m, the tip in
+    the task frame).
     """
 
     _STATE = ("front", "thrust", "fx", "fy", "fz", "tx", "ty", "tz", "depth", "layer", "lateral",
-              "feed")
+              "feed", "px", "py", "pz")
 
     def __init__(self, patient: PatientConfig, drill_body_index, p_BTip: np.ndarray,
                  period: float, poses_model: AbstractValue, velocities_model: AbstractValue):
@@ -103,6 +104,8 @@ class DrillBoneForce(LeafSystem):
                 "lateral_offset" if name == "lateral" else name, 1,
                 lambda c, o, i=i: o.SetAtIndex(0, c.get_discrete_state(self._state).value()[i]),
                 {self.xd_ticket()})
+        self.DeclareVectorOutputPort("p_tip_T", 3, lambda c, o: o.SetFromVector(
+            c.get_discrete_state(self._state).value()[12:15]), {self.xd_ticket()})
 
     def tip_state(self, X_WB, V_WB) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Tip position and velocity in T, and the drill axis in T."""
@@ -139,7 +142,7 @@ class DrillBoneForce(LeafSystem):
         tau_T = p.tilt_stiffness * engaged * np.array([axis_T[1], -axis_T[0], 0.0])
         discrete_state.set_value(self._state, np.concatenate([
             [front, thrust], self.R_WT @ f_T, self.R_WT @ tau_T,
-            [depth, float(layer), float(np.linalg.norm(lateral)), feed]]))
+            [depth, float(layer), float(np.linalg.norm(lateral)), feed], p_T]))
 
     def _calc_force(self, context, output):
         s = context.get_discrete_state(self._state).value()

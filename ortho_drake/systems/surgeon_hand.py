@@ -19,7 +19,7 @@ push P down the drilling axis:
 - Reaction delay: the attending flag and the displayed depth reach the hand after
   ``reaction_delay`` (Drake's DiscreteTimeDelay), so the hand starts and stops late.
 - Tremor: Gaussian white noise (RandomSource, seeded through ``SetRandomContext``) through a
-  Butterworth band-pass (a second-order section) on ``tremor_band`` (8-12 Hz, physiological
+  fourth-order Butterworth band-pass on ``tremor_band`` (8-12 Hz, physiological
   tremor), scaled to ``tremor_rms`` per axis.
 """
 
@@ -102,7 +102,7 @@ def tremor_filter(config: HandConfig) -> LinearSystem | None:
     """A discrete LinearSystem that turns unit white noise (3) into tremor force (3, N)."""
     if config.tremor_rms == 0.0:
         return None
-    b, a = scipy.signal.butter(1, config.tremor_band, btype="bandpass", fs=1.0 / config.period)
+    b, a = scipy.signal.butter(2, config.tremor_band, btype="bandpass", fs=1.0 / config.period)
     A, B, C, D = scipy.signal.tf2ss(b, a)
     # Scale so the stationary output variance (discrete Lyapunov) gives tremor_rms.
     P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)

@@ -1,0 +1,57 @@
+"""The user study's metrics (paper Sec. IV.B) and the smoothing its plots use.
+
+Per trial, from the logs of ``trial.simulate_trial``:
+- ``distraction_displacement_m``: the drill tip's displacement from the start of the
+  distraction phase to its end (|p(t_end) - p(t_start)|), the paper's "drill movement";
+- ``distraction_path_m``: the tip's path length over the phase (tremor inflates it);
+- ``distraction_std_m``: the standard deviation of the tip position over the phase (root of the
+  summed per-axis variances);
+- ``impulse_Ns``: the impulse the participant exerted over the whole task, integral of
+  |f_hand| dt up to the hole's completion (or the end of the run);
+- ``completion_time_s``, ``max_lateral_m`` (deviation from the plan), ``peak_thrust_N``.
+
+Plots smooth force and velocity with a Savitzky-Golay filter of 1 s window (scipy), as the
+paper did.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+METRICS = ("distraction_displacement_m", "distraction_path_m", "distraction_std_m",
+           "impulse_Ns", "completion_time_s", "max_lateral_m", "peak_thrust_N")
+
+
+def distraction_window(logs: dict[str, np.ndarray]) -> np.ndarray:
+    """Boolean mask of the log samples inside the distraction phase."""
+    return logs["attending"][:, 0] < 0.5
+
+
+def trial_metrics(logs: dict[str, np.ndarray]) -> dict[str, float]:
+    t = logs["t"]
+    p = logs["p_tip_T"]
+    phase = distraction_window(logs)
+    done = float(logs["completion_time"][0])
+    task = t <= done if np.isfinite(done) else np.ones_like(t, bool)
+    dt = np.diff(t, append=t[-1])
+    out = {name: float("nan") for name in METRICS}
+    if phase.any():
+        q = p[phase]
+        out["distraction_displacement_m"] = float(np.linalg.norm(q[-1] - q[0]))
+        out["distraction_path_m"] = float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1)))
+        out["distraction_std_m"] = float(np.sqrt(np.sum(np.var(q, axis=0))))
+    out["impulse_Ns"] = float(np.sum(np.linalg.norm(logs["f_hand_T"], axis=1)[task] * dt[task]))
+    out["completion_time_s"] = done
+    out["max_lateral_m"] = float(np.max(logs["lateral_offset"]))
+    out["peak_thrust_N"] = float(np.max(logs["thrust"]))
+    return out
+
+
+def smooth(y: np.ndarray, dt: float, window: float = 1.0, deriv: int = 0) -> np.ndarray:
+    """Savitzky-Golay smoothing (order 2) over ``window`` seconds; ``deriv`` = 1 gives the
+    smoothed rate of change (per second)."""
+    n = max(int(round(window / dt)) | 1, 5)  # odd, at least 5 samples
+    if len(y) < n:
+        return np.asarray(y, dtype=float)
+    return savgol_filter(y, n, 2, deriv=deriv, delta=dt, axis=0)

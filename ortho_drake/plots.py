@@ -1,0 +1,89 @@
+"""The study's figures: metrics per setting (like the paper's Fig. 6) and one trial's overview
+(like its Fig. 7), drawn with matplotlib (Agg, no screen needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ortho_drake.metrics import distraction_window, smooth  # noqa: E402
+from ortho_drake.scene import is_surgery  # noqa: E402
+
+COLORS = {"robot": "#d9822b", "human": "#3b75af", "shared": "#3a923a"}
+_METRIC_AXES = (("distraction_displacement_m", 1e3, "drill movement in distraction (mm)"),
+                ("distraction_std_m", 1e3, "SD of drill position in distraction (mm)"),
+                ("impulse_Ns", 1.0, "impulse of the participant (N·s)"))
+
+
+def metrics_figure(rows: list[dict], path: Path) -> plt.Figure:
+    """Bars (mean ± SD) per setting with each participant's values, for the three metrics."""
+    settings = [s for s in COLORS if any(r["setting"] == s for r in rows)]
+    participants = sorted({r["participant"] for r in rows})
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.6))
+    for ax, (key, scale, label) in zip(axes, _METRIC_AXES, strict=True):
+        values = {s: np.array([r[key] * scale for r in rows if r["setting"] == s])
+                  for s in settings}
+        x = np.arange(len(settings))
+        ax.bar(x, [values[s].mean() for s in settings],
+               yerr=[values[s].std(ddof=1) if len(values[s]) > 1 else 0 for s in settings],
+               color=[COLORS[s] for s in settings], alpha=0.6, capsize=4, label="mean ± SD")
+        for p in participants:
+            ys = [next(r[key] * scale for r in rows if r["setting"] == s
+                       and r["participant"] == p) for s in settings]
+            ax.plot(x, ys, "-o", color="0.3", lw=0.8, ms=3, alpha=0.7)
+        ax.set_xticks(x, [f"{s}\n(w = 1)" if s == "robot" else f"{s}\n(w = 0)" if s == "human"
+                          else f"{s}\n(attention)" for s in settings])
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].plot([], [], "-o", color="0.3", lw=0.8, ms=3, label="participant")
+    axes[0].legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"Simulated user study, {len(participants)} participants "
+                 "(lower is better)", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, metadata={"Software": None})
+    return fig
+
+
+def _shade(ax, t: np.ndarray, mask: np.ndarray, color: str, alpha: float, label=None):
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
+    for k, (a, b) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+        ax.axvspan(t[a], t[min(b, len(t) - 1)], color=color, alpha=alpha, lw=0,
+                   label=label if k == 0 else None)
+
+
+def overview_figure(logs: dict[str, np.ndarray], path: Path, title: str) -> plt.Figure:
+    """Drilling and hand force, drill velocity, w and alpha over one trial; distraction red,
+    gaze on surgery objects grey."""
+    t = logs["t"]
+    dt = float(np.median(np.diff(t)))
+    phase = distraction_window(logs)
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    a1.plot(t, smooth(logs["thrust"][:, 0], dt), color="k", label="drilling force")
+    a1.plot(t, smooth(logs["f_hand_T"][:, 2], dt), color="#3b75af", label="participant force")
+    a1.set_ylabel("force (N)")
+    a2.plot(t, 1e3 * smooth(logs["depth"][:, 0], dt, deriv=1), color="k")
+    a2.set_ylabel("drill velocity (mm/s)")
+    a3.plot(t, logs["w"][:, 0], color="#3a923a", label="w")
+    if "alpha" in logs:
+        a3.plot(t, logs["alpha"][:, 0], color="#8c564b", ls="--", label="α (filtered)")
+    if "classified" in logs:
+        c = logs["classified"]
+        on = (c[:, 1] == 0) & np.array([is_surgery(int(lab)) for lab in c[:, 2]])
+        _shade(a3, t, on, "0.5", 0.25, "gaze on surgery objects")
+    a3.set_ylabel("weight")
+    a3.set_ylim(-0.05, 1.1)
+    a3.set_xlabel("time (s)")
+    for ax in (a1, a2, a3):
+        _shade(ax, t, phase, "red", 0.12, "distraction")
+        ax.grid(alpha=0.3)
+    a1.legend(loc="upper right", fontsize=8)
+    a3.legend(loc="lower right", fontsize=8)
+    a1.set_title(title + " (force and velocity: Savitzky-Golay, 1 s)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, metadata={"Software": None})
+    return fig

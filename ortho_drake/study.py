@@ -1,0 +1,190 @@
+"""The user study in simulation (paper Sec. IV): P virtual participants x 3 settings.
+
+Each participant (``population.participant``) does full robot control (w = 1), full human
+control (w = 0) and attention-based shared control in a randomized, seeded order, drilling the
+30 mm pilot hole with a 20 s distraction (``ProtocolConfig``). Trials run in parallel over the
+machine's cores, each worker building its own Diagram; every trial has its own seed, so a
+parallel run gives exactly the serial run's numbers.
+
+Output folder: ``trials.csv`` (metrics per trial), ``summary.json`` (mean and SD per setting,
+paired differences of shared control against each baseline with a Wilcoxon signed-rank p-value
+when P >= 6), ``trials/p<i>_<setting>.npz`` (the logged signals), ``fig_metrics.png`` (like the
+paper's Fig. 6) and ``fig_overview.png`` (participant 0's shared trial, like Fig. 7).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import multiprocessing
+import os
+import sys
+import zipfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import wilcoxon
+
+from ortho_drake.metrics import METRICS, trial_metrics
+from ortho_drake.population import SETTINGS, setting_order, trial_scenario
+from ortho_drake.scenario import Scenario, dump_scenario, load_scenario
+
+
+class StudyError(ValueError):
+    """A study cannot run as asked; the message says which argument and why."""
+
+
+def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Like numpy.savez, but byte-for-byte reproducible (fixed zip timestamps)."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name, array in sorted(arrays.items()):
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asanyarray(array), allow_pickle=False)
+            z.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)),
+                       buf.getvalue())
+
+
+def _run_one(job: tuple[str, int, int, str, str, bool]) -> dict:
+    """Worker: one trial. Returns its metrics row (the logs are written to disk)."""
+    from ortho_drake.trial import run_trial
+
+    text, index, order, setting, out_dir, force_w1 = job
+    base = load_scenario(scenario_text=text)
+    s = trial_scenario(base, index, setting)
+    if force_w1 and setting == "shared":
+        s.setting = "robot"  # the attention model disabled: w forced to 1
+    logs, _ = run_trial(s)
+    save_npz(Path(out_dir) / "trials" / f"p{index}_{setting}.npz", logs)
+    row = {"participant": index, "setting": setting, "order": order, "seed": s.seed}
+    row.update(trial_metrics(logs))
+    return row
+
+
+def _check_output(out_dir: Path) -> None:
+    try:
+        (out_dir / "trials").mkdir(parents=True, exist_ok=True)
+        probe = out_dir / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise StudyError(f"output folder {str(out_dir)!r} is not writable: {e}") from None
+
+
+def _progress(done: int, total: int) -> None:
+    width = 30
+    filled = int(width * done / total)
+    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} trials")
+    if done == total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: int | None = None,
+               progress: bool = False, force_w1: bool = False,
+               settings: tuple[str, ...] = SETTINGS) -> list[dict]:
+    """Runs P x 3 trials (in parallel over ``workers`` processes); returns the metric rows in
+    (participant, setting) order. ``settings`` restricts the settings run; ``force_w1`` runs
+    the shared setting with the attention model disabled (w forced to 1)."""
+    if participants < 1:
+        raise StudyError(f"participants = {participants}: the study needs at least 1")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if workers < 1:
+        raise StudyError(f"workers = {workers}: must be at least 1")
+    out_dir = Path(out_dir)
+    _check_output(out_dir)
+    text = dump_scenario(scenario)
+    jobs = [(text, i, k, setting, str(out_dir), force_w1) for i in range(participants)
+            for k, setting in enumerate(setting_order(scenario, i)) if setting in settings]
+    rows = []
+    if workers == 1 or len(jobs) == 1:
+        for job in jobs:
+            rows.append(_run_one(job))
+            if progress:
+                _progress(len(rows), len(jobs))
+    else:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as ex:
+            for row in ex.map(_run_one, jobs):
+                rows.append(row)
+                if progress:
+                    _progress(len(rows), len(jobs))
+    return sorted(rows, key=lambda r: (r["participant"], SETTINGS.index(r["setting"])))
+
+
+def summarize(rows: list[dict]) -> dict:
+    """Mean and SD per setting; paired differences of shared control vs the baselines."""
+    participants = sorted({r["participant"] for r in rows})
+    by = {(r["participant"], r["setting"]): r for r in rows}
+    summary: dict = {"participants": len(participants), "settings": {}, "shared_minus": {}}
+    for setting in SETTINGS:
+        vals = {m: np.array([by[p, setting][m] for p in participants]) for m in METRICS}
+        summary["settings"][setting] = {
+            m: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1
+                else 0.0} for m, v in vals.items()}
+    for other in ("robot", "human"):
+        entry = {}
+        for m in METRICS:
+            d = np.array([by[p, "shared"][m] - by[p, other][m] for p in participants])
+            item = {"mean": float(np.mean(d)),
+                    "sd": float(np.std(d, ddof=1)) if len(d) > 1 else 0.0}
+            if len(d) >= 6 and np.all(np.isfinite(d)) and np.any(d != 0):
+                item["wilcoxon_p"] = float(wilcoxon(d).pvalue)
+            entry[m] = item
+        summary["shared_minus"][other] = entry
+    return summary
+
+
+def format_table(summary: dict) -> str:
+    """The printed table: mean ± SD per setting, and the paired differences."""
+    names = {"distraction_displacement_m": ("movement in distraction", "mm", 1e3),
+             "distraction_std_m": ("SD of position in distraction", "mm", 1e3),
+             "distraction_path_m": ("path length in distraction", "mm", 1e3),
+             "impulse_Ns": ("impulse of the participant", "N·s", 1.0),
+             "completion_time_s": ("completion time", "s", 1.0),
+             "max_lateral_m": ("max lateral deviation", "mm", 1e3),
+             "peak_thrust_N": ("peak thrust", "N", 1.0)}
+    lines = [f"{'metric':36s}" + "".join(f"{s:>18s}" for s in SETTINGS)
+             + f"{'shared-robot':>18s}{'shared-human':>18s}"]
+    for m, (label, unit, k) in names.items():
+        cells = []
+        for s in SETTINGS:
+            e = summary["settings"][s][m]
+            cells.append(f"{e['mean'] * k:9.3g} ± {e['sd'] * k:<6.2g}")
+        for other in ("robot", "human"):
+            e = summary["shared_minus"][other][m]
+            p = f" p={e['wilcoxon_p']:.2g}" if "wilcoxon_p" in e else ""
+            cells.append(f"{e['mean'] * k:9.3g}{p:>9s}")
+        lines.append(f"{label + ' (' + unit + ')':36s}" + "".join(f"{c:>18s}" for c in cells))
+    lines.append(f"(mean ± SD over {summary['participants']} participants; paired differences "
+                 "with a Wilcoxon signed-rank p-value from 6 participants on)")
+    return "\n".join(lines)
+
+
+def write_outputs(rows: list[dict], out_dir: Path) -> dict:
+    """trials.csv, summary.json and the two figures; returns the summary."""
+    from ortho_drake.plots import metrics_figure, overview_figure
+
+    out_dir = Path(out_dir)
+    with open(out_dir / "trials.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    summary = summarize(rows)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    metrics_figure(rows, out_dir / "fig_metrics.png")
+    first = min(r["participant"] for r in rows)
+    with np.load(out_dir / "trials" / f"p{first}_shared.npz") as logs:
+        overview_figure(dict(logs), out_dir / "fig_overview.png",
+                        f"Participant {first}, attention-based shared control")
+    return summary
+
+
+def run_study(scenario: Scenario, participants: int = 3, out_dir: Path = Path("out/study"),
+              workers: int | None = None, progress: bool = False) -> dict:
+    """Runs the study and writes every output; returns the summary."""
+    rows = run_trials(scenario, participants, out_dir, workers, progress)
+    return write_outputs(rows, out_dir)

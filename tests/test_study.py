@@ -1,0 +1,143 @@
+"""The simulated user study: population, metrics, the paper's ordering, reproducibility,
+figures, bad input."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ortho_drake.cli import main
+from ortho_drake.metrics import trial_metrics
+from ortho_drake.plots import metrics_figure, overview_figure
+from ortho_drake.population import SETTINGS, participant, setting_order, trial_scenario
+from ortho_drake.scenario import ScenarioError, load_scenario
+from ortho_drake.study import StudyError, run_study, run_trials, summarize
+
+# A short study for the reproducibility checks: a 6 mm hole, fast feeds, a 3 s distraction.
+SHORT = ("{haptic: {v_drill: 0.003}, protocol: {target_depth: 0.006, distraction_depth: 0.002, "
+         "distraction_duration: 3.0}, population: {preferred_speed: {mean: 0.0045, sd: 0.0005, "
+         "lo: 0.003, hi: 0.006}}}")
+
+
+def test_participants_are_seeded_and_differ():
+    s = load_scenario()
+    a, b = participant(s, 0), participant(s, 1)
+    assert participant(s, 0).hand.preferred_speed == a.hand.preferred_speed
+    assert a.hand.preferred_speed != b.hand.preferred_speed
+    assert a.gaze.disengagement != b.gaze.disengagement
+    for i in range(20):
+        p = participant(s, i)
+        sp = s.population.preferred_speed
+        assert sp.lo <= p.hand.preferred_speed <= sp.hi
+        assert sorted(setting_order(s, i)) == sorted(SETTINGS)
+    assert len({tuple(setting_order(s, i)) for i in range(20)}) > 1  # randomized orders
+    seeds = {trial_scenario(s, i, k).seed for i in range(3) for k in SETTINGS}
+    assert len(seeds) == 9
+
+
+def test_metrics_on_known_signals():
+    t = np.arange(0, 10.0001, 0.01)
+    attending = np.where((t >= 2) & (t < 4), 0.0, 1.0)[:, None]
+    p = np.zeros((len(t), 3))
+    p[:, 2] = 0.001 * t  # 1 mm/s along the axis
+    logs = {"t": t, "attending": attending, "p_tip_T": p,
+            "f_hand_T": np.tile([0.0, 3.0, 4.0], (len(t), 1)), "completion_time": np.array([5.0]),
+            "lateral_offset": np.full((len(t), 1), 2e-4), "thrust": np.full((len(t), 1), 6.0)}
+    m = trial_metrics(logs)
+    assert m["distraction_displacement_m"] == pytest.approx(0.002 - 0.00001, rel=1e-3)
+    assert m["distraction_path_m"] == pytest.approx(m["distraction_displacement_m"])
+    assert m["distraction_std_m"] == pytest.approx(0.002 / np.sqrt(12), rel=0.02)
+    assert m["impulse_Ns"] == pytest.approx(5.0 * 5.0, rel=0.01)  # |f| = 5 N until 5 s
+    assert (m["completion_time_s"], m["max_lateral_m"], m["peak_thrust_N"]) == (5.0, 2e-4, 6.0)
+
+
+@pytest.fixture(scope="module")
+def paper_study(tmp_path_factory):
+    """The default study: the paper's parameters, default population, 3 participants."""
+    out = tmp_path_factory.mktemp("study")
+    s = load_scenario()
+    rows = run_trials(s, 3, out, workers=2)
+    return s, rows, out
+
+
+def test_default_study_reproduces_the_papers_ordering(paper_study):
+    _, rows, _ = paper_study
+    summary = summarize(rows)
+    mean = {k: {m: v["mean"] for m, v in summary["settings"][k].items()} for k in SETTINGS}
+    # Margins found on this machine (seed 0): displacement shared ~1 mm vs robot ~6.7 mm,
+    # SD ~0.3 mm vs ~1.9 mm; impulse shared ~ half of human's. The test asks for a factor 2.
+    assert mean["shared"]["distraction_displacement_m"] * 2 < \
+        mean["robot"]["distraction_displacement_m"]
+    assert mean["shared"]["distraction_std_m"] * 2 < mean["robot"]["distraction_std_m"]
+    assert mean["shared"]["impulse_Ns"] * 1.5 < mean["human"]["impulse_Ns"]
+    # Every participant shows it, not only the means.
+    by = {(r["participant"], r["setting"]): r for r in rows}
+    for p in range(3):
+        assert by[p, "shared"]["distraction_displacement_m"] < \
+            by[p, "robot"]["distraction_displacement_m"]
+        assert by[p, "shared"]["impulse_Ns"] < by[p, "human"]["impulse_Ns"]
+    for r in rows:
+        assert r["completion_time_s"] < 120.0  # every hole finished
+
+
+def test_without_attention_the_distraction_movement_comes_back(paper_study):
+    s, rows, out = paper_study
+    # Participant 0 only: one more full trial is enough to show it and keeps CI short.
+    forced = run_trials(s, 1, out / "forced", workers=1, force_w1=True, settings=("shared",))
+    by = {(r["participant"], r["setting"]): r for r in rows}
+    for r in forced:
+        p = r["participant"]
+        assert r["distraction_displacement_m"] > 3 * by[p, "shared"]["distraction_displacement_m"]
+        assert r["distraction_displacement_m"] == pytest.approx(
+            by[p, "robot"]["distraction_displacement_m"], rel=0.3)
+
+
+def test_parallel_and_serial_runs_write_identical_files(tmp_path):
+    s = load_scenario(scenario_text=SHORT)
+    run_study(s, 1, tmp_path / "serial", workers=1)
+    run_study(s, 1, tmp_path / "parallel", workers=2)
+    files = sorted(p.relative_to(tmp_path / "serial") for p in (tmp_path / "serial").rglob("*")
+                   if p.is_file())
+    assert Path("trials.csv") in files and Path("summary.json") in files
+    assert len([f for f in files if f.suffix == ".npz"]) == 3
+    for f in files:
+        assert (tmp_path / "serial" / f).read_bytes() == (tmp_path / "parallel" / f).read_bytes(), f
+
+
+def test_figures_have_units_legends_and_shaded_phases(tmp_path):
+    s = load_scenario(scenario_text=SHORT)
+    run_study(s, 1, tmp_path, workers=1)
+    import csv
+    rows = [{k: (float(v) if k not in ("setting",) else v) for k, v in r.items()}
+            for r in csv.DictReader(open(tmp_path / "trials.csv"))]
+    fig = metrics_figure(rows, tmp_path / "m.png")
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels == ["drill movement in distraction (mm)",
+                      "SD of drill position in distraction (mm)",
+                      "impulse of the participant (N·s)"]
+    assert fig.axes[0].get_legend() is not None
+    with np.load(tmp_path / "trials" / "p0_shared.npz") as logs:
+        fig = overview_figure(dict(logs), tmp_path / "o.png", "t")
+    a1, a2, a3 = fig.axes
+    assert "(N)" in a1.get_ylabel() and "(mm/s)" in a2.get_ylabel() and a3.get_xlabel()
+    legend = [t.get_text() for t in a3.get_legend().get_texts()]
+    assert {"w", "distraction", "gaze on surgery objects"} <= set(legend)
+    red = [p for p in a1.patches if p.get_facecolor()[0] == 1.0 and p.get_facecolor()[1] == 0]
+    assert red  # the distraction phase is shaded
+    for name in ("fig_metrics.png", "fig_overview.png"):
+        assert (tmp_path / name).stat().st_size > 20_000
+
+
+def test_bad_study_input_is_refused(tmp_path, capsys):
+    s = load_scenario(scenario_text=SHORT)
+    with pytest.raises(StudyError, match="participants = 0: the study needs at least 1"):
+        run_trials(s, 0, tmp_path)
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(StudyError, match=f"output folder '{blocker}/out' is not writable"):
+        run_trials(s, 1, blocker / "out")
+    assert main(["study", "-n", "0", "--out", str(tmp_path / "x")]) == 2
+    assert "participants = 0" in capsys.readouterr().err
+    with pytest.raises(ScenarioError, match="distraction_duration = 150.0 s is not shorter"):
+        load_scenario(scenario_text="{protocol: {distraction_duration: 150.0}}")
+    assert main(["study", "--scenario_text", "{protocol: {distraction_duration: 150.0}}"]) == 2
