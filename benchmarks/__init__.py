@@ -1,0 +1,1 @@
+"""Benchmarks of ortho-drake: ``python -m benchmarks [--quick] [--out FILE]``."""

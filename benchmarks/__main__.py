@@ -1,0 +1,199 @@
+"""Prints (and writes) a JSON object of speed figures with their targets.
+
+    python -m benchmarks [--out benchmarks/results.json] [--quick]
+
+Figures (median of repeats, with min and max):
+1. real-time factor of the full shared-control Diagram (default scenario, 60 s simulated) and of
+   the bare UR5 plant with its low-level controller at the same step; their cost ratio;
+2. cost per 1 kHz tick of the interaction path (shared impedance controller update, allocation
+   weight, affine map), mean / p50 / p99 in microseconds;
+3. GMM refit time at the configured history, 30 Hz and 90 Hz gaze;
+4. ray cast per gaze sample against the default scene, with its triangle count;
+5. study throughput, trials per minute with 1 worker and with 2 (a short study).
+Targets (2-core machine): RTF >= 20 and cost <= 2x the bare plant; 1 kHz path p99 <= 100 us;
+GMM refit <= 5 ms; ray cast <= 200 us on >= 20k triangles; 2 workers >= 1.8x 1 worker.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _stats(values: list[float]) -> dict:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values),
+            "repeats": len(values)}
+
+
+def machine() -> dict:
+    model = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cores": os.cpu_count(), "cpu": model, "python": platform.python_version()}
+
+
+def real_time_factor(duration: float, repeats: int) -> dict:
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from ortho_drake.scenario import load_scenario
+    from ortho_drake.station import add_ur5_hardware, initial_configuration
+    from ortho_drake.trial import build_trial, simulate_trial
+
+    s = load_scenario(scenario_text="{setting: shared}")
+    full, bare = [], []
+    for _ in range(repeats):
+        trial = build_trial(s)
+        t0 = time.perf_counter()
+        simulate_trial(trial, s, duration)
+        full.append(duration / (time.perf_counter() - t0))
+        builder = DiagramBuilder()
+        q0, _ = initial_configuration(s)
+        ur5 = add_ur5_hardware(builder, s, q0)
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
+        builder.Connect(zero.get_output_port(), ur5.speedj.GetInputPort("v_cmd"))
+        sim = Simulator(builder.Build())
+        sim.Initialize()
+        t0 = time.perf_counter()
+        sim.AdvanceTo(duration)
+        bare.append(duration / (time.perf_counter() - t0))
+    f, b = _stats(full), _stats(bare)
+    return {"full_diagram_rtf": f, "bare_ur5_rtf": b, "simulated_s": duration,
+            "cost_ratio_full_over_bare": b["median"] / f["median"]}
+
+
+def interaction_path(ticks: int) -> dict:
+    from ortho_drake.scenario import Scenario
+    from ortho_drake.systems.affine_map import HapticToRobotMap, task_frame
+    from ortho_drake.systems.shared_impedance import SharedImpedanceController
+    from ortho_drake.systems.weight import AllocationWeight
+
+    s = Scenario()
+    ctrl = SharedImpedanceController(s.haptic)
+    weight = AllocationWeight(s.attention)
+    amap = HapticToRobotMap(s.patient, s.map.k_scale, task_frame(s.patient).rotation())
+    cc, wc, mc = ctrl.CreateDefaultContext(), weight.CreateDefaultContext(), \
+        amap.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    times = []
+    for _ in range(ticks):
+        x = rng.normal(0, 1e-3, 3)
+        t0 = time.perf_counter()
+        weight.get_input_port().FixValue(wc, [0.6])
+        w = weight.get_output_port().Eval(wc)
+        ctrl.GetInputPort("w").FixValue(cc, w)
+        ctrl.GetInputPort("f_sensor_T").FixValue(cc, [0.1, -0.1, -4.0])
+        ctrl.GetInputPort("x_T").FixValue(cc, x)
+        ctrl.GetInputPort("xdot_T").FixValue(cc, [0.0, 0.0, 1e-3])
+        ctrl.CalcForcedDiscreteVariableUpdate(cc)
+        amap.get_input_port().FixValue(mc, x)
+        amap.GetOutputPort("X_WD_des").Eval(mc)
+        times.append((time.perf_counter() - t0) * 1e6)
+    times = np.array(times[100:])
+    return {"mean_us": float(times.mean()), "p50_us": float(np.percentile(times, 50)),
+            "p99_us": float(np.percentile(times, 99)), "ticks": int(len(times))}
+
+
+def gmm_refit(repeats: int) -> dict:
+    from ortho_drake.attention_pipeline import run_gaze_only
+    from ortho_drake.fixation import OnlineFixationSegmenter
+    from ortho_drake.scenario import load_scenario
+
+    out = {}
+    for rate in (30.0, 90.0):
+        s = load_scenario(scenario_text=f"{{eye_tracker: {{rate: {rate}}}}}")
+        logs = run_gaze_only(s, s.segmenter.history + 1.0)
+        seg = OnlineFixationSegmenter(s.segmenter)
+        g = logs["gaze"]
+        for row in g:
+            seg.push(float(row[0]), row[6:9], row[1] > 0.5)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            seg._refit()
+            times.append((time.perf_counter() - t0) * 1e3)
+        out[f"{int(rate)}Hz_ms"] = _stats(times)
+        out[f"{int(rate)}Hz_history_samples"] = len(seg.history)
+    return out
+
+
+def ray_cast(casts: int) -> dict:
+    from ortho_drake.scenario import Scenario
+    from ortho_drake.scene import GazeScene
+
+    s = Scenario()
+    scene = GazeScene(s)
+    eye = np.array(s.scene.p_R_eye)
+    rng = np.random.default_rng(1)
+    targets = scene.X_RTh.translation() + rng.normal(0, 0.15, (casts, 3))
+    times = []
+    for p in targets:
+        t0 = time.perf_counter()
+        scene.cast(eye, p - eye, np.zeros(3))
+        times.append((time.perf_counter() - t0) * 1e6)
+    return {"per_sample_us": _stats(times), "triangles": scene.triangle_count}
+
+
+def study_throughput() -> dict:
+    from ortho_drake.scenario import load_scenario
+    from ortho_drake.study import run_trials
+
+    s = load_scenario(scenario_text=(
+        "{haptic: {v_drill: 0.003}, protocol: {target_depth: 0.01, distraction_depth: 0.004, "
+        "distraction_duration: 5.0}, population: {preferred_speed: {mean: 0.0045, sd: 0.0005, "
+        "lo: 0.003, hi: 0.006}}}"))
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            rows = run_trials(s, 2, Path(d) / str(workers), workers=workers)
+            out[f"{workers}_worker_trials_per_min"] = len(rows) / (time.perf_counter() - t0) * 60
+    out["speedup_2_over_1"] = out["2_worker_trials_per_min"] / out["1_worker_trials_per_min"]
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results.json"))
+    parser.add_argument("--quick", action="store_true", help="fewer repeats, 10 s simulated")
+    args = parser.parse_args()
+    quick = args.quick
+    result = {"machine": machine()}
+    result["real_time"] = real_time_factor(10.0 if quick else 60.0, 1 if quick else 3)
+    result["interaction_path_1kHz"] = interaction_path(2000 if quick else 20000)
+    result["gmm_refit"] = gmm_refit(5 if quick else 20)
+    result["ray_cast"] = ray_cast(500 if quick else 5000)
+    result["study_throughput"] = study_throughput()
+    rt, ip, gm, rc = (result["real_time"], result["interaction_path_1kHz"], result["gmm_refit"],
+                      result["ray_cast"])
+    result["targets"] = {
+        "full_rtf_ge_20": rt["full_diagram_rtf"]["median"] >= 20,
+        "cost_le_2x_bare": rt["cost_ratio_full_over_bare"] <= 2,
+        "path_p99_le_100us": ip["p99_us"] <= 100,
+        "gmm_refit_le_5ms": max(gm["30Hz_ms"]["median"], gm["90Hz_ms"]["median"]) <= 5,
+        "ray_cast_le_200us_on_20k": rc["per_sample_us"]["median"] <= 200
+        and rc["triangles"] >= 20000,
+        "two_workers_ge_1_8x": result["study_throughput"]["speedup_2_over_1"] >= 1.8,
+    }
+    text = json.dumps(result, indent=2)
+    print(text)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
