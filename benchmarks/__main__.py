@@ -77,31 +77,31 @@ def real_time_factor(duration: float, repeats: int) -> dict:
 
 
 def interaction_path(ticks: int) -> dict:
+    """One 1 kHz tick of the path: the controller's discrete update (eq. 9 with the feedback
+    filter), the weight (eq. 2) and the affine map (eq. 3), with inputs that change each tick."""
+    from ortho_drake.fixation import allocation_weight
     from ortho_drake.scenario import Scenario
     from ortho_drake.systems.affine_map import HapticToRobotMap, task_frame
     from ortho_drake.systems.shared_impedance import SharedImpedanceController
-    from ortho_drake.systems.weight import AllocationWeight
 
     s = Scenario()
     ctrl = SharedImpedanceController(s.haptic)
-    weight = AllocationWeight(s.attention)
     amap = HapticToRobotMap(s.patient, s.map.k_scale, task_frame(s.patient).rotation())
-    cc, wc, mc = ctrl.CreateDefaultContext(), weight.CreateDefaultContext(), \
-        amap.CreateDefaultContext()
+    cc = ctrl.CreateDefaultContext()
+    ports = [ctrl.GetInputPort(n) for n in ("w", "f_sensor_T", "x_T", "xdot_T")]
+    values = [p.FixValue(cc, np.zeros(p.size())) for p in ports]  # updated in place below
+    discrete = ctrl.AllocateDiscreteVariables()
     rng = np.random.default_rng(0)
+    xs = rng.normal(0, 1e-3, (ticks, 3))
     times = []
-    for _ in range(ticks):
-        x = rng.normal(0, 1e-3, 3)
+    for k in range(ticks):
+        x = xs[k]
         t0 = time.perf_counter()
-        weight.get_input_port().FixValue(wc, [0.6])
-        w = weight.get_output_port().Eval(wc)
-        ctrl.GetInputPort("w").FixValue(cc, w)
-        ctrl.GetInputPort("f_sensor_T").FixValue(cc, [0.1, -0.1, -4.0])
-        ctrl.GetInputPort("x_T").FixValue(cc, x)
-        ctrl.GetInputPort("xdot_T").FixValue(cc, [0.0, 0.0, 1e-3])
-        ctrl.CalcForcedDiscreteVariableUpdate(cc)
-        amap.get_input_port().FixValue(mc, x)
-        amap.GetOutputPort("X_WD_des").Eval(mc)
+        w = allocation_weight(0.6 + 1e-6 * k, s.attention.alpha0, s.attention.alpha1)
+        values[0].GetMutableData().get_mutable_value().SetAtIndex(0, w)
+        values[2].GetMutableData().get_mutable_value().SetFromVector(x)
+        ctrl.CalcForcedDiscreteVariableUpdate(cc, discrete)
+        amap.p_WD(x)
         times.append((time.perf_counter() - t0) * 1e6)
     times = np.array(times[100:])
     return {"mean_us": float(times.mean()), "p50_us": float(np.percentile(times, 50)),

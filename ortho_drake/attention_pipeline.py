@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+from pydrake.systems.primitives import ConstantVectorSource
 
+from ortho_drake.logs import add_loggers
 from ortho_drake.scenario import Scenario
 from ortho_drake.scene import GazeScene
 from ortho_drake.systems.attention import AttentionEstimator, FixationSegmenter
@@ -77,10 +78,7 @@ def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None 
     ports["sample"] = source.GetOutputPort("gaze_sample")
     for name in ("gaze", "classified", "alpha", "alpha_raw", "w"):
         ports[name] = pipeline.GetOutputPort(name)
-    sinks = {name: builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
-             for name, port in ports.items()}
-    for name, port in ports.items():
-        builder.Connect(port, sinks[name].get_input_port())
+    sinks = add_loggers(builder, ports, period)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(duration)

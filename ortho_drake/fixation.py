@@ -18,7 +18,8 @@ larger mean are saccades, the others fixations. Decisions, documented:
   and missed the saccades; on speed, the narrow fixation component and the wide saccade
   component separate at every headset rate: tests/test_attention.py measures it.)
 - Refit schedule: at the first sample at or after each multiple of ``refit_interval`` (in
-  sample time), on the samples of the last ``history`` seconds; classification of a sample uses
+  sample time), on the samples of the last ``history`` seconds, warm-started from the previous
+  fit; classification of a sample uses
   the model fitted so far (a refit at a sample happens before it is classified).
 - A sample is a saccade if the saccade component is the more probable one and its speed is
   above the fixation component's mean: the saccade component is much wider, and without the
@@ -117,8 +118,11 @@ class OnlineFixationSegmenter:
     def _refit(self) -> None:
         cfg = self.config
         data = np.array([x for _, x in self.history])[:, None]
-        gmm = GaussianMixture(n_components=2, random_state=self.seed, n_init=1,
-                              means_init=[[data.min()], [data.max()]])
+        if self.model is None:
+            gmm = GaussianMixture(n_components=2, random_state=self.seed, n_init=1,
+                                  means_init=[[data.min()], [data.max()]], warm_start=True)
+        else:
+            gmm = self.model  # warm start from the last fit: a few EM iterations suffice
         gmm.fit(data)
         means = gmm.means_[:, 0]
         self.model = gmm

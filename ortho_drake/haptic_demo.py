@@ -21,10 +21,10 @@ from pydrake.systems.primitives import (
     MatrixGain,
     Multiplexer,
     TrajectorySource,
-    VectorLogSink,
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from ortho_drake.logs import add_loggers, read_logs
 from ortho_drake.scenario import Scenario
 from ortho_drake.systems.distraction import DistractionSchedule
 from ortho_drake.systems.haptic_plant import HapticPlant
@@ -166,18 +166,9 @@ def build_haptic_demo(scenario: Scenario) -> DemoRun:
     schedule = builder.AddNamedSystem("distraction", DistractionSchedule(scenario.protocol))
     builder.Connect(depth.get_output_port(), schedule.GetInputPort("depth"))
     builder.Connect(schedule.GetOutputPort("attending"), loop.GetInputPort("attending"))
-    loggers = {}
-    for name in LOGGED:
-        port = loop.GetOutputPort(name)
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(),
-                                                                   scenario.log_period))
-        builder.Connect(port, sink.get_input_port())
-        loggers[name] = sink
-    for name, src in (("w", w), ("f_sensor_T", thrust)):
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(
-            src.get_output_port().size(), scenario.log_period))
-        builder.Connect(src.get_output_port(), sink.get_input_port())
-        loggers[name] = sink
+    ports = {name: loop.GetOutputPort(name) for name in LOGGED}
+    ports.update(w=w.get_output_port(), f_sensor_T=thrust.get_output_port())
+    loggers = add_loggers(builder, ports, scenario.log_period)
     diagram = builder.Build()
     diagram.set_name("haptic_demo")
     return DemoRun(diagram, loggers)
@@ -191,12 +182,7 @@ def simulate(run: DemoRun, scenario: Scenario, duration: float) -> dict[str, np.
     run.diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
     simulator.Initialize()
     simulator.AdvanceTo(duration)
-    logs: dict[str, np.ndarray] = {}
-    for name, sink in run.loggers.items():
-        log = sink.FindLog(context)
-        logs["t"] = log.sample_times().copy()
-        logs[name] = log.data().T.copy()
-    return logs
+    return read_logs(run.loggers, context)
 
 
 def summarize(logs: dict[str, np.ndarray], scenario: Scenario) -> dict[str, float]:

@@ -15,10 +15,10 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import VectorLogSink
 
 from ortho_drake.attention_pipeline import AttentionPipeline
 from ortho_drake.haptic_demo import piecewise_constant, w_schedule
+from ortho_drake.logs import add_loggers, read_logs
 from ortho_drake.scenario import Scenario
 from ortho_drake.scene import GazeScene
 from ortho_drake.station import Station, make_station
@@ -94,20 +94,10 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
         push_port = piecewise_constant(builder, "push_schedule", times,
                                        np.asarray(forces).T).get_output_port()
     builder.Connect(push_port, st.GetInputPort("f_push_T"))
-    loggers = {}
-    for name in LOGGED:
-        port = st.GetOutputPort(name)
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(),
-                                                                   scenario.log_period))
-        builder.Connect(port, sink.get_input_port())
-        loggers[name] = sink
     extra["attending"] = schedule.GetOutputPort("attending")
-    for name, port in extra.items():
-        # Gaze-rate signals are logged at the scenario's log period too (10 ms < 1/90 s).
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(),
-                                                                   scenario.log_period))
-        builder.Connect(port, sink.get_input_port())
-        loggers[name] = sink
+    # Gaze-rate signals are logged at the scenario's log period too (10 ms < 1/90 s).
+    ports = {name: st.GetOutputPort(name) for name in LOGGED} | extra
+    loggers = add_loggers(builder, ports, scenario.log_period)
     if meshcat is not None:
         from ortho_drake.visualization import add_meshcat
 
@@ -144,11 +134,7 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
     simulator.set_monitor(monitor)
     simulator.Initialize()
     simulator.AdvanceTo(scenario.protocol.duration if duration is None else duration)
-    logs: dict[str, np.ndarray] = {}
-    for name, sink in trial.loggers.items():
-        log = sink.FindLog(context)
-        logs["t"] = log.sample_times().copy()
-        logs[name] = log.data().T.copy()
+    logs = read_logs(trial.loggers, context)
     logs["completion_time"] = np.array([done_at[0] if done_at else np.nan])
     return logs
 
