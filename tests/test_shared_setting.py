@@ -52,3 +52,20 @@ def test_cli_runs_the_shared_setting(tmp_path, capsys):
     assert rc == 0
     logs = np.load(tmp_path / "trial.npz")
     assert {"w", "alpha", "classified", "gaze_truth"} <= set(logs.files)
+
+
+def test_recorded_gaze_replays_through_the_whole_loop(tmp_path):
+    from ortho_drake.attention_pipeline import run_gaze_only
+    from ortho_drake.systems.gaze_replay import write_gaze_csv
+
+    s = load_scenario(scenario_text="{protocol: {distraction_duration: 0.0}}")
+    recorded = run_gaze_only(s, 3.0)["sample"]
+    path = tmp_path / "gaze.csv"
+    write_gaze_csv(path, recorded)
+    s = load_scenario(scenario_text=f"{{setting: shared, gaze_replay: '{path}', protocol: "
+                                    "{duration: 3.0, distraction_duration: 0.0}}")
+    logs, _ = run_trial(s)
+    assert "gaze_truth" not in logs  # replayed: no simulated ground truth
+    stamps = np.unique(logs["classified"][:, 0])
+    assert set(np.round(stamps[stamps >= 0], 9)) <= set(np.round(recorded[:, 0], 9))
+    assert logs["w"][-1, 0] > 0.8  # attending gaze raises w
