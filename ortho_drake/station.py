@@ -10,7 +10,8 @@ spirit of the manipulation course's ``MakeHardwareStation``:
            ``f_cmd_T``, ``f_add_T``, ``fault``, ``force_saturated``; robot ``ur5_state``
            (q, v), ``v_cmd``, ``velocity_limited``, ``p_WD_des``; sensor ``wrench_S``,
            ``ft_saturated``, ``f_sensor_T``; bone ``thrust``, ``depth``, ``front``, ``layer``,
-           ``lateral_offset``; ``X_WD`` (drill tip pose, via ``body_poses``)
+           ``lateral_offset``, ``p_tip_T``; ``body_poses`` and ``query_object`` (for
+           visualization)
 
 The sim-side boxes (haptic plant, hand, UR5 plant with its emulated speedj tracking, F/T
 transducer) speak the port contract of the hardware (see ../shared/design.md): force command

@@ -32,8 +32,6 @@ def test_scene_paths_exist_and_follow_the_run(meshcat):
                  "/ortho/room/bars/alpha", "/ortho/room/bars/depth", "/drake/visualizer"):
         assert meshcat.HasPath(path), path
     overlay = trial.diagram.GetSubsystemByName("meshcat_overlay")
-    context = overlay.GetMyContextFromRoot(trial.diagram.CreateDefaultContext())
-    del context
     # The AR drill is drawn at the handle: the overlay's last pose equals the scene's.
     x_final = logs["x_T"][-1]
     X = overlay.scene.X_R_drill(x_final)
