@@ -240,13 +240,13 @@ class HapticPlant(LeafSystem):
             return f_cmd * (self.config.max_force / norm), True
         return f_cmd, False
 
-    def acceleration(self, theta, thetadot, p, J, f_cmd, f_ext,
+    def acceleration(self, theta, thetadot, p, J, f_dev, f_ext,
                      R_inv: np.ndarray | None = None) -> np.ndarray:
-        """thetaddot from eq. 5 with the device's command path and the joint-limit stops."""
+        """thetaddot from eq. 5 with the device's command path and the joint-limit stops;
+        ``f_dev`` is the handle force command after the ceiling (``limited_command``)."""
         mech, cfg = self.mech, self.config
         xdot = J @ thetadot
         g = mech.gravity_torque(theta, J)
-        f_dev, _ = self.limited_command(f_cmd)
         tau = J.T @ f_dev + (g if cfg.gravity_compensation else 0.0)
         tau_ext = J.T @ f_ext - cfg.joint_damping * thetadot
         # Joint-limit stops: one-sided spring-damper beyond each limit.
@@ -267,7 +267,8 @@ class HapticPlant(LeafSystem):
         key = theta.tobytes()
         J, R_inv = self._J[key] if key in self._J else self.mech.kinematics(theta, p)
         h = self.config.time_step
-        thetadot_new = thetadot + h * self.acceleration(theta, thetadot, p, J, f_cmd, f_ext,
+        f_dev, saturated = self.limited_command(f_cmd)
+        thetadot_new = thetadot + h * self.acceleration(theta, thetadot, p, J, f_dev, f_ext,
                                                         R_inv)
         theta_new = theta + h * thetadot_new
         p_new = self.mech.forward(theta_new)
@@ -275,5 +276,5 @@ class HapticPlant(LeafSystem):
         self._J = {theta_new.tobytes(): (J_new, R_inv_new)}
         for group, value in enumerate((theta_new, thetadot_new, p_new - self.p_HTo,
                                        J_new @ thetadot_new,
-                                       (float(self.limited_command(f_cmd)[1]),))):
+                                       (float(saturated),))):
             discrete_state.set_value(group, value)
