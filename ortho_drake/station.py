@@ -26,7 +26,6 @@ import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, SceneGraph
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Saturation
 
@@ -36,6 +35,7 @@ from ortho_drake.scenario import Scenario
 from ortho_drake.systems.affine_map import HapticToRobotMap, task_frame
 from ortho_drake.systems.drill_bone import DrillBoneForce
 from ortho_drake.systems.ft_sensor import FtSensor, FtToTaskForce
+from ortho_drake.systems.ur5_joint_controller import make_joint_controller
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
 from ortho_drake.systems.ur5_speedj import SpeedjIntegrator
 from ortho_drake.ur5_ik import make_kinematic_ur5, solve_initial_configuration
@@ -67,7 +67,7 @@ class Ur5Hardware:
 
 def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray) -> Ur5Hardware:
     """The discrete UR5 plant (with SceneGraph) whose joints track speedj commands through
-    Drake's InverseDynamicsController (see ur5_speedj.py); starts at q0."""
+    a discrete inverse-dynamics PID (systems/ur5_joint_controller.py); starts at q0."""
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.robot.time_step)
     plant.set_name("ur5_plant")
     instance = add_ur5(plant)
@@ -86,19 +86,17 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
     control_plant = make_kinematic_ur5()
     # PID with a triple closed-loop pole at -omega: the integral removes the steady tracking
     # error under the drilling load, as the CB3's velocity loop does.
-    joint_ctrl = builder.AddNamedSystem("ur5_joint_controller", InverseDynamicsController(
-        control_plant, np.full(6, 3.0 * omega**2), np.full(6, omega**3), np.full(6, 3.0 * omega),
-        True))
+    joint_ctrl = builder.AddSystem(make_joint_controller(
+        control_plant, 3.0 * omega**2, omega**3, 3.0 * omega, scenario.robot.time_step))
     effort = np.array(EFFORT_LIMITS)
     clip = builder.AddNamedSystem("ur5_effort_limits", Saturation(-effort, effort))
     speedj = builder.AddNamedSystem("ur5_speedj", SpeedjIntegrator(
         q0, scenario.robot.time_step, scenario.robot.speedj_acceleration))
     builder.Connect(plant.get_state_output_port(instance),
-                    joint_ctrl.get_input_port_estimated_state())
-    builder.Connect(speedj.GetOutputPort("x_des"), joint_ctrl.get_input_port_desired_state())
-    builder.Connect(speedj.GetOutputPort("a_des"),
-                    joint_ctrl.get_input_port_desired_acceleration())
-    builder.Connect(joint_ctrl.get_output_port_control(), clip.get_input_port())
+                    joint_ctrl.GetInputPort("estimated_state"))
+    builder.Connect(speedj.GetOutputPort("x_des"), joint_ctrl.GetInputPort("desired_state"))
+    builder.Connect(speedj.GetOutputPort("a_des"), joint_ctrl.GetInputPort("desired_acceleration"))
+    builder.Connect(joint_ctrl.GetOutputPort("generalized_force"), clip.get_input_port())
     builder.Connect(clip.get_output_port(), plant.get_actuation_input_port(instance))
     state_split = builder.AddNamedSystem("ur5_state_split", Demultiplexer([6, 6]))
     builder.Connect(plant.get_state_output_port(instance), state_split.get_input_port())
