@@ -58,12 +58,31 @@ def _add_attention(builder: DiagramBuilder, scenario: Scenario, st, schedule) ->
         truth = source.GetOutputPort("truth")
     builder.Connect(source.GetOutputPort("gaze_sample"), pipeline.GetInputPort("gaze_sample"))
     builder.Connect(st.GetOutputPort("x_T"), pipeline.GetInputPort("x_T"))
-    builder.Connect(pipeline.GetOutputPort("w"), st.GetInputPort("w"))
     ports = {name: pipeline.GetOutputPort(name)
              for name in ("w", "alpha", "alpha_raw", "classified", "gaze")}
     if truth is not None:
         ports["gaze_truth"] = truth
     return ports
+
+
+def _add_setting_buttons(builder: DiagramBuilder, scenario: Scenario, meshcat, w_shared):
+    """Interactive runs: Meshcat buttons choose w among robot (1), human (0), shared (the
+    attention pipeline's) and, for the ``schedule`` setting, the demo schedule."""
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from ortho_drake.meshcat_controls import MeshcatSetting
+
+    sources = {"robot": builder.AddSystem(ConstantVectorSource([1.0])).get_output_port(),
+               "human": builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(),
+               "shared": w_shared}
+    if scenario.setting == "schedule":
+        sources["schedule"] = piecewise_constant(builder, "w_source",
+                                                 *w_schedule(scenario)).get_output_port()
+    selector = builder.AddNamedSystem("setting", MeshcatSetting(meshcat, list(sources),
+                                                                scenario.setting))
+    for name, port in sources.items():
+        builder.Connect(port, selector.GetInputPort(f"w_{name}"))
+    return selector
 
 
 def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None,
@@ -72,22 +91,34 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     setting), attending by the distraction schedule, and ``f_push_T`` by ``push`` = (times,
     forces): piecewise-constant extra force on the handle (N, task frame), none by default.
     With a ``meshcat`` the scene is drawn there (ortho_drake/visualization.py); with
-    ``interactive`` too, a Meshcat slider pushes the handle instead of ``push``."""
+    ``interactive`` too, the person at the browser is the surgeon (ortho_drake/meshcat_controls.py):
+    a slider pushes the handle instead of ``push``, buttons start and end the distraction
+    instead of the protocol's schedule and switch the setting (the attention pipeline is then
+    always built, so "shared" can be chosen from any setting)."""
     builder = DiagramBuilder()
     station = make_station(scenario)
     st = builder.AddNamedSystem("station", station.diagram)
-    schedule = builder.AddNamedSystem("distraction", DistractionSchedule(scenario.protocol))
-    builder.Connect(st.GetOutputPort("depth"), schedule.GetInputPort("depth"))
-    builder.Connect(schedule.GetOutputPort("attending"), st.GetInputPort("attending"))
-    if scenario.setting == "shared":
-        extra = _add_attention(builder, scenario, st, schedule)
-    else:
-        w = piecewise_constant(builder, "w_source", *w_schedule(scenario))
-        builder.Connect(w.get_output_port(), st.GetInputPort("w"))
-        extra = {"w": w.get_output_port()}
-    if meshcat is not None and interactive:
-        from ortho_drake.visualization import MeshcatPush
+    interactive = interactive and meshcat is not None
+    if interactive:
+        from ortho_drake.meshcat_controls import MeshcatDistraction, MeshcatPush
 
+        schedule = builder.AddNamedSystem("distraction", MeshcatDistraction(meshcat))
+    else:
+        schedule = builder.AddNamedSystem("distraction", DistractionSchedule(scenario.protocol))
+        builder.Connect(st.GetOutputPort("depth"), schedule.GetInputPort("depth"))
+    builder.Connect(schedule.GetOutputPort("attending"), st.GetInputPort("attending"))
+    extra = {}
+    if scenario.setting == "shared" or interactive:
+        extra = _add_attention(builder, scenario, st, schedule)
+    if interactive:
+        selector = _add_setting_buttons(builder, scenario, meshcat, extra["w"])
+        extra["w"], extra["setting"] = selector.GetOutputPort("w"), selector.GetOutputPort(
+            "setting")
+    elif scenario.setting != "shared":
+        w = piecewise_constant(builder, "w_source", *w_schedule(scenario))
+        extra = {"w": w.get_output_port()}
+    builder.Connect(extra["w"], st.GetInputPort("w"))
+    if interactive:
         push_port = builder.AddNamedSystem("meshcat_push", MeshcatPush(meshcat)).get_output_port()
     else:
         times, forces = push if push is not None else ([0.0], [[0.0, 0.0, 0.0]])

@@ -62,6 +62,9 @@ class SceneOverlay(LeafSystem):
             ("depth", 1))}
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
         self.DeclareInitializationPublishEvent(self._publish)
+        # A forced publish (Diagram.ForcedPublish) draws the given state, as the plant's
+        # MeshcatVisualizer does.
+        self.DeclareForcedPublishEvent(self._publish)
         self._draw_static()
 
     def _draw_static(self) -> None:
@@ -145,18 +148,3 @@ def add_meshcat(builder, ports: dict, meshcat: Meshcat, scenario: Scenario, quer
             builder.Connect(src.get_output_port(), overlay.GetInputPort(name))
     return overlay
 
-
-class MeshcatPush(LeafSystem):
-    """Output ``f_push_T`` (3): the value of the Meshcat slider "push along the axis (N)", a
-    force the person at the browser puts on the handle down the drilling axis."""
-
-    SLIDER = "push along the axis (N)"
-
-    def __init__(self, meshcat: Meshcat, max_force: float = 12.0):
-        super().__init__()
-        self.meshcat = meshcat
-        meshcat.AddSlider(self.SLIDER, -max_force, max_force, 0.1, 0.0)
-        self.DeclareVectorOutputPort("f_push_T", 3, self._calc, {self.time_ticket()})
-
-    def _calc(self, context, output):
-        output.SetFromVector([0.0, 0.0, self.meshcat.GetSliderValue(self.SLIDER)])

@@ -5,13 +5,18 @@ import os
 import shutil
 import subprocess
 
+import msgpack
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.systems.analysis import Simulator
 
 from ortho_drake.cli import main
+from ortho_drake.logs import read_logs
+from ortho_drake.meshcat_controls import MeshcatDistraction, MeshcatSetting
 from ortho_drake.scenario import load_scenario
 from ortho_drake.trial import build_trial, simulate_trial
+from ortho_drake.visualization import ROOM_IN_WORLD
 
 
 @pytest.fixture(scope="module")
@@ -66,3 +71,74 @@ def test_record_writes_an_offline_replay_that_chromium_renders(tmp_path):
     white = (r > 0.8) & (np.abs(b - r) < 0.015) & (np.abs(g - r) < 0.015)
     blue = (b > 0.6) & (r < 0.45)  # the UR5's blue links
     assert white.sum() > 20 and blue.sum() > 50
+
+
+def _packed_transform(meshcat, path: str) -> np.ndarray:
+    """The 4x4 pose Meshcat holds for ``path`` (relative to its parent path), decoded from the
+    message Meshcat would send a browser."""
+    message = msgpack.unpackb(meshcat._GetPackedTransform(path))
+    return np.asarray(message["matrix"]).reshape(4, 4).T  # sent column-major
+
+
+def test_drill_and_gaze_point_in_meshcat_match_the_simulation(meshcat):
+    s = load_scenario(scenario_text="{setting: shared, protocol: {distraction_duration: 0.0}}")
+    trial = build_trial(s, meshcat=meshcat)
+    simulator = Simulator(trial.diagram)
+    simulator.AdvanceTo(1.2)
+    context = simulator.get_context()
+    trial.diagram.ForcedPublish(context)  # draw exactly this state
+    plant = trial.station.plant
+    plant_context = plant.GetMyContextFromRoot(context)
+    drill = plant.GetBodyByName("drill")
+    X_WD = plant.EvalBodyPoseInWorld(plant_context, drill).GetAsMatrix4()
+    assert np.linalg.norm(X_WD[:3, 3]) > 0.1  # a real pose, not the identity
+    np.testing.assert_allclose(_packed_transform(
+        meshcat, f"/drake/visualizer/ur5_drill/{drill.name()}"), X_WD, atol=1e-12)
+    pipeline = trial.diagram.GetSubsystemByName("attention")
+    gaze = pipeline.GetOutputPort("gaze").Eval(pipeline.GetMyContextFromRoot(context))
+    assert gaze[1] == 1.0  # a valid sample at 1.2 s with the surgeon attending
+    X_point = _packed_transform(meshcat, "/ortho/room/gaze/point")
+    np.testing.assert_allclose(X_point[:3, 3], gaze[3:6], atol=1e-12)
+    # /ortho/room is the room frame R placed in the world like the robot's scene.
+    np.testing.assert_allclose(_packed_transform(meshcat, "/ortho/room"),
+                               ROOM_IN_WORLD.GetAsMatrix4(), atol=1e-12)
+
+
+def _click(meshcat, button: str) -> None:
+    """What the browser sends when a button is clicked."""
+    meshcat._InjectWebsocketMessage(msgpack.packb({"type": "button", "name": button}))
+
+
+def test_browser_buttons_start_and_end_a_distraction_and_switch_setting(meshcat):
+    s = load_scenario(scenario_text="{setting: robot}")
+    trial = build_trial(s, meshcat=meshcat, interactive=True)
+    simulator = Simulator(trial.diagram)
+    context = simulator.get_context()
+    st = trial.diagram.GetSubsystemByName("station")
+
+    def inputs():
+        c = st.GetMyContextFromRoot(context)
+        return st.GetInputPort("w").Eval(c)[0], st.GetInputPort("attending").Eval(c)[0]
+
+    simulator.AdvanceTo(0.1)
+    assert inputs() == (1.0, 1.0)  # robot, attending: no protocol distraction in the browser
+    _click(meshcat, "setting: human")
+    _click(meshcat, MeshcatDistraction.START)
+    simulator.AdvanceTo(0.2)
+    assert inputs() == (0.0, 0.0)
+    _click(meshcat, MeshcatDistraction.END)
+    _click(meshcat, "setting: shared")
+    simulator.AdvanceTo(0.3)
+    pipeline = trial.diagram.GetSubsystemByName("attention")
+    w_shared = pipeline.GetOutputPort("w").Eval(pipeline.GetMyContextFromRoot(context))[0]
+    assert inputs() == (w_shared, 1.0)
+    # The logs hold the browser's distraction (its metrics work on it) and the settings used.
+    logs = read_logs(trial.loggers, context)
+    distracted = logs["attending"][:, 0] == 0.0
+    assert 0.08 <= np.ptp(logs["t"][distracted]) <= 0.12
+    assert set(logs["setting"][:, 0]) == {0.0, 1.0, 2.0}
+
+
+def test_meshcat_setting_refuses_an_unknown_initial_setting(meshcat):
+    with pytest.raises(ValueError, match="initial setting 'drone' is not one of"):
+        MeshcatSetting(meshcat, ["robot", "human"], "drone")
