@@ -1,9 +1,11 @@
 """The ``ortho-drake`` command line.
 
     ortho-drake simulate [--scenario_file F --scenario_name N] [--scenario_text YAML]
-                         [--setting robot|human|schedule] [--out DIR] [--graphviz FILE]
+                         [--setting robot|human|shared|schedule] [--out DIR] [--graphviz FILE]
+                         [--meshcat] [--record FILE.html]
     ortho-drake haptic-demo [same options]    the haptic side alone, stand-in thrust
-    ortho-drake study [-n P] [--workers W] [same options]    the simulated user study
+    ortho-drake study [-n P] [--workers W] [--replay P:SETTING] [same options]
+                                              the simulated user study
 
 Scenarios follow Drake's ``hardware_sim``: a file of named scenarios, one name in it, and YAML
 text that overrides fields, e.g. ``--scenario_text "{attention: {alpha0: 0.2}}"``. Without a
@@ -27,7 +29,7 @@ def _add_scenario_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario_text", default="{}",
                         help="YAML overriding scenario fields, e.g. \"{haptic: {v_drill: 0.002}}\"")
     parser.add_argument("--setting", default=None,
-                        help="override the scenario's setting (robot, human, schedule)")
+                        help="override the scenario's setting (robot, human, shared, schedule)")
     parser.add_argument("--out", type=Path, default=Path("out"),
                         help="output folder for logs and summaries (default: out)")
     parser.add_argument("--graphviz", type=Path, default=None,
@@ -53,14 +55,13 @@ def _print_summary(title: str, summary: dict) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from ortho_drake.trial import build_trial, run_trial, simulate_trial, summarize_trial
+    from ortho_drake.trial import build_trial, run_trial, summarize_trial
 
     scenario = _scenario(args)
     if args.graphviz is not None:
         args.graphviz.write_text(build_trial(scenario).diagram.GetGraphvizString(max_depth=2))
     if args.meshcat or args.record is not None:
-        summary = _simulate_with_meshcat(args, scenario, build_trial, simulate_trial,
-                                         summarize_trial)
+        summary = _simulate_with_meshcat(args, scenario, summarize_trial)
     else:
         _, summary = run_trial(scenario, args.out)
     _print_summary(f"drilling trial, setting = {scenario.setting}, seed = {scenario.seed}",
@@ -70,30 +71,27 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_with_meshcat(args, scenario, build_trial, simulate_trial, summarize_trial):
+def _simulate_with_meshcat(args, scenario, summarize_trial):
     import numpy as np
-    from pydrake.geometry import Meshcat, MeshcatParams
 
-    params = MeshcatParams()
-    params.host = "localhost"
-    meshcat = Meshcat(params)
+    from ortho_drake.replay import local_meshcat, simulate_with_meshcat
+
+    meshcat = local_meshcat()
     stop = None
     if args.meshcat:
+        from ortho_drake.meshcat_controls import MeshcatDistraction
+
         scenario.simulator.target_realtime_rate = 1.0
-        print(f"Meshcat: {meshcat.web_url()}  (slider: push the handle; Stop ends the run)")
+        print(f"Meshcat: {meshcat.web_url()}\n  you are the surgeon: the slider pushes the "
+              f"handle, \"{MeshcatDistraction.START}\" / \"{MeshcatDistraction.END}\" "
+              "replace the protocol's distraction, \"setting: ...\" switches w's source, "
+              "Stop ends the run")
         meshcat.AddButton("Stop")
 
         def stop():
             return meshcat.GetButtonClicks("Stop") > 0
-    trial = build_trial(scenario, meshcat=meshcat, interactive=args.meshcat)
+    logs = simulate_with_meshcat(scenario, meshcat, args.record, args.meshcat, stop)
     if args.record is not None:
-        meshcat.StartRecording()
-    logs = simulate_trial(trial, scenario, stop=stop)
-    if args.record is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-        args.record.parent.mkdir(parents=True, exist_ok=True)
-        args.record.write_text(meshcat.StaticHtml())
         print(f"replay: {args.record}")
     args.out.mkdir(parents=True, exist_ok=True)
     np.savez(args.out / "trial.npz", **logs)
@@ -119,13 +117,18 @@ def _study(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     out = args.out if args.out != Path("out") else Path("out/study")
     try:
-        summary = run_study(scenario, args.participants, out, args.workers, progress=True)
+        summary = run_study(scenario, args.participants, out, args.workers, progress=True,
+                            replay=args.replay)
     except StudyError as e:
         print(f"ortho-drake: {e}", file=sys.stderr)
         return 2
     print(format_table(summary))
     print(f"outputs: {out}/ (trials.csv, summary.json, fig_metrics.png, fig_overview.png, "
           "trials/*.npz)")
+    if args.replay is not None:
+        from ortho_drake.study import parse_replay, replay_path
+
+        print(f"replay: {replay_path(out, *parse_replay(args.replay, args.participants))}")
     return 0
 
 
@@ -142,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
                        help="number of virtual participants (default 3, as the paper)")
     study.add_argument("--workers", type=int, default=None,
                        help="parallel worker processes (default: one per core)")
+    study.add_argument("--replay", metavar="P:SETTING", default=None,
+                       help="also write a Meshcat replay of one trial, e.g. 0:shared "
+                            "(OUT/replay_p0_shared.html)")
     args = parser.parse_args(argv)
     try:
         if args.command == "simulate":

@@ -183,8 +183,34 @@ def write_outputs(rows: list[dict], out_dir: Path) -> dict:
     return summary
 
 
+def parse_replay(text: str, participants: int) -> tuple[int, str]:
+    """``"P:SETTING"`` (e.g. ``"0:shared"``) -> (P, SETTING), checked against the study."""
+    index, sep, setting = text.partition(":")
+    if not sep or not index.strip().isdigit():
+        raise StudyError(f"replay = {text!r}: expected PARTICIPANT:SETTING, e.g. 0:shared")
+    index, setting = int(index), setting.strip()
+    if index >= participants:
+        raise StudyError(f"replay participant = {index}: the study has participants "
+                         f"0..{participants - 1}")
+    if setting not in SETTINGS:
+        raise StudyError(f"replay setting = {setting!r}: must be one of {', '.join(SETTINGS)}")
+    return index, setting
+
+
+def replay_path(out_dir: Path, index: int, setting: str) -> Path:
+    return Path(out_dir) / f"replay_p{index}_{setting}.html"
+
+
 def run_study(scenario: Scenario, participants: int = 3, out_dir: Path = Path("out/study"),
-              workers: int | None = None, progress: bool = False) -> dict:
-    """Runs the study and writes every output; returns the summary."""
+              workers: int | None = None, progress: bool = False,
+              replay: str | None = None) -> dict:
+    """Runs the study and writes every output; returns the summary. ``replay`` =
+    ``"P:SETTING"`` also writes that trial's Meshcat replay (``replay_pP_SETTING.html``)."""
+    chosen = parse_replay(replay, participants) if replay is not None else None
     rows = run_trials(scenario, participants, out_dir, workers, progress)
-    return write_outputs(rows, out_dir)
+    summary = write_outputs(rows, out_dir)
+    if chosen is not None:
+        from ortho_drake.replay import write_replay
+
+        write_replay(trial_scenario(scenario, *chosen), replay_path(out_dir, *chosen))
+    return summary

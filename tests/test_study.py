@@ -10,6 +10,7 @@ from ortho_drake.cli import main
 from ortho_drake.metrics import trial_metrics
 from ortho_drake.plots import metrics_figure, overview_figure
 from ortho_drake.population import SETTINGS, participant, setting_order, trial_scenario
+from ortho_drake.replay import write_replay
 from ortho_drake.scenario import ScenarioError, load_scenario
 from ortho_drake.study import StudyError, run_study, run_trials, summarize
 
@@ -105,9 +106,16 @@ def test_parallel_and_serial_runs_write_identical_files(tmp_path):
         assert (tmp_path / "serial" / f).read_bytes() == (tmp_path / "parallel" / f).read_bytes(), f
 
 
-def test_figures_have_units_legends_and_shaded_phases(tmp_path):
+def test_figures_have_units_legends_and_shaded_phases_and_a_replay_is_written(tmp_path):
     s = load_scenario(scenario_text=SHORT)
-    run_study(s, 1, tmp_path, workers=1)
+    run_study(s, 1, tmp_path, workers=2, replay="0:shared")
+    html = (tmp_path / "replay_p0_shared.html").read_text()
+    assert "animation" in html and len(html) > 100_000
+    # The replay shows the study's trial: drawing it changes no simulated value.
+    replayed = write_replay(trial_scenario(s, 0, "shared"), tmp_path / "again.html")
+    with np.load(tmp_path / "trials" / "p0_shared.npz") as logs:
+        np.testing.assert_array_equal(replayed["p_tip_T"], logs["p_tip_T"])
+        np.testing.assert_array_equal(replayed["w"], logs["w"])
     import csv
     rows = [{k: (float(v) if k not in ("setting",) else v) for k, v in r.items()}
             for r in csv.DictReader(open(tmp_path / "trials.csv"))]
@@ -142,3 +150,10 @@ def test_bad_study_input_is_refused(tmp_path, capsys):
     with pytest.raises(ScenarioError, match="distraction_duration = 150.0 s is not shorter"):
         load_scenario(scenario_text="{protocol: {distraction_duration: 150.0}}")
     assert main(["study", "--scenario_text", "{protocol: {distraction_duration: 150.0}}"]) == 2
+    for replay, message in (("shared", "expected PARTICIPANT:SETTING"),
+                            ("3:shared", "replay participant = 3: the study has participants 0..2"),
+                            ("0:drone", "replay setting = 'drone': must be one of")):
+        with pytest.raises(StudyError, match=message):
+            run_study(s, 3, tmp_path / "r", replay=replay)
+    assert main(["study", "--replay", "0:drone", "--out", str(tmp_path / "y")]) == 2
+    assert "replay setting = 'drone'" in capsys.readouterr().err

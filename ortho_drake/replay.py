@@ -1,0 +1,50 @@
+"""Self-contained Meshcat replays of a trial: Drake's Meshcat recording, saved with
+``StaticHtml`` as one .html file that opens offline in a browser.
+
+Used by ``ortho-drake simulate --record FILE.html`` and ``ortho-drake study --replay P:SETTING``.
+Every system of a trial is discrete, so drawing and recording it changes no simulated value:
+the replay shows exactly the run the logs hold.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams
+
+from ortho_drake.scenario import Scenario
+
+
+def local_meshcat() -> Meshcat:
+    """A Meshcat server bound to localhost on a free port (nothing is exposed outside)."""
+    params = MeshcatParams()
+    params.host = "localhost"
+    return Meshcat(params)
+
+
+def simulate_with_meshcat(scenario: Scenario, meshcat: Meshcat, record: Path | None = None,
+                          interactive: bool = False,
+                          stop: Callable[[], bool] | None = None) -> dict[str, np.ndarray]:
+    """Simulates one trial drawn in ``meshcat`` (``interactive``: the browser is the surgeon,
+    see ``ortho_drake.meshcat_controls``); with ``record``, writes the replay there. Returns
+    the logs."""
+    from ortho_drake.trial import build_trial, simulate_trial
+
+    trial = build_trial(scenario, meshcat=meshcat, interactive=interactive)
+    if record is not None:
+        record = Path(record)
+        record.parent.mkdir(parents=True, exist_ok=True)
+        meshcat.StartRecording()
+    logs = simulate_trial(trial, scenario, stop=stop)
+    if record is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        record.write_text(meshcat.StaticHtml())
+    return logs
+
+
+def write_replay(scenario: Scenario, html: Path) -> dict[str, np.ndarray]:
+    """Re-simulates the trial ``scenario`` headless and writes its replay to ``html``."""
+    return simulate_with_meshcat(scenario, local_meshcat(), record=html)
