@@ -21,8 +21,9 @@ from pydrake.systems.primitives import DiscreteTimeIntegrator, MatrixGain, Multi
 
 def make_joint_controller(control_plant: MultibodyPlant, kp: float, ki: float, kd: float,
                           period: float) -> Diagram:
-    """A Diagram with inputs ``estimated_state`` (12), ``desired_state`` (12), ``desired_acceleration``
-    (6) and output ``generalized_force`` (6, N*m): the law above with scalar gains per joint."""
+    """A Diagram with inputs ``estimated_state`` (12), ``desired_state`` (12),
+    ``desired_acceleration`` (6) and output ``generalized_force`` (6, N*m): the law above with
+    the same scalar gains on every joint."""
     n = control_plant.num_velocities()
     if control_plant.num_positions() != n:
         raise ValueError(f"make_joint_controller: {control_plant.num_positions()} positions "
