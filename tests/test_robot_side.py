@@ -165,3 +165,43 @@ def test_ft_to_task_force_compensates_the_tool_weight_and_rotates_to_T():
 def test_unknown_sim_time_step_of_servo_is_rejected():
     with pytest.raises(Exception, match=r"robot\.servo_period = 0\.0"):
         load_scenario(scenario_text="{robot: {servo_period: 0.0}}")
+
+
+def test_joint_controller_computes_the_inverse_dynamics_pid_law():
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import SpatialInertia
+
+    from ortho_drake.systems.ur5_joint_controller import make_joint_controller
+    from ortho_drake.ur5_ik import make_kinematic_ur5
+
+    plant = make_kinematic_ur5()
+    kp, ki, kd, h = 400.0, 8000.0, 40.0, 0.001
+    ctrl = make_joint_controller(plant, kp, ki, kd, h)
+    ctx = ctrl.CreateDefaultContext()
+    q = np.array([0.1, -1.2, 1.5, -1.9, -1.5, 0.3])
+    v = np.array([0.2, -0.1, 0.05, 0.0, 0.1, -0.2])
+    dq, dv, a_d = np.full(6, 1e-3), np.full(6, -2e-3), np.linspace(-1.0, 1.0, 6)
+    ctrl.GetInputPort("estimated_state").FixValue(ctx, np.r_[q, v])
+    ctrl.GetInputPort("desired_state").FixValue(ctx, np.r_[q + dq, v + dv])
+    ctrl.GetInputPort("desired_acceleration").FixValue(ctx, a_d)
+    pc = plant.CreateDefaultContext()
+    plant.SetPositions(pc, q)
+    plant.SetVelocities(pc, v)
+
+    def expected(z):
+        a_cmd = a_d + kp * dq + kd * dv + ki * z
+        return (plant.CalcMassMatrix(pc) @ a_cmd + plant.CalcBiasTerm(pc)
+                - plant.CalcGravityGeneralizedForces(pc))
+
+    tau = ctrl.GetOutputPort("generalized_force").Eval(ctx)
+    np.testing.assert_allclose(tau, expected(np.zeros(6)), rtol=1e-9, atol=1e-9)
+    # One step later the integral holds h * (q_d - q).
+    simulator = Simulator(ctrl, ctx)
+    simulator.AdvanceTo(h)
+    np.testing.assert_allclose(ctrl.GetOutputPort("generalized_force").Eval(ctx),
+                               expected(h * dq), rtol=1e-9, atol=1e-9)
+    floating = MultibodyPlant(0.0)
+    floating.AddRigidBody("free", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
+    floating.Finalize()
+    with pytest.raises(ValueError, match="7 positions but 6 velocities"):
+        make_joint_controller(floating, kp, ki, kd, h)
