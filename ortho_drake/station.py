@@ -35,7 +35,7 @@ from ortho_drake.scenario import Scenario
 from ortho_drake.systems.affine_map import HapticToRobotMap, task_frame
 from ortho_drake.systems.drill_bone import DrillBoneForce
 from ortho_drake.systems.ft_sensor import FtSensor, FtToTaskForce
-from ortho_drake.systems.ur5_joint_controller import make_joint_controller
+from ortho_drake.systems.ur5_joint_controller import JointController
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
 from ortho_drake.systems.ur5_speedj import SpeedjIntegrator
 from ortho_drake.ur5_ik import make_kinematic_ur5, solve_initial_configuration
@@ -86,7 +86,7 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
     control_plant = make_kinematic_ur5()
     # PID with a triple closed-loop pole at -omega: the integral removes the steady tracking
     # error under the drilling load, as the CB3's velocity loop does.
-    joint_ctrl = builder.AddSystem(make_joint_controller(
+    joint_ctrl = builder.AddSystem(JointController(
         control_plant, 3.0 * omega**2, omega**3, 3.0 * omega, scenario.robot.time_step))
     effort = np.array(EFFORT_LIMITS)
     clip = builder.AddNamedSystem("ur5_effort_limits", Saturation(-effort, effort))

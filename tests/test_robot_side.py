@@ -171,12 +171,12 @@ def test_joint_controller_computes_the_inverse_dynamics_pid_law():
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.multibody.tree import SpatialInertia
 
-    from ortho_drake.systems.ur5_joint_controller import make_joint_controller
+    from ortho_drake.systems.ur5_joint_controller import JointController
     from ortho_drake.ur5_ik import make_kinematic_ur5
 
     plant = make_kinematic_ur5()
     kp, ki, kd, h = 400.0, 8000.0, 40.0, 0.001
-    ctrl = make_joint_controller(plant, kp, ki, kd, h)
+    ctrl = JointController(plant, kp, ki, kd, h)
     ctx = ctrl.CreateDefaultContext()
     q = np.array([0.1, -1.2, 1.5, -1.9, -1.5, 0.3])
     v = np.array([0.2, -0.1, 0.05, 0.0, 0.1, -0.2])
@@ -204,4 +204,4 @@ def test_joint_controller_computes_the_inverse_dynamics_pid_law():
     floating.AddRigidBody("free", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
     floating.Finalize()
     with pytest.raises(ValueError, match="7 positions but 6 velocities"):
-        make_joint_controller(floating, kp, ki, kd, h)
+        JointController(floating, kp, ki, kd, h)

@@ -19,14 +19,24 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import DiscreteTimeIntegrator, MatrixGain, Multiplexer
 
 
-def make_joint_controller(control_plant: MultibodyPlant, kp: float, ki: float, kd: float,
-                          period: float) -> Diagram:
+class JointController(Diagram):
     """A Diagram with inputs ``estimated_state`` (12), ``desired_state`` (12),
     ``desired_acceleration`` (6) and output ``generalized_force`` (6, N*m): the law above with
-    the same scalar gains on every joint."""
+    the same scalar gains on every joint. It holds ``control_plant``, which InverseDynamics
+    only references, so the plant lives as long as the controller."""
+
+    def __init__(self, control_plant: MultibodyPlant, kp: float, ki: float, kd: float,
+                 period: float):
+        super().__init__()
+        self.control_plant = control_plant
+        _build(self, control_plant, kp, ki, kd, period)
+
+
+def _build(diagram: Diagram, control_plant: MultibodyPlant, kp: float, ki: float, kd: float,
+           period: float) -> None:
     n = control_plant.num_velocities()
     if control_plant.num_positions() != n:
-        raise ValueError(f"make_joint_controller: {control_plant.num_positions()} positions "
+        raise ValueError(f"JointController: {control_plant.num_positions()} positions "
                          f"but {n} velocities; the law needs q and v of the same size")
     eye, zero = np.eye(n), np.zeros((n, n))
     builder = DiagramBuilder()
@@ -52,6 +62,5 @@ def make_joint_controller(control_plant: MultibodyPlant, kp: float, ki: float, k
     builder.ConnectInput("estimated_state", inverse_dynamics.get_input_port_estimated_state())
     builder.ExportOutput(inverse_dynamics.get_output_port_generalized_force(),
                          "generalized_force")
-    diagram = builder.Build()
+    builder.BuildInto(diagram)
     diagram.set_name("ur5_joint_controller")
-    return diagram
