@@ -24,6 +24,8 @@ input; the F/T sensor sees it through the weld's reaction.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
@@ -32,6 +34,10 @@ from pydrake.systems.framework import LeafSystem
 
 from ortho_drake.scenario import PatientConfig
 from ortho_drake.systems.affine_map import task_frame
+
+
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def thrust_steady(patient: PatientConfig, feed_mm_s: float, density: float) -> float:
@@ -89,6 +95,9 @@ class DrillBoneForce(LeafSystem):
         self.R_TW = self.X_TW.rotation().matrix()
         self.R_WT = self.X_WT.rotation().matrix()
         self.p_TWo = self.X_TW.translation()
+        self._index = int(drill_body_index)
+        self._p_BTip, self._p_TWo = self.p_BTip.tolist(), self.p_TWo.tolist()
+        self._R_TW, self._R_WT = self.R_TW.tolist(), self.R_WT.tolist()
         self.period = period
         self._poses = self.DeclareAbstractInputPort("body_poses", poses_model)
         self._velocities = self.DeclareAbstractInputPort("body_spatial_velocities",
@@ -107,23 +116,27 @@ class DrillBoneForce(LeafSystem):
         self.DeclareVectorOutputPort("p_tip_T", 3, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._state).value()[12:15]), {self.xd_ticket()})
 
-    def tip_state(self, X_WB, V_WB) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Tip position and velocity in T, and the drill axis in T."""
-        M = X_WB.GetAsMatrix34()
-        R_WB = M[:, :3]
-        r = R_WB @ self.p_BTip
-        w = V_WB.rotational()
-        v_W = V_WB.translational() + np.array([w[1] * r[2] - w[2] * r[1],
-                                               w[2] * r[0] - w[0] * r[2],
-                                               w[0] * r[1] - w[1] * r[0]])
-        return self.R_TW @ (M[:, 3] + r) + self.p_TWo, self.R_TW @ v_W, self.R_TW @ R_WB[:, 2]
+    def tip_state(self, X_WB, V_WB) -> tuple[list, list, list]:
+        """Tip position and velocity in T, and the drill axis in T (3-lists: this runs at
+        1 kHz, where numpy's per-call overhead on 3-vectors dominated)."""
+        M = X_WB.GetAsMatrix34().tolist()
+        pB = self._p_BTip
+        r = [row[0] * pB[0] + row[1] * pB[1] + row[2] * pB[2] for row in M]
+        w = V_WB.rotational().tolist()
+        v = V_WB.translational().tolist()
+        v_W = (v[0] + w[1] * r[2] - w[2] * r[1], v[1] + w[2] * r[0] - w[0] * r[2],
+               v[2] + w[0] * r[1] - w[1] * r[0])
+        p_W = (M[0][3] + r[0], M[1][3] + r[1], M[2][3] + r[2])
+        z_W = (M[0][2], M[1][2], M[2][2])
+        R, o = self._R_TW, self._p_TWo
+        return ([_dot(R[i], p_W) + o[i] for i in range(3)], [_dot(R[i], v_W) for i in range(3)],
+                [_dot(R[i], z_W) for i in range(3)])
 
     def _update(self, context, discrete_state):
         p = self.patient
-        s = context.get_discrete_state(self._state).value()
-        front = s[0]
-        X_WB = self._poses.Eval(context)[int(self.body_index)]
-        V_WB = self._velocities.Eval(context)[int(self.body_index)]
+        front = context.get_discrete_state(self._state).value()[0]
+        X_WB = self._poses.Eval(context)[self._index]
+        V_WB = self._velocities.Eval(context)[self._index]
         p_T, v_T, axis_T = self.tip_state(X_WB, V_WB)
         depth = p_T[2]
         layer = layer_at(p, front)
@@ -134,15 +147,16 @@ class DrillBoneForce(LeafSystem):
             front = min(front + 1e-3 * feed * self.period, depth)
         elif depth > front and front >= 0.0:
             front = depth  # past the bone: nothing to cut
-        engaged = float(np.clip(depth / p.engage_depth, 0.0, 1.0)) if depth > 0.0 else 0.0
-        lateral = p_T[:2]
-        f_T = np.array([-p.lateral_stiffness * engaged * lateral[0],
-                        -p.lateral_stiffness * engaged * lateral[1], -thrust])
+        engaged = min(depth / p.engage_depth, 1.0) if depth > 0.0 else 0.0
+        k_lat, k_tilt = p.lateral_stiffness * engaged, p.tilt_stiffness * engaged
+        f_T = (-k_lat * p_T[0], -k_lat * p_T[1], -thrust)
         # k_tilt (a x z_hat) turns the axis a back toward the plan.
-        tau_T = p.tilt_stiffness * engaged * np.array([axis_T[1], -axis_T[0], 0.0])
-        discrete_state.set_value(self._state, np.concatenate([
-            [front, thrust], self.R_WT @ f_T, self.R_WT @ tau_T,
-            [depth, float(layer), float(np.linalg.norm(lateral)), feed], p_T]))
+        tau_T = (k_tilt * axis_T[1], -k_tilt * axis_T[0], 0.0)
+        R = self._R_WT
+        discrete_state.set_value(self._state, [
+            front, thrust, *(_dot(R[i], f_T) for i in range(3)),
+            *(_dot(R[i], tau_T) for i in range(3)),
+            depth, float(layer), math.hypot(p_T[0], p_T[1]), feed, *p_T])
 
     def _calc_force(self, context, output):
         s = context.get_discrete_state(self._state).value()

@@ -108,6 +108,9 @@ class DeltaMechanism:
 
     def forward(self, theta: np.ndarray) -> np.ndarray:
         """Effector position p_HE (m) for joint angles theta (rad); raises if not assembled."""
+        return np.array(self._forward(theta))
+
+    def _forward(self, theta) -> tuple[float, float, float]:
         (c0x, c0y, c0z, *_), (c1x, c1y, c1z, *_), (c2x, c2y, c2z, *_) = self._legs(theta)
         # Subtracting sphere 0 from spheres 1 and 2 leaves two planes; their line runs along
         # n = (c1 - c0) x (c2 - c0) through the point x0 of the plane through c0 normal to n.
@@ -125,9 +128,9 @@ class DeltaMechanism:
         half_b = dx * nx + dy * ny + dz * nz
         disc = half_b * half_b - (dx * dx + dy * dy + dz * dz - self.b * self.b)
         if disc < 0.0:
-            raise ValueError(f"delta forward kinematics: theta = {theta} does not assemble")
+            raise ValueError(f"delta forward kinematics: theta = {list(theta)} does not assemble")
         t = -half_b + math.sqrt(disc) if nz > 0 else -half_b - math.sqrt(disc)
-        return np.array([x0[0] + t * nx, x0[1] + t * ny, x0[2] + t * nz])
+        return x0[0] + t * nx, x0[1] + t * ny, x0[2] + t * nz
 
     def inverse(self, p_HE: np.ndarray) -> np.ndarray:
         """Joint angles (rad, elbow-out branch) for effector position p_HE; raises if outside
@@ -144,26 +147,28 @@ class DeltaMechanism:
             theta[i] = math.atan2(B, A) - math.acos(C / r)
         return theta
 
-    def kinematics(self, theta, p) -> tuple[np.ndarray, np.ndarray]:
-        """(J, R^-1) at a state, R the constraint matrix with rows (p - c_i)."""
+    def _kinematics(self, theta, p) -> tuple[list, list, list]:
+        """(J, R^-1, legs) as nested lists at a state, R the constraint matrix with rows
+        (p - c_i)."""
         legs = self._legs(theta)
         R = [(p[0] - c[0], p[1] - c[1], p[2] - c[2]) for c in legs]
         R_inv = _inv3(R)
         B = [R[i][0] * legs[i][3] + R[i][1] * legs[i][4] + R[i][2] * legs[i][5]
              for i in range(3)]
-        J = np.array([[R_inv[r][k] * B[k] for k in range(3)] for r in range(3)])
-        return J, np.array(R_inv)
+        J = [[R_inv[r][0] * B[0], R_inv[r][1] * B[1], R_inv[r][2] * B[2]] for r in range(3)]
+        return J, R_inv, legs
+
+    def kinematics(self, theta, p) -> tuple[np.ndarray, np.ndarray]:
+        """(J, R^-1) at a state, R the constraint matrix with rows (p - c_i)."""
+        J, R_inv, _ = self._kinematics(theta, p)
+        return np.array(J), np.array(R_inv)
 
     def jacobian(self, theta: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
         """J(theta) with xdot = J thetadot (3x3)."""
-        p = self.forward(theta) if p is None else p
+        p = self._forward(theta) if p is None else p
         return self.kinematics(theta, p)[0]
 
-    def bias_acceleration(self, theta, thetadot, p, xdot,
-                          R_inv: np.ndarray | None = None) -> np.ndarray:
-        """Jdot thetadot: the effector acceleration at zero joint acceleration (from the
-        constraint differentiated twice: R xddot = B thetaddot + h)."""
-        legs = self._legs(theta)
+    def _bias(self, legs, thetadot, p, xdot, R_inv) -> list[float]:
         h = []
         for i in range(3):
             cx, cy, cz, dcx, dcy, dcz = legs[i]
@@ -173,17 +178,42 @@ class DeltaMechanism:
             ddx, ddy, ddz = -(cx - self.e * _UX[i]), -(cy - self.e * _UY[i]), -cz
             h.append(-(rx * rx + ry * ry + rz * rz)
                      + ((p[0] - cx) * ddx + (p[1] - cy) * ddy + (p[2] - cz) * ddz) * w * w)
-        if R_inv is None:
-            R_inv = self.kinematics(theta, p)[1]
-        return R_inv @ np.array(h)
+        return [R_inv[r][0] * h[0] + R_inv[r][1] * h[1] + R_inv[r][2] * h[2] for r in range(3)]
+
+    def bias_acceleration(self, theta, thetadot, p, xdot,
+                          R_inv: np.ndarray | None = None) -> np.ndarray:
+        """Jdot thetadot: the effector acceleration at zero joint acceleration (from the
+        constraint differentiated twice: R xddot = B thetaddot + h)."""
+        _, R_inv_state, legs = self._kinematics(theta, p)
+        R_inv = R_inv_state if R_inv is None else np.asarray(R_inv).tolist()
+        return np.array(self._bias(legs, thetadot, p, xdot, R_inv))
 
     def gravity_torque(self, theta: np.ndarray, J: np.ndarray) -> np.ndarray:
         """g(theta) of eq. 5: the joint torques that gravity must be opposed with."""
-        return -(J.T @ (self.m * self.gravity * _Z)
-                 + self.arm_moment * self.gravity * np.cos(theta))
+        return np.array(self._gravity(theta, np.asarray(J).tolist()))
+
+    def _gravity(self, theta, J) -> list[float]:
+        # J^T (m g z) is m g times J's last row.
+        mg, ag = self.m * self.gravity, self.arm_moment * self.gravity
+        return [-(mg * J[2][k] + ag * math.cos(theta[k])) for k in range(3)]
 
     def mass_matrix(self, J: np.ndarray) -> np.ndarray:
-        return self.I_arm * np.eye(3) + self.m * J.T @ J
+        return np.array(self._mass(np.asarray(J).tolist()))
+
+    def _mass(self, J) -> list[list[float]]:
+        m, inertia = self.m, self.I_arm
+        return [[(inertia if i == j else 0.0)
+                 + m * (J[0][i] * J[0][j] + J[1][i] * J[1][j] + J[2][i] * J[2][j])
+                 for j in range(3)] for i in range(3)]
+
+
+def _transpose_times(J, f) -> list[float]:
+    """J^T f for a 3x3 J given as rows."""
+    return [J[0][k] * f[0] + J[1][k] * f[1] + J[2][k] * f[2] for k in range(3)]
+
+
+def _times(J, v) -> list[float]:
+    return [J[r][0] * v[0] + J[r][1] * v[1] + J[r][2] * v[2] for r in range(3)]
 
 
 class HapticPlant(LeafSystem):
@@ -214,7 +244,8 @@ class HapticPlant(LeafSystem):
         x0 = np.zeros(3) if x0_T is None else np.asarray(x0_T, dtype=float)
         theta0 = self.mech.inverse(self.p_HTo + x0)
         self._check_limits(theta0, "initial handle position")
-        self._J = {}  # Jacobian of the last state, reused by the next step
+        self._p_HTo = self.p_HTo.tolist()
+        self._kin = None  # (theta, kinematics) of the last state, reused by the next step
         self._f_cmd = self.DeclareVectorInputPort("f_cmd_T", 3)
         self._f_ext = self.DeclareVectorInputPort("f_ext_T", 3)
         # State groups (each output port is one, so Drake serves the outputs without Python):
@@ -235,46 +266,54 @@ class HapticPlant(LeafSystem):
 
     def limited_command(self, f_cmd: np.ndarray) -> tuple[np.ndarray, bool]:
         """The command after the device's force ceiling (direction kept) and whether it bit."""
-        norm = float(np.linalg.norm(f_cmd))
+        norm = math.sqrt(float(f_cmd[0]) ** 2 + float(f_cmd[1]) ** 2 + float(f_cmd[2]) ** 2)
         if norm > self.config.max_force:
             return f_cmd * (self.config.max_force / norm), True
         return f_cmd, False
 
-    def acceleration(self, theta, thetadot, p, J, f_dev, f_ext,
-                     R_inv: np.ndarray | None = None) -> np.ndarray:
+    def acceleration(self, theta, thetadot, p, f_dev, f_ext, kinematics=None) -> list[float]:
         """thetaddot from eq. 5 with the device's command path and the joint-limit stops;
-        ``f_dev`` is the handle force command after the ceiling (``limited_command``)."""
+        ``f_dev`` is the handle force command after the ceiling (``limited_command``);
+        ``kinematics`` is ``mech._kinematics(theta, p)`` if already known. Plain floats: this
+        runs at 1 kHz, where numpy's per-call overhead on 3-vectors dominated."""
         mech, cfg = self.mech, self.config
-        xdot = J @ thetadot
-        g = mech.gravity_torque(theta, J)
-        tau = J.T @ f_dev + (g if cfg.gravity_compensation else 0.0)
-        tau_ext = J.T @ f_ext - cfg.joint_damping * thetadot
-        # Joint-limit stops: one-sided spring-damper beyond each limit.
-        over = np.minimum(theta - cfg.joint_lower, 0.0) + np.maximum(theta - cfg.joint_upper, 0.0)
-        tau_ext -= cfg.limit_stiffness * over + cfg.limit_damping * thetadot * (over != 0.0)
-        coriolis = mech.m * J.T @ mech.bias_acceleration(theta, thetadot, p, xdot, R_inv)
-        return np.array(_solve3(mech.mass_matrix(J).tolist(), (tau + tau_ext - coriolis - g)))
+        J, R_inv, legs = kinematics or mech._kinematics(theta, p)
+        xdot = _times(J, thetadot)
+        g = mech._gravity(theta, J)
+        tau = _transpose_times(J, f_dev)
+        tau_ext = _transpose_times(J, f_ext)
+        bias = mech._bias(legs, thetadot, p, xdot, R_inv)
+        coriolis = _transpose_times(J, bias)
+        rhs = []
+        for k in range(3):
+            # Joint-limit stops: one-sided spring-damper beyond each limit.
+            over = min(theta[k] - cfg.joint_lower, 0.0) + max(theta[k] - cfg.joint_upper, 0.0)
+            stop = cfg.limit_stiffness * over + (cfg.limit_damping * thetadot[k] if over else 0.0)
+            rhs.append(tau[k] + (g[k] if cfg.gravity_compensation else 0.0) + tau_ext[k]
+                       - cfg.joint_damping * thetadot[k] - stop - mech.m * coriolis[k] - g[k])
+        return list(_solve3(mech._mass(J), rhs))
 
     def _step(self, context, discrete_state):
         xd = context.get_discrete_state()
-        theta, thetadot = xd.get_value(0), xd.get_value(1)
+        theta, thetadot = xd.get_value(0).tolist(), xd.get_value(1).tolist()
         f_cmd = self._f_cmd.Eval(context)
-        f_ext = self._f_ext.Eval(context)
-        if not math.isfinite(f_cmd.sum() + f_ext.sum()):
+        f_ext = self._f_ext.Eval(context).tolist()
+        if not math.isfinite(f_cmd.sum() + sum(f_ext)):
             raise ValueError(f"HapticPlant: non-finite input f_cmd_T = {f_cmd}, "
                              f"f_ext_T = {f_ext} at t = {context.get_time()}")
-        p = xd.get_value(2) + self.p_HTo
-        key = theta.tobytes()
-        J, R_inv = self._J[key] if key in self._J else self.mech.kinematics(theta, p)
+        p = [x + o for x, o in zip(xd.get_value(2).tolist(), self._p_HTo, strict=True)]
+        key = tuple(theta)
+        kin = self._kin[1] if self._kin is not None and self._kin[0] == key else None
         h = self.config.time_step
         f_dev, saturated = self.limited_command(f_cmd)
-        thetadot_new = thetadot + h * self.acceleration(theta, thetadot, p, J, f_dev, f_ext,
-                                                        R_inv)
-        theta_new = theta + h * thetadot_new
-        p_new = self.mech.forward(theta_new)
-        J_new, R_inv_new = self.mech.kinematics(theta_new, p_new)
-        self._J = {theta_new.tobytes(): (J_new, R_inv_new)}
-        for group, value in enumerate((theta_new, thetadot_new, p_new - self.p_HTo,
-                                       J_new @ thetadot_new,
-                                       (float(saturated),))):
-            discrete_state.set_value(group, value)
+        acc = self.acceleration(theta, thetadot, p, f_dev.tolist(), f_ext, kin)
+        thetadot_new = [w + h * a for w, a in zip(thetadot, acc, strict=True)]
+        theta_new = [q + h * w for q, w in zip(theta, thetadot_new, strict=True)]
+        p_new = self.mech._forward(theta_new)
+        kin_new = self.mech._kinematics(theta_new, p_new)
+        self._kin = (tuple(theta_new), kin_new)
+        discrete_state.set_value(0, theta_new)
+        discrete_state.set_value(1, thetadot_new)
+        discrete_state.set_value(2, [x - o for x, o in zip(p_new, self._p_HTo, strict=True)])
+        discrete_state.set_value(3, _times(kin_new[0], thetadot_new))
+        discrete_state.set_value(4, [float(saturated)])

@@ -45,27 +45,28 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from ortho_drake.scenario import HapticControllerConfig
 
 
-def shared_impedance_force(config: HapticControllerConfig, w: float, x: np.ndarray,
-                           xdot: np.ndarray, f_sensor: np.ndarray,
-                           z_stop: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
-    """The handle force of eq. 9 (without J^T and g) and the additional drilling force in it.
+def shared_impedance_force(config: HapticControllerConfig, w: float, x, xdot, f_sensor,
+                           z_stop: float = math.inf) -> tuple[list[float], list[float]]:
+    """The handle force of eq. 9 (without J^T and g) and the additional drilling force in it,
+    as 3-lists (plain floats: this runs at 1 kHz).
 
     ``z_stop`` is the handle depth of the planned hole's bottom: the robot's drive ends there
     (x_d,z is capped at z_stop, so at w > 0 the handle settles on it, 1 s time constant at
     w = 1); the surgeon's own motion (w = 0) is not limited by it.
     """
-    D = np.asarray(config.D)
-    K = np.array([config.k_x, config.k_y, w * config.k_z_max])
-    x_d = np.array([0.0, 0.0, min(config.v_drill * D[2] / config.k_z_max + x[2], z_stop)])
-    f_fdbk = (1.0 - config.feedback_reduction * w) * f_sensor
-    f_add = np.array([0.0, 0.0, -config.drilling_force_gain * w * f_fdbk[2]])
-    return K * (x_d - x) - D * xdot + f_fdbk + f_add, f_add
+    D = config.D
+    K = (config.k_x, config.k_y, w * config.k_z_max)
+    x_d = (0.0, 0.0, min(config.v_drill * D[2] / config.k_z_max + x[2], z_stop))
+    reduction = 1.0 - config.feedback_reduction * w
+    f_add_z = -config.drilling_force_gain * w * reduction * f_sensor[2]
+    f = [K[i] * (x_d[i] - x[i]) - D[i] * xdot[i] + reduction * f_sensor[i] for i in range(3)]
+    f[2] += f_add_z
+    return f, [0.0, 0.0, f_add_z]
 
 
 class SharedImpedanceController(LeafSystem):
@@ -81,7 +82,7 @@ class SharedImpedanceController(LeafSystem):
     sample had a non-finite input.
     """
 
-    def __init__(self, config: HapticControllerConfig, z_stop: float = np.inf):
+    def __init__(self, config: HapticControllerConfig, z_stop: float = math.inf):
         super().__init__()
         self.config = config
         self.z_stop = z_stop
@@ -100,17 +101,19 @@ class SharedImpedanceController(LeafSystem):
 
     def _update(self, context, discrete_state):
         w = float(self._w.Eval(context)[0])
-        f_sensor = self._f_sensor.Eval(context)
-        x = self._x.Eval(context)
-        xdot = self._xdot.Eval(context)
-        if not math.isfinite(w + f_sensor.sum() + x.sum() + xdot.sum()):
-            for group, value in ((0, np.zeros(3)), (1, np.zeros(3)), (2, (1.0,))):
+        f_sensor = self._f_sensor.Eval(context).tolist()
+        x = self._x.Eval(context).tolist()
+        xdot = self._xdot.Eval(context).tolist()
+        if not math.isfinite(w + sum(f_sensor) + sum(x) + sum(xdot)):
+            for group, value in ((0, (0.0, 0.0, 0.0)), (1, (0.0, 0.0, 0.0)), (2, (1.0,))):
                 discrete_state.set_value(group, value)
             return
         if not 0.0 <= w <= 1.0:
             raise ValueError(f"SharedImpedanceController: input w = {w} is outside [0, 1]")
-        f_filt = context.get_discrete_state(3).value()
-        f_filt = f_filt + self._alpha * (f_sensor - f_filt)
+        alpha = self._alpha
+        f_filt = [f + alpha * (m - f)
+                  for f, m in zip(context.get_discrete_state(3).value().tolist(), f_sensor,
+                                 strict=True)]
         f, f_add = shared_impedance_force(self.config, w, x, xdot, f_filt, self.z_stop)
         for group, value in enumerate((f, f_add, (0.0,), f_filt)):
             discrete_state.set_value(group, value)

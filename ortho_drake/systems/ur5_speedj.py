@@ -40,11 +40,14 @@ class SpeedjIntegrator(LeafSystem):
         self.DeclareStateOutputPort("a_des", self._a_des)
 
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state(self._x_des).value()
-        dv = self._v.Eval(context) - x[6:]
-        peak = float(np.max(np.abs(dv)))
+        # Plain floats: this runs at 1 kHz, where numpy's per-call overhead dominated.
+        x = context.get_discrete_state(self._x_des).value().tolist()
+        dv = [c - v for c, v in zip(self._v.Eval(context).tolist(), x[6:], strict=True)]
+        peak = max(abs(d) for d in dv)
         if peak > self.dv_max:
-            dv *= self.dv_max / peak
-        v = x[6:] + dv
-        discrete_state.set_value(self._x_des, np.concatenate([x[:6] + self.period * v, v]))
-        discrete_state.set_value(self._a_des, dv / self.period)
+            dv = [d * (self.dv_max / peak) for d in dv]
+        v = [vi + d for vi, d in zip(x[6:], dv, strict=True)]
+        h = self.period
+        q = [qi + h * vi for qi, vi in zip(x[:6], v, strict=True)]
+        discrete_state.set_value(self._x_des, q + v)
+        discrete_state.set_value(self._a_des, [d / h for d in dv])
