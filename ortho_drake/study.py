@@ -32,6 +32,11 @@ from ortho_drake.population import SETTINGS, setting_order, trial_scenario
 from ortho_drake.scenario import Scenario, dump_scenario, load_scenario
 
 
+# Settings by wall time per trial with the default scenario (shared: the gaze pipeline; human:
+# the longest completion time; robot: the shortest).
+SLOWEST_FIRST = ("shared", "human", "robot")
+
+
 class StudyError(ValueError):
     """A study cannot run as asked; the message says which argument and why."""
 
@@ -98,6 +103,9 @@ def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: in
     text = dump_scenario(scenario)
     jobs = [(text, i, k, setting, str(out_dir), force_w1) for i in range(participants)
             for k, setting in enumerate(setting_order(scenario, i)) if setting in settings]
+    # Longest trials first, so the pool does not end waiting on one long trial (the order
+    # changes nothing else: every trial has its own seed and rows are sorted below).
+    jobs.sort(key=lambda job: SLOWEST_FIRST.index(job[3]))
     rows = []
     if workers == 1 or len(jobs) == 1:
         for job in jobs:
