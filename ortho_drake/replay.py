@@ -17,10 +17,12 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from ortho_drake.scenario import Scenario
 
 
-def local_meshcat() -> Meshcat:
-    """A Meshcat server bound to localhost on a free port (nothing is exposed outside)."""
+def local_meshcat(port: int | None = None) -> Meshcat:
+    """A Meshcat server bound to localhost (nothing is exposed outside): on ``port``, by
+    default the first free one from 7000 (a stable URL to open), 0 for an ephemeral port."""
     params = MeshcatParams()
     params.host = "localhost"
+    params.port = port
     return Meshcat(params)
 
 
@@ -47,4 +49,4 @@ def simulate_with_meshcat(scenario: Scenario, meshcat: Meshcat, record: Path | N
 
 def write_replay(scenario: Scenario, html: Path) -> dict[str, np.ndarray]:
     """Re-simulates the trial ``scenario`` headless and writes its replay to ``html``."""
-    return simulate_with_meshcat(scenario, local_meshcat(), record=html)
+    return simulate_with_meshcat(scenario, local_meshcat(port=0), record=html)

@@ -31,7 +31,6 @@ from ortho_drake.metrics import METRICS, trial_metrics
 from ortho_drake.population import SETTINGS, setting_order, trial_scenario
 from ortho_drake.scenario import Scenario, dump_scenario, load_scenario
 
-
 # Settings by wall time per trial with the default scenario (shared: the gaze pipeline; human:
 # the longest completion time; robot: the shortest).
 SLOWEST_FIRST = ("shared", "human", "robot")

@@ -8,12 +8,12 @@ import subprocess
 import msgpack
 import numpy as np
 import pytest
-from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 
 from ortho_drake.cli import main
 from ortho_drake.logs import read_logs
 from ortho_drake.meshcat_controls import MeshcatDistraction, MeshcatSetting
+from ortho_drake.replay import local_meshcat
 from ortho_drake.scenario import load_scenario
 from ortho_drake.trial import build_trial, simulate_trial
 from ortho_drake.visualization import ROOM_IN_WORLD
@@ -21,9 +21,18 @@ from ortho_drake.visualization import ROOM_IN_WORLD
 
 @pytest.fixture(scope="module")
 def meshcat():
-    params = MeshcatParams()
-    params.host = "localhost"
-    return Meshcat(params)
+    return local_meshcat(port=0)  # localhost, an ephemeral port
+
+
+def test_without_meshcat_nothing_is_built(meshcat):
+    s = load_scenario(scenario_text="{setting: shared}")
+
+    def meshcat_systems(trial):
+        return {type(system).__name__ for system in trial.diagram.GetSystems()
+                if "meshcat" in type(system).__name__.lower() + system.get_name().lower()}
+
+    assert meshcat_systems(build_trial(s)) == set()
+    assert {"MeshcatVisualizer", "SceneOverlay"} <= meshcat_systems(build_trial(s, meshcat=meshcat))
 
 
 def test_scene_paths_exist_and_follow_the_run(meshcat):
