@@ -9,7 +9,9 @@
   "setting: shared", ...) choosing which ``w`` source drives the station.
 
 The buttons are read once per ``PERIOD`` in a discrete update, so a click takes effect within
-10 ms of simulated time, and a run's state only changes through its context.
+10 ms of simulated time, and a run's state only changes through its context. Building another
+interactive trial on the same Meshcat replaces the controls (the slider back at 0, clicks made
+before the new run ignored).
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ class MeshcatPush(LeafSystem):
     def __init__(self, meshcat: Meshcat, max_force: float = 12.0):
         super().__init__()
         self.meshcat = meshcat
+        if self.SLIDER in meshcat.GetSliderNames():  # a trial built before on this Meshcat
+            meshcat.DeleteSlider(self.SLIDER)
         meshcat.AddSlider(self.SLIDER, -max_force, max_force, 0.1, 0.0)
         self.DeclareVectorOutputPort("f_push_T", 3, self._calc, {self.time_ticket()})
 

@@ -12,7 +12,7 @@ from pydrake.systems.analysis import Simulator
 
 from ortho_drake.cli import main
 from ortho_drake.logs import read_logs
-from ortho_drake.meshcat_controls import MeshcatDistraction, MeshcatSetting
+from ortho_drake.meshcat_controls import MeshcatDistraction, MeshcatPush, MeshcatSetting
 from ortho_drake.replay import local_meshcat
 from ortho_drake.scenario import load_scenario
 from ortho_drake.trial import build_trial, simulate_trial
@@ -146,6 +146,16 @@ def test_browser_buttons_start_and_end_a_distraction_and_switch_setting(meshcat)
     distracted = logs["attending"][:, 0] == 0.0
     assert 0.08 <= np.ptp(logs["t"][distracted]) <= 0.12
     assert set(logs["setting"][:, 0]) == {0.0, 1.0, 2.0}
+
+
+def test_a_second_interactive_trial_on_the_same_meshcat_gets_fresh_controls(meshcat):
+    s = load_scenario(scenario_text="{setting: human}")
+    build_trial(s, meshcat=meshcat, interactive=True)
+    meshcat._InjectWebsocketMessage(msgpack.packb(
+        {"type": "slider", "name": MeshcatPush.SLIDER, "value": 5.0}))
+    assert meshcat.GetSliderValue(MeshcatPush.SLIDER) == 5.0
+    build_trial(s, meshcat=meshcat, interactive=True)
+    assert meshcat.GetSliderValue(MeshcatPush.SLIDER) == 0.0
 
 
 def test_meshcat_setting_refuses_an_unknown_initial_setting(meshcat):
