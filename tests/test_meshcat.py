@@ -53,6 +53,21 @@ def test_scene_paths_exist_and_follow_the_run(meshcat):
     assert overlay.last_eye is None or np.all(np.isfinite(overlay.last_eye))
 
 
+def test_live_simulate_prints_the_url_and_keeps_real_time(tmp_path, capsys):
+    import time
+
+    t0 = time.perf_counter()
+    rc = main(["simulate", "--setting", "shared", "--meshcat", "--out", str(tmp_path),
+               "--scenario_text", "{protocol: {duration: 1.0, distraction_duration: 0.0}}"])
+    wall = time.perf_counter() - t0
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "Meshcat: http://localhost:" in out and "start distraction" in out
+    assert wall >= 1.0  # paced at real time, not faster
+    logs = np.load(tmp_path / "trial.npz")
+    assert logs["t"][-1] == pytest.approx(1.0, abs=0.011)
+
+
 def test_record_writes_an_offline_replay_that_chromium_renders(tmp_path):
     html = tmp_path / "replay.html"
     rc = main(["simulate", "--setting", "robot", "--record", str(html), "--out", str(tmp_path),
