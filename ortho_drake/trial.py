@@ -95,10 +95,12 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     a slider pushes the handle instead of ``push``, buttons start and end the distraction
     instead of the protocol's schedule and switch the setting (the attention pipeline is then
     always built, so "shared" can be chosen from any setting)."""
+    if interactive and meshcat is None:
+        raise ValueError("build_trial: interactive = True needs a meshcat (the browser's "
+                         "controls drive the trial)")
     builder = DiagramBuilder()
     station = make_station(scenario)
     st = builder.AddNamedSystem("station", station.diagram)
-    interactive = interactive and meshcat is not None
     if interactive:
         from ortho_drake.meshcat_controls import MeshcatDistraction, MeshcatPush
 

@@ -173,6 +173,11 @@ def test_a_second_interactive_trial_on_the_same_meshcat_gets_fresh_controls(mesh
     assert meshcat.GetSliderValue(MeshcatPush.SLIDER) == 0.0
 
 
+def test_interactive_without_meshcat_is_refused():
+    with pytest.raises(ValueError, match="interactive = True needs a meshcat"):
+        build_trial(load_scenario(), interactive=True)
+
+
 def test_meshcat_setting_refuses_an_unknown_initial_setting(meshcat):
     with pytest.raises(ValueError, match="initial setting 'drone' is not one of"):
         MeshcatSetting(meshcat, ["robot", "human"], "drone")
