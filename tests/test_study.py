@@ -66,7 +66,7 @@ def test_default_study_reproduces_the_papers_ordering(paper_study):
     summary = summarize(rows)
     mean = {k: {m: v["mean"] for m, v in summary["settings"][k].items()} for k in SETTINGS}
     # Margins found (seed 0): movement in distraction shared 0.27 mm vs robot 6.4 mm (x24),
-    # SD 0.07 vs 1.83 mm (x26); impulse shared 39 vs human 367 N*s (x9). The test asks for
+    # SD 0.07 vs 1.83 mm (x26); impulse shared 39 vs human 365 N*s (x9). The test asks for
     # factors 2, 2 and 1.5, so it fails if the attention model stops doing its job.
     assert mean["shared"]["distraction_displacement_m"] * 2 < \
         mean["robot"]["distraction_displacement_m"]
