@@ -91,13 +91,12 @@ class DrillBoneForce(LeafSystem):
         self.body_index = drill_body_index
         self.p_BTip = np.asarray(p_BTip, dtype=float)
         self.X_WT = task_frame(patient)
-        self.X_TW = self.X_WT.inverse()
-        self.R_TW = self.X_TW.rotation().matrix()
-        self.R_WT = self.X_WT.rotation().matrix()
-        self.p_TWo = self.X_TW.translation()
+        X_TW = self.X_WT.inverse()
+        # Plain lists for the 1 kHz update (see tip_state).
         self._index = int(drill_body_index)
-        self._p_BTip, self._p_TWo = self.p_BTip.tolist(), self.p_TWo.tolist()
-        self._R_TW, self._R_WT = self.R_TW.tolist(), self.R_WT.tolist()
+        self._p_BTip, self._p_TWo = self.p_BTip.tolist(), X_TW.translation().tolist()
+        self._R_TW = X_TW.rotation().matrix().tolist()
+        self._R_WT = self.X_WT.rotation().matrix().tolist()
         self.period = period
         self._poses = self.DeclareAbstractInputPort("body_poses", poses_model)
         self._velocities = self.DeclareAbstractInputPort("body_spatial_velocities",

@@ -51,7 +51,6 @@ from ortho_drake.scenario import DeviceConfig
 _PHI = np.radians([90.0, -30.0, -150.0])
 _U = np.stack([np.cos(_PHI), np.sin(_PHI), np.zeros(3)], axis=1)  # radial unit vectors u_i
 _UX, _UY = tuple(float(v) for v in _U[:, 0]), tuple(float(v) for v in _U[:, 1])
-_Z = np.array([0.0, 0.0, 1.0])
 
 
 def _inv3(m) -> list[list[float]]:
