@@ -61,7 +61,7 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.graphviz is not None:
         args.graphviz.write_text(build_trial(scenario).diagram.GetGraphvizString(max_depth=2))
     if args.meshcat or args.record is not None:
-        summary = _simulate_with_meshcat(args, scenario, summarize_trial)
+        summary = summarize_trial(_simulate_with_meshcat(args, scenario))
     else:
         _, summary = run_trial(scenario, args.out)
     _print_summary(f"drilling trial, setting = {scenario.setting}, seed = {scenario.seed}",
@@ -71,12 +71,15 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_with_meshcat(args, scenario, summarize_trial):
+def _simulate_with_meshcat(args: argparse.Namespace, scenario: Scenario) -> dict:
+    """The trial drawn in Meshcat (live with ``--meshcat``, recorded with ``--record``);
+    writes and returns its logs."""
     import numpy as np
 
     from ortho_drake.replay import local_meshcat, simulate_with_meshcat
 
-    meshcat = local_meshcat()
+    # Live: the usual port from 7000, a URL to open; a recording only: any free port.
+    meshcat = local_meshcat(port=None if args.meshcat else 0)
     stop = None
     if args.meshcat:
         from ortho_drake.meshcat_controls import MeshcatDistraction
@@ -95,7 +98,7 @@ def _simulate_with_meshcat(args, scenario, summarize_trial):
         print(f"replay: {args.record}")
     args.out.mkdir(parents=True, exist_ok=True)
     np.savez(args.out / "trial.npz", **logs)
-    return summarize_trial(logs)
+    return logs
 
 
 def _haptic_demo(args: argparse.Namespace) -> int:
