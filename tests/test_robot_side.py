@@ -205,3 +205,35 @@ def test_joint_controller_computes_the_inverse_dynamics_pid_law():
     floating.Finalize()
     with pytest.raises(ValueError, match="7 positions but 6 velocities"):
         JointController(floating, kp, ki, kd, h)
+
+
+def test_ft_transducer_negates_the_reaction_and_saturates_at_its_range():
+    from pydrake.multibody.math import SpatialForce
+
+    from ortho_drake.scenario import FtSensorConfig
+    from ortho_drake.systems.ft_sensor import FtTransducer
+
+    config = FtSensorConfig()
+    model = AbstractValue.Make([SpatialForce(np.zeros(3), np.zeros(3))] * 2)
+    transducer = FtTransducer(config, 1, model)
+    ctx = transducer.CreateDefaultContext()
+    noise = np.array([1.0, -1.0, 0.5, 0.0, 2.0, -2.0])
+    transducer.GetInputPort("noise").FixValue(ctx, noise)
+    scale = np.r_[np.full(3, config.force_noise), np.full(3, config.torque_noise)]
+
+    def read(torque, force):
+        reaction = [SpatialForce(np.zeros(3), np.zeros(3)),
+                    SpatialForce(np.asarray(torque, float), np.asarray(force, float))]
+        transducer.GetInputPort("reaction_forces").FixValue(ctx, AbstractValue.Make(reaction))
+        return (transducer.GetOutputPort("wrench_S").Eval(ctx).copy(),
+                transducer.GetOutputPort("saturated").Eval(ctx)[0])
+
+    wrench, saturated = read([0.1, -0.2, 0.3], [1.0, 2.0, -5.0])
+    np.testing.assert_allclose(wrench, scale * noise - [1.0, 2.0, -5.0, 0.1, -0.2, 0.3])
+    assert saturated == 0.0
+    # Past the calibration range each channel reads its range, and the flag says so.
+    wrench, saturated = read([0.0, 10.0, 0.0], [0.0, -500.0, 0.0])
+    assert wrench[1] == config.force_range[1] and wrench[4] == -config.torque_range
+    assert saturated == 1.0
+    wrench, saturated = read([0.0, 0.0, 0.0], [np.nan, 0.0, 0.0])
+    assert np.isnan(wrench[0]) and saturated == 0.0  # passed on for the controller's fault

@@ -41,6 +41,7 @@ class FtTransducer(LeafSystem):
         self.scale = np.concatenate([np.full(3, config.force_noise),
                                      np.full(3, config.torque_noise)])
         self.limit = np.concatenate([config.force_range, np.full(3, config.torque_range)])
+        self._scale, self._limit = self.scale.tolist(), self.limit.tolist()
         # Both outputs come from one computation, cached per context.
         self._measured = self.DeclareCacheEntry(
             "measured", ValueProducer(allocate=AbstractValue.Make(np.zeros(7)).Clone,
@@ -52,12 +53,16 @@ class FtTransducer(LeafSystem):
             0, self._measured.Eval(c)[6]), {self._measured.ticket()})
 
     def _calc_measured(self, context, value):
+        # Plain floats: this runs at 1 kHz, where numpy's per-call overhead dominated.
         F = self._reaction.Eval(context)[self.joint_index]  # on the tool, at S, in S
-        raw = self.scale * self._noise.Eval(context)
-        raw[:3] -= F.translational()  # the tool on the sensor
-        raw[3:] -= F.rotational()
-        saturated = float(np.any(np.abs(raw) > self.limit))
-        value.set_value(np.append(np.clip(raw, -self.limit, self.limit), saturated))
+        wrench = F.translational().tolist() + F.rotational().tolist()
+        # The tool on the sensor, plus noise; a NaN passes through min/max unchanged.
+        raw = [s * n - w for s, n, w in zip(self._scale, self._noise.Eval(context).tolist(),
+                                            wrench, strict=True)]
+        saturated = any(abs(r) > lim for r, lim in zip(raw, self._limit, strict=True))
+        value.set_value(np.array([min(max(r, -lim), lim)
+                                  for r, lim in zip(raw, self._limit, strict=True)]
+                                 + [float(saturated)]))
 
 
 class FtSensor(Diagram):
