@@ -155,10 +155,14 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
     target = scenario.protocol.target_depth - scenario.protocol.completion_tolerance
     done_at: list[float] = []
 
+    # The monitor runs at every step: look the station's context up once (the Simulator keeps
+    # this one context for the whole run).
+    st_context = st.GetMyContextFromRoot(context)
+
     def monitor(ctx):
         if stop is not None and stop():
             return EventStatus.ReachedTermination(st, "stopped by the user")
-        if not done_at and depth_port.Eval(st.GetMyContextFromRoot(ctx))[0] >= target:
+        if not done_at and depth_port.Eval(st_context)[0] >= target:
             done_at.append(ctx.get_time())
         if done_at and ctx.get_time() >= done_at[0] + SETTLE:
             return EventStatus.ReachedTermination(st, "hole finished")
