@@ -150,6 +150,8 @@ def test_browser_buttons_start_and_end_a_distraction_and_switch_setting(meshcat)
     _click(meshcat, MeshcatDistraction.START)
     simulator.AdvanceTo(0.2)
     assert inputs() == (0.0, 0.0)
+    gaze = trial.diagram.GetSubsystemByName("surgeon_gaze")  # the simulated gaze looks away too
+    assert gaze.GetInputPort("distracted").Eval(gaze.GetMyContextFromRoot(context))[0] == 1.0
     _click(meshcat, MeshcatDistraction.END)
     _click(meshcat, "setting: shared")
     simulator.AdvanceTo(0.3)
