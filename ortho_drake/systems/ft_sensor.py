@@ -38,10 +38,10 @@ class FtTransducer(LeafSystem):
         self.joint_index = int(joint_index)
         self._reaction = self.DeclareAbstractInputPort("reaction_forces", reaction_model)
         self._noise = self.DeclareVectorInputPort("noise", 6)
-        self.scale = np.concatenate([np.full(3, config.force_noise),
-                                     np.full(3, config.torque_noise)])
-        self.limit = np.concatenate([config.force_range, np.full(3, config.torque_range)])
-        self._scale, self._limit = self.scale.tolist(), self.limit.tolist()
+        # Per channel (fx, fy, fz, tx, ty, tz): noise scale and calibration range, as lists for
+        # the 1 kHz calculation.
+        self._scale = [config.force_noise] * 3 + [config.torque_noise] * 3
+        self._limit = [float(r) for r in config.force_range] + [config.torque_range] * 3
         # Both outputs come from one computation, cached per context.
         self._measured = self.DeclareCacheEntry(
             "measured", ValueProducer(allocate=AbstractValue.Make(np.zeros(7)).Clone,
