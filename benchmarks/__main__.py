@@ -50,8 +50,9 @@ def real_time_factor(duration: float, repeats: int) -> dict:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
+    from ortho_drake.geometry import task_geometry
     from ortho_drake.scenario import load_scenario
-    from ortho_drake.station import add_ur5_hardware, initial_configuration
+    from ortho_drake.station import add_ur5_hardware
     from ortho_drake.trial import build_trial, simulate_trial
 
     s = load_scenario(scenario_text="{setting: shared}")
@@ -62,8 +63,7 @@ def real_time_factor(duration: float, repeats: int) -> dict:
         simulate_trial(trial, s, duration)
         full.append(duration / (time.perf_counter() - t0))
         builder = DiagramBuilder()
-        q0, _ = initial_configuration(s)
-        ur5 = add_ur5_hardware(builder, s, q0)
+        ur5 = add_ur5_hardware(builder, s, task_geometry(s).q0)
         zero = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
         builder.Connect(zero.get_output_port(), ur5.speedj.GetInputPort("v_cmd"))
         sim = Simulator(builder.Build())
@@ -80,13 +80,13 @@ def interaction_path(ticks: int) -> dict:
     """One 1 kHz tick of the path: the controller's discrete update (eq. 9 with the feedback
     filter), the weight (eq. 2) and the affine map (eq. 3), with inputs that change each tick."""
     from ortho_drake.fixation import allocation_weight
+    from ortho_drake.geometry import task_geometry
     from ortho_drake.scenario import Scenario
-    from ortho_drake.systems.affine_map import HapticToRobotMap, task_frame
     from ortho_drake.systems.shared_impedance import SharedImpedanceController
 
     s = Scenario()
     ctrl = SharedImpedanceController(s.haptic)
-    amap = HapticToRobotMap(s.patient, s.map.k_scale, task_frame(s.patient).rotation())
+    geometry = task_geometry(s)
     cc = ctrl.CreateDefaultContext()
     ports = [ctrl.GetInputPort(n) for n in ("w", "f_sensor_T", "x_T", "xdot_T")]
     values = [p.FixValue(cc, np.zeros(p.size())) for p in ports]  # updated in place below
@@ -101,7 +101,7 @@ def interaction_path(ticks: int) -> dict:
         values[0].GetMutableData().get_mutable_value().SetAtIndex(0, w)
         values[2].GetMutableData().get_mutable_value().SetFromVector(x)
         ctrl.CalcForcedDiscreteVariableUpdate(cc, discrete)
-        amap.p_WD(x)
+        geometry.p_WD(x)
         times.append((time.perf_counter() - t0) * 1e6)
     times = np.array(times[100:])
     return {"mean_us": float(times.mean()), "p50_us": float(np.percentile(times, 50)),
@@ -132,11 +132,12 @@ def gmm_refit(repeats: int) -> dict:
 
 
 def ray_cast(casts: int) -> dict:
+    from ortho_drake.geometry import task_geometry
     from ortho_drake.scenario import Scenario
     from ortho_drake.scene import GazeScene
 
     s = Scenario()
-    scene = GazeScene(s)
+    scene = GazeScene(s.scene, task_geometry(s))
     eye = np.array(s.scene.p_R_eye)
     rng = np.random.default_rng(1)
     targets = scene.X_RTh.translation() + rng.normal(0, 0.15, (casts, 3))

@@ -3,9 +3,10 @@
     ortho-drake simulate [--scenario_file F --scenario_name N] [--scenario_text YAML]
                          [--setting robot|human|shared|schedule] [--out DIR] [--graphviz FILE]
                          [--meshcat] [--record FILE.html]
-    ortho-drake haptic-demo [same options]    the haptic side alone, stand-in thrust
-    ortho-drake study [-n P] [--workers W] [--replay P:SETTING] [same options]
-                                              the simulated user study
+    ortho-drake haptic-demo [scenario options] [--setting S] [--out DIR] [--graphviz FILE]
+                                              the haptic side alone, stand-in thrust
+    ortho-drake study [scenario options] [--out DIR] [-n P] [--workers W] [--replay P:SETTING]
+                                              the simulated user study (all three settings)
 
 Scenarios follow Drake's ``hardware_sim``: a file of named scenarios, one name in it, and YAML
 text that overrides fields, e.g. ``--scenario_text "{attention: {alpha0: 0.2}}"``. Without a
@@ -22,27 +23,28 @@ from pathlib import Path
 from ortho_drake.scenario import Scenario, ScenarioError, load_scenario, validate
 
 
-def _add_scenario_args(parser: argparse.ArgumentParser) -> None:
+def _add_scenario_args(parser: argparse.ArgumentParser, out: str) -> None:
+    """The options every sub-command takes: the scenario and the output folder."""
     parser.add_argument("--scenario_file", type=Path, default=None,
                         help="YAML file of named scenarios (e.g. diagrams/scenarios.yaml)")
     parser.add_argument("--scenario_name", default=None, help="scenario name in the file")
     parser.add_argument("--scenario_text", default="{}",
                         help="YAML overriding scenario fields, e.g. \"{haptic: {v_drill: 0.002}}\"")
+    parser.add_argument("--out", type=Path, default=Path(out),
+                        help=f"output folder for logs and summaries (default: {out})")
+
+
+def _add_single_run_args(parser: argparse.ArgumentParser) -> None:
+    """The options of a single run (simulate, haptic-demo)."""
     parser.add_argument("--setting", default=None,
                         help="override the scenario's setting (robot, human, shared, schedule)")
-    parser.add_argument("--out", type=Path, default=Path("out"),
-                        help="output folder for logs and summaries (default: out)")
     parser.add_argument("--graphviz", type=Path, default=None,
                         help="write the Diagram's wiring (Graphviz dot) to this file")
-    parser.add_argument("--meshcat", action="store_true",
-                        help="show the scene live in Meshcat at real time (prints the URL)")
-    parser.add_argument("--record", type=Path, default=None,
-                        help="write a self-contained replay of the run to this .html file")
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
     scenario = load_scenario(args.scenario_file, args.scenario_name, args.scenario_text)
-    if args.setting is not None:
+    if getattr(args, "setting", None) is not None:
         scenario.setting = args.setting
         validate(scenario)
     return scenario
@@ -55,13 +57,14 @@ def _print_summary(title: str, summary: dict) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from ortho_drake.trial import build_trial, run_trial, summarize_trial
+    from ortho_drake.metrics import trial_summary
+    from ortho_drake.trial import build_trial, run_trial
 
     scenario = _scenario(args)
     if args.graphviz is not None:
         args.graphviz.write_text(build_trial(scenario).diagram.GetGraphvizString(max_depth=2))
     if args.meshcat or args.record is not None:
-        summary = summarize_trial(_simulate_with_meshcat(args, scenario))
+        summary = trial_summary(_simulate_with_meshcat(args, scenario))
     else:
         _, summary = run_trial(scenario, args.out)
     _print_summary(f"drilling trial, setting = {scenario.setting}, seed = {scenario.seed}",
@@ -74,8 +77,7 @@ def _simulate(args: argparse.Namespace) -> int:
 def _simulate_with_meshcat(args: argparse.Namespace, scenario: Scenario) -> dict:
     """The trial drawn in Meshcat (live with ``--meshcat``, recorded with ``--record``);
     writes and returns its logs."""
-    import numpy as np
-
+    from ortho_drake.logs import write_npz
     from ortho_drake.replay import local_meshcat, simulate_with_meshcat
 
     # Live: the usual port from 7000, a URL to open; a recording only: any free port.
@@ -96,8 +98,7 @@ def _simulate_with_meshcat(args: argparse.Namespace, scenario: Scenario) -> dict
     logs = simulate_with_meshcat(scenario, meshcat, args.record, args.meshcat, stop)
     if args.record is not None:
         print(f"replay: {args.record}")
-    args.out.mkdir(parents=True, exist_ok=True)
-    np.savez(args.out / "trial.npz", **logs)
+    write_npz(args.out / "trial.npz", logs)
     return logs
 
 
@@ -118,7 +119,7 @@ def _study(args: argparse.Namespace) -> int:
     from ortho_drake.study import StudyError, format_table, run_study
 
     scenario = _scenario(args)
-    out = args.out if args.out != Path("out") else Path("out/study")
+    out = args.out
     try:
         summary = run_study(scenario, args.participants, out, args.workers, progress=True,
                             replay=args.replay)
@@ -139,11 +140,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ortho-drake", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="simulate one drilling trial (the whole loop)")
-    _add_scenario_args(sim)
+    _add_scenario_args(sim, "out")
+    _add_single_run_args(sim)
+    sim.add_argument("--meshcat", action="store_true",
+                     help="show the scene live in Meshcat at real time (prints the URL)")
+    sim.add_argument("--record", type=Path, default=None,
+                     help="write a self-contained replay of the run to this .html file")
     demo = sub.add_parser("haptic-demo", help="the haptic side alone, with a stand-in thrust")
-    _add_scenario_args(demo)
-    study = sub.add_parser("study", help="the user study: participants x 3 settings")
-    _add_scenario_args(study)
+    _add_scenario_args(demo, "out")
+    _add_single_run_args(demo)
+    study = sub.add_parser("study", help="the user study: participants x 3 settings (each "
+                           "trial's setting is the study's, so --setting does not apply)")
+    _add_scenario_args(study, "out/study")
     study.add_argument("-n", "--participants", type=int, default=3,
                        help="number of virtual participants (default 3, as the paper)")
     study.add_argument("--workers", type=int, default=None,

@@ -1,6 +1,11 @@
-"""Logging output ports with Drake's VectorLogSink and reading the logs back as arrays."""
+"""Logging output ports with Drake's VectorLogSink, reading the logs back as arrays, and
+writing them to a .npz file (the one writer every command uses)."""
 
 from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import Context, DiagramBuilder
@@ -25,3 +30,16 @@ def read_logs(sinks: dict, root_context: Context) -> dict[str, np.ndarray]:
         logs["t"] = log.sample_times().copy()
         logs[name] = log.data().T.copy()
     return logs
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Writes ``arrays`` like numpy.savez (``numpy.load`` reads it), but byte-for-byte
+    reproducible: fixed zip timestamps and sorted names. Creates the folder."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name, array in sorted(arrays.items()):
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asanyarray(array), allow_pickle=False)
+            z.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)),
+                       buf.getvalue())

@@ -1,6 +1,7 @@
-"""The user study's metrics (paper Sec. IV.B) and the smoothing its plots use.
+"""The user study's metrics (paper Sec. IV.B), the one summary of a trial, and the smoothing
+the plots use.
 
-Per trial, from the logs of ``trial.simulate_trial``:
+Per trial, from the logs of ``trial.simulate_trial`` (``trial_metrics``):
 - ``distraction_displacement_m``: the drill tip's displacement from the start of the
   distraction phase to its end (|p(t_end) - p(t_start)|), the paper's "drill movement";
 - ``distraction_path_m``: the tip's path length over the phase (tremor inflates it);
@@ -9,6 +10,9 @@ Per trial, from the logs of ``trial.simulate_trial``:
 - ``impulse_Ns``: the impulse the participant exerted over the whole task, integral of
   |f_hand| dt up to the hole's completion (or the end of the run);
 - ``completion_time_s``, ``max_lateral_m`` (deviation from the plan), ``peak_thrust_N``.
+
+``trial_summary`` is what ``ortho-drake simulate`` prints: these metrics and
+``depth_reached_m`` (the deepest cut), ``simulated_s`` and ``peak_handle_force_command_N``.
 
 Plots smooth force and velocity with a Savitzky-Golay filter of 1 s window (scipy), as the
 paper did.
@@ -28,24 +32,40 @@ def distraction_window(logs: dict[str, np.ndarray]) -> np.ndarray:
     return logs["attending"][:, 0] < 0.5
 
 
+def hand_impulse(t: np.ndarray, f_hand: np.ndarray, until: float = np.inf) -> float:
+    """The participant's impulse, integral of |f_hand| dt over the samples up to ``until``
+    (N*s; each sample held until the next)."""
+    dt = np.diff(t, append=t[-1])
+    task = t <= until
+    return float(np.sum(np.linalg.norm(f_hand, axis=1)[task] * dt[task]))
+
+
 def trial_metrics(logs: dict[str, np.ndarray]) -> dict[str, float]:
+    """The study's metrics of one trial (module docstring)."""
     t = logs["t"]
     p = logs["p_tip_T"]
     phase = distraction_window(logs)
     done = float(logs["completion_time"][0])
-    task = t <= done if np.isfinite(done) else np.ones_like(t, bool)
-    dt = np.diff(t, append=t[-1])
     out = {name: float("nan") for name in METRICS}
     if phase.any():
         q = p[phase]
         out["distraction_displacement_m"] = float(np.linalg.norm(q[-1] - q[0]))
         out["distraction_path_m"] = float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1)))
         out["distraction_std_m"] = float(np.sqrt(np.sum(np.var(q, axis=0))))
-    out["impulse_Ns"] = float(np.sum(np.linalg.norm(logs["f_hand_T"], axis=1)[task] * dt[task]))
+    out["impulse_Ns"] = hand_impulse(t, logs["f_hand_T"], done if np.isfinite(done) else np.inf)
     out["completion_time_s"] = done
     out["max_lateral_m"] = float(np.max(logs["lateral_offset"]))
     out["peak_thrust_N"] = float(np.max(logs["thrust"]))
     return out
+
+
+def trial_summary(logs: dict[str, np.ndarray]) -> dict[str, float]:
+    """The metrics with the depth reached, the simulated time and the peak force command."""
+    return {"depth_reached_m": float(np.max(logs["front"])),
+            **trial_metrics(logs),
+            "simulated_s": float(logs["t"][-1]),
+            "peak_handle_force_command_N": float(np.max(np.linalg.norm(logs["f_cmd_T"],
+                                                                        axis=1)))}
 
 
 def smooth(y: np.ndarray, dt: float, window: float = 1.0, deriv: int = 0) -> np.ndarray:

@@ -273,6 +273,8 @@ class DeviceConfig:
     parallelogram: float = _num(0.1025, "m", lo=0.0, lo_open=True)
     # Template base-radius minus effector-radius e = R - r, m.
     radius_offset: float = _num(0.025, "m", lo=0.0)
+    # Origin of the haptic task frame (entry point) in the device base H, m; H has +z down.
+    p_HTo: list[float] = _vec([0.0, 0.0, 0.095], "m", n=3)
     # Mass of one upper arm, kg, uniform rod about the motor axis.
     arm_mass: float = _num(0.08, "kg", lo=0.0)
     # Mass of one parallelogram, kg, lumped half at the elbow and half at the effector.
@@ -291,8 +293,6 @@ class DeviceConfig:
     limit_damping: float = _num(0.5, "N*m*s/rad", lo=0.0)
     # Ceiling on the commanded handle force, N (omega.3: 12 N continuous).
     max_force: float = _num(12.0, "N", lo=0.0, lo_open=True)
-    # Origin of the haptic task frame (entry point) in the device base H, m; H has +z down.
-    p_HTo: list[float] = _vec([0.0, 0.0, 0.095], "m", n=3)
     # Step of the device model (semi-implicit Euler), s; the omega.3 servo loop runs at 1 kHz.
     time_step: float = _num(0.001, "s", lo=0.0, lo_open=True, hi=0.002)
     # Gravitational acceleration along +z of H (down), m/s^2.

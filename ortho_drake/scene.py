@@ -29,12 +29,13 @@ import trimesh
 from pydrake.math import RigidTransform, RollPitchYaw
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
-from ortho_drake.scenario import Scenario, SceneConfig
-from ortho_drake.systems.affine_map import plan_rotation
+from ortho_drake.geometry import TaskGeometry
+from ortho_drake.scenario import SceneConfig
 
 SURGERY_LABELS = ("vertebra", "drill", "path")
 LABELS = ("vertebra", "drill", "path", "table", "haptic_device", "display", "floor", "wall")
 NONE = -1  # label id of a ray that hits nothing
+PATH_RADIUS = 0.003  # m: radius of the drawn planned trajectory (real size)
 
 
 def label_id(name: str) -> int:
@@ -56,10 +57,10 @@ def _cylinder_between(p0, p1, radius: float, sections: int = 48) -> trimesh.Trim
                                      sections=sections)
 
 
-def vertebra_mesh(d_V, k_scale: float) -> trimesh.Trimesh:
-    """A stylised lumbar vertebra in T_h coordinates (entry at the origin, plan along +z),
-    k_scale times real size. Real dimensions (m): body Ø40 x 25, pedicle Ø8, processes."""
-    R_TV = plan_rotation(d_V).inverse()  # real vertebra axes seen from the task frame
+def vertebra_mesh(geometry: TaskGeometry, k_scale: float) -> trimesh.Trimesh:
+    """A stylised lumbar vertebra in task-frame coordinates (entry at the origin, plan along
+    +z), k_scale times real size. Real dimensions (m): body Ø40 x 25, pedicle Ø8, processes."""
+    R_TV = geometry.R_VT.inverse()  # real vertebra axes seen from the task frame
     parts = []
     # Pedicle along the planned path, the body beyond it (both in the task frame).
     parts.append(_cylinder_between([0, 0, -0.002], [0, 0, 0.016], 0.0045))
@@ -112,19 +113,19 @@ class SceneObject:
 
 
 class GazeScene:
-    """The scene's meshes and a ray caster over them."""
+    """The scene's meshes and a ray caster over them: the room (``SceneConfig``) and the AR
+    scene of the trial's ``TaskGeometry`` (the plan, the scale, the handle's frame T_h)."""
 
-    def __init__(self, scenario: Scenario):
-        config = scenario.scene
+    def __init__(self, config: SceneConfig, geometry: TaskGeometry):
         self.config = config
-        d_V, k_scale = scenario.patient.d_V, scenario.map.k_scale
-        path_length = sum(layer.thickness for layer in scenario.patient.layers)
-        self.X_RH = RigidTransform(RollPitchYaw(config.rpy_RH), np.asarray(config.p_RH, float))
-        self.X_RTh = self.X_RH @ RigidTransform(np.asarray(scenario.device.p_HTo, float))
+        self.geometry = geometry
+        k_scale = geometry.k_scale
+        self.X_RH, self.X_RTh = geometry.X_RH, geometry.X_RTh
         n = config.mesh_subdivisions
         room = [
-            SceneObject("vertebra", vertebra_mesh(d_V, k_scale), self.X_RTh),
-            SceneObject("path", path_mesh(path_length, 0.003, k_scale), self.X_RTh),
+            SceneObject("vertebra", vertebra_mesh(geometry, k_scale), self.X_RTh),
+            SceneObject("path", path_mesh(geometry.plan_length, PATH_RADIUS, k_scale),
+                        self.X_RTh),
             SceneObject("table", _fine_box([1.2, 0.8, 0.9], [0, 0.1, 0.45], n), RigidTransform()),
             SceneObject("haptic_device", _haptic_device_mesh(config, n), RigidTransform()),
             SceneObject("display", _fine_box([0.6, 0.04, 0.36], [0, 0, 0], n),

@@ -1,21 +1,30 @@
-"""The one Diagram of the paper's system: haptic side, affine map, UR5 servo and plant, drill-bone
-force, F/T sensor, closed through the haptic feedback.
+"""The station: the devices and the world, simulated, behind the ports their drivers give.
 
-``make_station(scenario)`` returns a Diagram (named ``station``) with exported ports, in the
-spirit of the manipulation course's ``MakeHardwareStation``:
+``make_station(scenario)`` returns a Diagram (named ``station``) in the shape of the manipulation
+course's ``MakeHardwareStation`` and Drake's ``examples/hardware_sim``: each device behind the
+ports its real driver has, prefixed by device, and nothing of the paper's control stack (that is
+``make_controller``, ortho_drake/controller.py). docs/architecture.md has the port table.
 
-  inputs   ``w`` (1, allocation weight), ``attending`` (1, the simulated participant's flag),
-           ``f_push_T`` (3, N, any further force on the handle: an interactive user, a test)
-  outputs  handle ``x_T``, ``xdot_T``; hand ``f_hand_T``, ``hand_push``; controller
-           ``f_cmd_T``, ``f_add_T``, ``fault``, ``force_saturated``; robot ``ur5_state``
-           (q, v), ``v_cmd``, ``velocity_limited``, ``p_WD_des``; sensor ``wrench_S``,
-           ``ft_saturated``, ``f_sensor_T``; bone ``thrust``, ``depth``, ``front``, ``layer``,
-           ``lateral_offset``, ``p_tip_T``; ``body_poses`` and ``query_object`` (for
-           visualization)
+Device ports (a hardware driver provides exactly these):
+  ``omega``  in ``omega.f_cmd_T`` (3, N, handle force command in the haptic task frame, as the
+             SDK's ``dhdSetForce`` takes it); out ``omega.x_T`` (3, m), ``omega.xdot_T``
+             (3, m/s), ``omega.theta`` (3, rad), ``omega.force_saturated`` (1, the SDK's
+             motor-saturation flag)
+  ``ur5``    in ``ur5.v_cmd`` (6, rad/s, speedj); out ``ur5.q_measured`` (6, rad),
+             ``ur5.v_measured`` (6, rad/s), as ``lcmt_ur_status`` carries them
+  ``ft``     out ``ft.wrench_S`` (6: fx fy fz N, tx ty tz N*m, in the sensor frame S, as the
+             Net F/T box streams it), ``ft.saturated`` (1, the box's range status bit)
+  ``gaze``   out ``gaze.sample`` (15, the headset's sample, systems/gaze_sample.py)
 
-The sim-side boxes (haptic plant, hand, UR5 plant with its emulated speedj tracking, F/T
-transducer) speak the port contract of the hardware (see ../shared/design.md): force command
-in / handle state out; speedj in / joint state out; wrench in S out.
+Simulation only:
+  in  ``participant.f_hand_T`` (3, N, the participant's hand on the handle, haptic task frame);
+      ``participant.eye`` (12, the participant's true eye state, which the simulated headset
+      measures; absent when the gaze is a replayed recording)
+  out ``truth.*``: what no real device gives, for logs, metrics, the participant's own senses
+      and drawing, never for the controller: ``truth.thrust`` (1, N), ``truth.depth`` (1, m,
+      tip depth along the plan), ``truth.front`` (1, m, deepest cut), ``truth.layer`` (1,
+      index, -1 outside the bone), ``truth.lateral_offset`` (1, m), ``truth.p_tip_T`` (3, m,
+      the tip in the task frame), ``truth.body_poses`` and ``truth.query_object`` (the plant's)
 """
 
 from __future__ import annotations
@@ -24,21 +33,22 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, SceneGraph
-from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Demultiplexer, Saturation
 
-from ortho_drake.haptic_demo import make_haptic_loop
-from ortho_drake.models.ur5 import EFFORT_LIMITS, TOOL_TIP_OFFSET, add_ur5, ur5_model
+from ortho_drake.geometry import TaskGeometry, task_geometry
+from ortho_drake.models.ur5 import EFFORT_LIMITS, TOOL_TIP_OFFSET, add_ur5, kinematic_ur5, ur5_model
 from ortho_drake.scenario import Scenario
-from ortho_drake.systems.affine_map import HapticToRobotMap, task_frame
 from ortho_drake.systems.drill_bone import DrillBoneForce
-from ortho_drake.systems.ft_sensor import FtSensor, FtToTaskForce
+from ortho_drake.systems.eye_tracker import EyeTracker
+from ortho_drake.systems.ft_sensor import FtSensor
+from ortho_drake.systems.gaze_replay import GazeReplaySource, load_gaze_csv
+from ortho_drake.systems.haptic_plant import HapticPlant
 from ortho_drake.systems.ur5_joint_controller import JointController
-from ortho_drake.systems.ur5_servo import Ur5CartesianServo
 from ortho_drake.systems.ur5_speedj import SpeedjIntegrator
-from ortho_drake.ur5_ik import make_kinematic_ur5, solve_initial_configuration
+
+TRUTH_PORTS = ("thrust", "depth", "front", "layer", "lateral_offset", "p_tip_T")
 
 
 @dataclass
@@ -48,9 +58,7 @@ class Station:
     diagram: Diagram
     plant: MultibodyPlant
     scene_graph: SceneGraph
-    q0: np.ndarray
-    X_WT: RigidTransform
-    control_plant: MultibodyPlant  # the model the joint controller holds a reference to
+    geometry: TaskGeometry
 
 
 @dataclass
@@ -61,13 +69,14 @@ class Ur5Hardware:
     scene_graph: SceneGraph
     instance: object
     speedj: SpeedjIntegrator
-    q_port: object  # measured joint positions (6), as lcmt_ur_status carries them
-    control_plant: MultibodyPlant
+    q_port: OutputPort  # measured joint positions (6), as lcmt_ur_status carries them
+    v_port: OutputPort  # measured joint velocities (6)
 
 
 def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray) -> Ur5Hardware:
     """The discrete UR5 plant (with SceneGraph) whose joints track speedj commands through
-    a discrete inverse-dynamics PID (systems/ur5_joint_controller.py); starts at q0."""
+    a discrete inverse-dynamics PID (systems/ur5_joint_controller.py), as the CB3 control box
+    does; starts at q0."""
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.robot.time_step)
     plant.set_name("ur5_plant")
     instance = add_ur5(plant)
@@ -83,11 +92,10 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration().ExcludeWithin(geometries))
     omega = scenario.robot.tracking_bandwidth
-    control_plant = make_kinematic_ur5()
     # PID with a triple closed-loop pole at -omega: the integral removes the steady tracking
     # error under the drilling load, as the CB3's velocity loop does.
     joint_ctrl = builder.AddSystem(JointController(
-        control_plant, 3.0 * omega**2, omega**3, 3.0 * omega, scenario.robot.time_step))
+        kinematic_ur5(), 3.0 * omega**2, omega**3, 3.0 * omega, scenario.robot.time_step))
     effort = np.array(EFFORT_LIMITS)
     clip = builder.AddNamedSystem("ur5_effort_limits", Saturation(-effort, effort))
     speedj = builder.AddNamedSystem("ur5_speedj", SpeedjIntegrator(
@@ -101,50 +109,34 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
     state_split = builder.AddNamedSystem("ur5_state_split", Demultiplexer([6, 6]))
     builder.Connect(plant.get_state_output_port(instance), state_split.get_input_port())
     return Ur5Hardware(plant, scene_graph, instance, speedj, state_split.get_output_port(0),
-                       control_plant)
+                       state_split.get_output_port(1))
 
 
-def initial_configuration(scenario: Scenario) -> tuple[np.ndarray, RotationMatrix]:
-    """q0 from InverseKinematics and the drill tip's rotation there (the target roll)."""
-    X_WT = task_frame(scenario.patient)
-    q0 = solve_initial_configuration(X_WT, scenario.robot.q_nominal)
-    kin = make_kinematic_ur5()
-    ctx = kin.CreateDefaultContext()
-    kin.SetPositions(ctx, q0)
-    R_WD0 = kin.CalcRelativeTransform(ctx, kin.world_frame(), kin.GetFrameByName(
-        ur5_model().tip_frame)).rotation()
-    return q0, R_WD0
-
-
-def make_station(scenario: Scenario) -> Station:
-    """Builds the closed-loop Diagram for ``scenario`` (one step per stage, top to bottom)."""
+def make_station(scenario: Scenario, geometry: TaskGeometry | None = None) -> Station:
+    """Builds the simulated station for ``scenario`` (one step per device, top to bottom);
+    ``geometry`` defaults to ``task_geometry(scenario)``."""
+    geometry = geometry or task_geometry(scenario)
     builder = DiagramBuilder()
     names = ur5_model()
-    X_WT = task_frame(scenario.patient)
 
-    # Initial configuration: drill tip at the entry point, on the plan, elbow up.
-    q0, R_WD0 = initial_configuration(scenario)
+    # omega: the haptic device, force command in, handle state out.
+    omega = builder.AddNamedSystem("omega", HapticPlant(scenario.device))
+    builder.ExportInput(omega.GetInputPort("f_cmd_T"), "omega.f_cmd_T")
+    builder.ExportInput(omega.GetInputPort("f_ext_T"), "participant.f_hand_T")
+    for name in ("x_T", "xdot_T", "theta", "force_saturated"):
+        builder.ExportOutput(omega.GetOutputPort(name), f"omega.{name}")
 
-    # Robot "hardware": the discrete plant, its joints tracking speedj like the CB3 controller.
-    ur5 = add_ur5_hardware(builder, scenario, q0)
+    # ur5: the arm at the entry pose, its joints tracking speedj like the CB3 control box.
+    ur5 = add_ur5_hardware(builder, scenario, geometry.q0)
     plant, instance = ur5.plant, ur5.instance
+    builder.ExportInput(ur5.speedj.GetInputPort("v_cmd"), "ur5.v_cmd")
+    builder.ExportOutput(ur5.q_port, "ur5.q_measured")
+    builder.ExportOutput(ur5.v_port, "ur5.v_measured")
 
-    # Haptic side: device, shared impedance controller, simulated hand.
-    haptic = builder.AddNamedSystem("haptic_loop", make_haptic_loop(scenario))
-
-    # Affine map (eq. 3) and Cartesian servo (eq. 4).
-    amap = builder.AddNamedSystem("affine_map", HapticToRobotMap(
-        scenario.patient, scenario.map.k_scale, R_WD0))
-    servo = builder.AddNamedSystem("ur5_servo", Ur5CartesianServo(scenario.robot))
-    builder.Connect(haptic.GetOutputPort("x_T"), amap.GetInputPort("x_T"))
-    builder.Connect(amap.GetOutputPort("X_WD_des"), servo.GetInputPort("X_WD_des"))
-    builder.Connect(ur5.q_port, servo.GetInputPort("q"))
-    builder.Connect(servo.GetOutputPort("v_cmd"), ur5.speedj.GetInputPort("v_cmd"))
-
-    # Drill-bone interaction on the tool.
+    # The bone: the drill-bone interaction on the tool (the world, so its state is truth).
     drill = plant.GetBodyByName(names.tool_body, instance)
     bone = builder.AddNamedSystem("drill_bone", DrillBoneForce(
-        scenario.patient, drill.index(), np.array([0.0, 0.0, TOOL_TIP_OFFSET]),
+        scenario.patient, geometry.X_WT, drill.index(), np.array([0.0, 0.0, TOOL_TIP_OFFSET]),
         scenario.robot.time_step, plant.get_body_poses_output_port().Allocate(),
         plant.get_body_spatial_velocities_output_port().Allocate()))
     builder.Connect(plant.get_body_poses_output_port(), bone.GetInputPort("body_poses"))
@@ -152,36 +144,30 @@ def make_station(scenario: Scenario) -> Station:
                     bone.GetInputPort("body_spatial_velocities"))
     builder.Connect(bone.GetOutputPort("applied_spatial_force"),
                     plant.get_applied_spatial_force_input_port())
-    builder.Connect(bone.GetOutputPort("depth"), haptic.GetInputPort("depth"))
+    for name in TRUTH_PORTS:
+        builder.ExportOutput(bone.GetOutputPort(name), f"truth.{name}")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "truth.body_poses")
+    builder.ExportOutput(ur5.scene_graph.get_query_output_port(), "truth.query_object")
 
-    # F/T sensor and the feedback force in the task frame.
+    # ft: the Mini40 between the flange and the drill.
     joint = plant.GetJointByName(names.sensor_joint, instance)
-    ft = builder.AddNamedSystem("ft_sensor", FtSensor(
+    ft = builder.AddNamedSystem("ft", FtSensor(
         scenario.ft_sensor, joint.index(), plant.get_reaction_forces_output_port().Allocate()))
     builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
-    to_task = builder.AddNamedSystem("ft_to_task", FtToTaskForce(X_WT))
-    builder.Connect(ft.GetOutputPort("wrench_S"), to_task.GetInputPort("wrench_S"))
-    builder.Connect(ur5.q_port, to_task.GetInputPort("q"))
-    builder.Connect(to_task.GetOutputPort("f_sensor_T"), haptic.GetInputPort("f_sensor_T"))
+    builder.ExportOutput(ft.GetOutputPort("wrench_S"), "ft.wrench_S")
+    builder.ExportOutput(ft.GetOutputPort("saturated"), "ft.saturated")
 
-    # Exported ports.
-    builder.ExportInput(haptic.GetInputPort("w"), "w")
-    builder.ExportInput(haptic.GetInputPort("attending"), "attending")
-    builder.ExportInput(haptic.GetInputPort("f_push_T"), "f_push_T")
-    for name in ("x_T", "xdot_T", "f_hand_T", "hand_push", "f_cmd_T", "f_add_T", "fault",
-                 "force_saturated"):
-        builder.ExportOutput(haptic.GetOutputPort(name), name)
-    builder.ExportOutput(plant.get_state_output_port(instance), "ur5_state")
-    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
-    builder.ExportOutput(ur5.scene_graph.get_query_output_port(), "query_object")
-    builder.ExportOutput(servo.GetOutputPort("v_cmd"), "v_cmd")
-    builder.ExportOutput(servo.GetOutputPort("velocity_limited"), "velocity_limited")
-    builder.ExportOutput(amap.GetOutputPort("p_WD_des"), "p_WD_des")
-    builder.ExportOutput(ft.GetOutputPort("wrench_S"), "wrench_S")
-    builder.ExportOutput(ft.GetOutputPort("saturated"), "ft_saturated")
-    builder.ExportOutput(to_task.GetOutputPort("f_sensor_T"), "f_sensor_T")
-    for name in ("thrust", "depth", "front", "layer", "lateral_offset", "p_tip_T"):
-        builder.ExportOutput(bone.GetOutputPort(name), name)
+    # gaze: the headset measuring the participant's eyes, or a recording played back.
+    if scenario.gaze_replay:
+        tracker = builder.AddNamedSystem("gaze", GazeReplaySource(
+            load_gaze_csv(scenario.gaze_replay)))
+        builder.ExportOutput(tracker.GetOutputPort("gaze_sample"), "gaze.sample")
+    else:
+        tracker = builder.AddNamedSystem("gaze", EyeTracker(scenario.eye_tracker,
+                                                            scenario.seed))
+        builder.ExportInput(tracker.GetInputPort("eye"), "participant.eye")
+        builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
+
     diagram = builder.Build()
     diagram.set_name("station")
-    return Station(diagram, plant, ur5.scene_graph, q0, X_WT, ur5.control_plant)
+    return Station(diagram, plant, ur5.scene_graph, geometry)

@@ -15,18 +15,17 @@ paper's Fig. 6) and ``fig_overview.png`` (participant 0's shared trial, like Fig
 from __future__ import annotations
 
 import csv
-import io
 import json
 import multiprocessing
 import os
 import sys
-import zipfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 from scipy.stats import wilcoxon
 
+from ortho_drake.logs import write_npz
 from ortho_drake.metrics import METRICS, trial_metrics
 from ortho_drake.population import SETTINGS, setting_order, trial_scenario
 from ortho_drake.scenario import Scenario, dump_scenario, load_scenario
@@ -40,16 +39,6 @@ class StudyError(ValueError):
     """A study cannot run as asked; the message says which argument and why."""
 
 
-def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Like numpy.savez, but byte-for-byte reproducible (fixed zip timestamps)."""
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as z:
-        for name, array in sorted(arrays.items()):
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.asanyarray(array), allow_pickle=False)
-            z.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)),
-                       buf.getvalue())
-
-
 def _run_one(job: tuple[str, int, int, str, str, bool]) -> dict:
     """Worker: one trial. Returns its metrics row (the logs are written to disk)."""
     from ortho_drake.trial import run_trial
@@ -60,7 +49,7 @@ def _run_one(job: tuple[str, int, int, str, str, bool]) -> dict:
     if force_w1 and setting == "shared":
         s.setting = "robot"  # the attention model disabled: w forced to 1
     logs, _ = run_trial(s)
-    save_npz(Path(out_dir) / "trials" / f"p{index}_{setting}.npz", logs)
+    write_npz(Path(out_dir) / "trials" / f"p{index}_{setting}.npz", logs)
     row = {"participant": index, "setting": setting, "order": order, "seed": s.seed}
     row.update(trial_metrics(logs))
     return row

@@ -8,24 +8,25 @@ quadratic cost toward ``RobotConfig.q_nominal`` (an elbow-up posture), which pic
 from __future__ import annotations
 
 import numpy as np
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.solvers import Solve
 
-from ortho_drake.models.ur5 import add_ur5, ur5_model
+from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
 
 
 class UnreachablePlanError(ValueError):
     """The planned entry pose cannot be reached by the UR5."""
 
 
-def make_kinematic_ur5() -> MultibodyPlant:
-    """A finalized continuous MultibodyPlant of the UR5 + drill for kinematics only."""
-    plant = MultibodyPlant(0.0)
-    add_ur5(plant)
-    plant.Finalize()
-    return plant
+def tip_rotation(q: np.ndarray) -> RotationMatrix:
+    """R_WD: the rotation of the ``drill_tip`` frame at joint angles q."""
+    plant = kinematic_ur5()
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    return plant.CalcRelativeRotationMatrix(ctx, plant.world_frame(),
+                                            plant.GetFrameByName(ur5_model().tip_frame))
 
 
 def elbow_up(plant: MultibodyPlant, q: np.ndarray) -> bool:
@@ -51,7 +52,7 @@ def solve_initial_configuration(X_WT: RigidTransform, q_nominal,
     Raises UnreachablePlanError (with the entry point) when the solver finds no solution or the
     solution is not elbow up.
     """
-    plant = make_kinematic_ur5()
+    plant = kinematic_ur5()
     names = ur5_model()
     tip = plant.GetFrameByName(names.tip_frame)
     p = X_WT.translation()

@@ -1,9 +1,10 @@
 """The scene in Drake's Meshcat: robot, bone and plan, the room with the haptic device and the
 AR copy registered to it, the gaze, and bars for w, alpha and depth.
 
-``add_meshcat(builder, trial_ports, meshcat, scenario, station)`` adds a MeshcatVisualizer for
-the UR5 plant (its URDF visuals: the white drill) and a ``SceneOverlay`` that draws the rest
-from the same scene description the ray caster uses (``ortho_drake/scene.py``):
+``add_meshcat(builder, ports, meshcat, scenario, geometry, query_object_port, scene)`` adds a
+MeshcatVisualizer for the UR5 plant (its URDF visuals: the white drill) and a ``SceneOverlay``
+that draws the rest from the same scene description the ray caster uses
+(``ortho_drake/scene.py``) and the trial's ``TaskGeometry``:
 
 - ``/ortho/bone``: the vertebra at real size on the plan, translucent; ``/ortho/path`` the
   planned trajectory, a transparent blue cylinder; ``/ortho/hole`` the drilled part, growing
@@ -25,9 +26,9 @@ from pydrake.geometry import Box, Cylinder, Meshcat, MeshcatVisualizer, Rgba, Sp
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import LeafSystem
 
+from ortho_drake.geometry import TaskGeometry
 from ortho_drake.scenario import Scenario
-from ortho_drake.scene import LABELS, GazeScene, drill_mesh, path_mesh, vertebra_mesh
-from ortho_drake.systems.affine_map import task_frame
+from ortho_drake.scene import LABELS, PATH_RADIUS, GazeScene, drill_mesh, path_mesh, vertebra_mesh
 
 ROOM_IN_WORLD = RigidTransform(RollPitchYaw(0.0, 0.0, np.pi / 2), [-0.6, 0.9, -1.05])
 BONE = Rgba(0.95, 0.92, 0.82, 0.45)
@@ -36,7 +37,6 @@ HOLE = Rgba(0.55, 0.1, 0.1, 0.9)
 GAZE = {0: Rgba(0.1, 0.85, 0.2, 1.0), 1: Rgba(1.0, 0.55, 0.0, 1.0), -1: Rgba(0.5, 0.5, 0.5, 1)}
 ROOM_COLORS = {"table": Rgba(0.55, 0.42, 0.3, 1.0), "haptic_device": Rgba(0.25, 0.25, 0.28, 1.0),
                "display": Rgba(0.1, 0.1, 0.12, 1.0)}
-HOLE_LENGTH = 0.04  # m: the hole cylinder's length at scale 1
 
 
 def _mesh(meshcat: Meshcat, path: str, mesh, color: Rgba) -> None:
@@ -57,6 +57,7 @@ class SceneOverlay(LeafSystem):
         self.meshcat = meshcat
         self.scenario = scenario
         self.scene = scene
+        self.geometry = scene.geometry
         self._ports = {name: self.DeclareVectorInputPort(name, n) for name, n in (
             ("x_T", 3), ("front", 1), ("gaze", 9), ("classified", 4), ("w", 1), ("alpha", 1),
             ("depth", 1))}
@@ -68,13 +69,14 @@ class SceneOverlay(LeafSystem):
         self._draw_static()
 
     def _draw_static(self) -> None:
-        m, s, scene = self.meshcat, self.scenario, self.scene
-        X_WT = task_frame(s.patient)
-        _mesh(m, "/ortho/bone", vertebra_mesh(s.patient.d_V, 1.0), BONE)
+        m, scene, geometry = self.meshcat, self.scene, self.geometry
+        X_WT = geometry.X_WT
+        _mesh(m, "/ortho/bone", vertebra_mesh(geometry, 1.0), BONE)
         m.SetTransform("/ortho/bone", X_WT)
-        _mesh(m, "/ortho/path", path_mesh(HOLE_LENGTH, 0.003, 1.0), PATH)
+        _mesh(m, "/ortho/path", path_mesh(geometry.plan_length, PATH_RADIUS, 1.0), PATH)
         m.SetTransform("/ortho/path", X_WT)
-        m.SetObject("/ortho/hole", Cylinder(0.0017, HOLE_LENGTH), HOLE)
+        # A unit-length cylinder, scaled along its axis to the depth cut.
+        m.SetObject("/ortho/hole", Cylinder(0.0017, 1.0), HOLE)
         m.SetTransform("/ortho/room", ROOM_IN_WORLD)
         # Look at the robot and the room from the front-right.
         m.SetCameraPose([1.3, -0.9, 0.9], [0.0, 0.45, 0.0])
@@ -82,9 +84,9 @@ class SceneOverlay(LeafSystem):
             if obj.label in ROOM_COLORS:
                 _mesh(m, f"/ortho/room/{obj.label}", obj.mesh, ROOM_COLORS[obj.label])
                 m.SetTransform(f"/ortho/room/{obj.label}", obj.X_RO)
-        k = s.map.k_scale
-        _mesh(m, "/ortho/room/ar/vertebra", vertebra_mesh(s.patient.d_V, k), BONE)
-        _mesh(m, "/ortho/room/ar/path", path_mesh(HOLE_LENGTH, 0.003, k), PATH)
+        k = geometry.k_scale
+        _mesh(m, "/ortho/room/ar/vertebra", vertebra_mesh(geometry, k), BONE)
+        _mesh(m, "/ortho/room/ar/path", path_mesh(geometry.plan_length, PATH_RADIUS, k), PATH)
         for path in ("/ortho/room/ar/vertebra", "/ortho/room/ar/path"):
             m.SetTransform(path, scene.X_RTh)
         _mesh(m, "/ortho/room/ar/drill", drill_mesh(k), Rgba(1, 1, 1, 1))
@@ -98,10 +100,9 @@ class SceneOverlay(LeafSystem):
     def _publish(self, context) -> None:
         m, s, scene = self.meshcat, self.scenario, self.scene
         v = {name: port.Eval(context) for name, port in self._ports.items()}
-        X_WT = task_frame(s.patient)
         front = max(float(v["front"][0]), 1e-5)
-        m.SetTransform("/ortho/hole", X_WT @ RigidTransform([0, 0, front / 2]))
-        m.SetProperty("/ortho/hole", "scale", [1.0, 1.0, front / HOLE_LENGTH])
+        m.SetTransform("/ortho/hole", self.geometry.X_WT @ RigidTransform([0, 0, front / 2]))
+        m.SetProperty("/ortho/hole", "scale", [1.0, 1.0, front])
         X_drill = scene.X_R_drill(v["x_T"])
         m.SetTransform("/ortho/room/ar/drill", X_drill)
         m.SetTransform("/ortho/room/handle", X_drill)
@@ -129,15 +130,17 @@ class SceneOverlay(LeafSystem):
         self.last_eye = eye
 
 
-def add_meshcat(builder, ports: dict, meshcat: Meshcat, scenario: Scenario, query_object_port,
+def add_meshcat(builder, ports: dict, meshcat: Meshcat, scenario: Scenario,
+                geometry: TaskGeometry, query_object_port,
                 scene: GazeScene | None = None) -> SceneOverlay:
     """Adds the plant's MeshcatVisualizer and the overlay; ``ports`` maps the overlay's input
-    names to output ports (missing gaze/attention ports read as idle)."""
+    names to output ports (missing gaze/attention ports read as idle); ``scene`` defaults to
+    ``GazeScene(scenario.scene, geometry)``."""
     from pydrake.systems.primitives import ConstantVectorSource
 
     MeshcatVisualizer.AddToBuilder(builder, query_object_port, meshcat)
     overlay = builder.AddNamedSystem("meshcat_overlay", SceneOverlay(
-        meshcat, scenario, scene or GazeScene(scenario)))
+        meshcat, scenario, scene or GazeScene(scenario.scene, geometry)))
     idle = {"gaze": np.r_[0.0, 0.0, -1.0, np.full(6, np.nan)], "classified": [0, -1, -1, 0],
             "alpha": [0.0]}
     for name in ("x_T", "front", "gaze", "classified", "w", "alpha", "depth"):

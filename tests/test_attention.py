@@ -14,8 +14,8 @@ from ortho_drake.fixation import (
     allocation_weight,
     segment_fixations,
 )
+from ortho_drake.gaze_behavior import TRUTH_FIXATION
 from ortho_drake.scenario import AttentionConfig, SegmenterConfig, load_scenario
-from ortho_drake.systems.surgeon_gaze import TRUTH_FIXATION
 from ortho_drake.systems.weight import AllocationWeight
 
 

@@ -5,20 +5,17 @@ import pytest
 import trimesh
 from pydrake.math import RollPitchYaw
 
+from ortho_drake.geometry import task_geometry
 from ortho_drake.scenario import Scenario, load_scenario
 from ortho_drake.scene import LABELS, NONE, GazeScene, LabelledRayCaster, label_id
-from ortho_drake.systems.gaze import (
-    GazeRayCaster,
-    direction_from_quaternion,
-    make_sample,
-    sample_ray,
-)
+from ortho_drake.systems.gaze_ray_caster import GazeRayCaster
 from ortho_drake.systems.gaze_replay import (
     GazeCsvError,
     GazeReplaySource,
     load_gaze_csv,
     write_gaze_csv,
 )
+from ortho_drake.systems.gaze_sample import direction_from_quaternion, make_sample, sample_ray
 
 
 def test_ray_hits_a_plane_a_sphere_and_misses_analytically():
@@ -44,9 +41,13 @@ def test_ray_hits_a_plane_a_sphere_and_misses_analytically():
     assert label == 1 and t == pytest.approx(0.5, abs=1e-3)
 
 
+def _scene(s: Scenario) -> GazeScene:
+    return GazeScene(s.scene, task_geometry(s))
+
+
 def test_default_scene_labels_and_size():
     s = Scenario()
-    scene = GazeScene(s)
+    scene = _scene(s)
     assert scene.triangle_count >= 20000
     eye = np.array(s.scene.p_R_eye)
     cases = {"display": np.array(s.scene.p_RD), "wall": np.array([0.0, 2.5, 1.6]),
@@ -85,20 +86,37 @@ def test_sample_ray_uses_head_pose_and_rejects_bad_samples():
         direction_from_quaternion([0, 0, 0, 0])
 
 
-def test_ray_caster_system_keeps_invalid_samples_invalid():
-    scene = GazeScene(Scenario())
-    caster = GazeRayCaster(scene)
-    ctx = caster.CreateDefaultContext()
-    caster.GetInputPort("x_T").FixValue(ctx, np.zeros(3))
-    eye = np.array(Scenario().scene.p_R_eye)
-    d = scene.X_RTh @ np.array([0, 0, 0.05]) - eye
+def test_ray_caster_casts_each_sample_once_where_the_drill_was_and_keeps_blinks_invalid():
     from pydrake.math import RotationMatrix
-    sample = make_sample(0.5, True, eye, RotationMatrix(), np.zeros(3), d)
+    from pydrake.systems.analysis import Simulator
+
+    s = Scenario()
+    scene = _scene(s)
+    caster = GazeRayCaster(scene, s.segmenter.poll_rate)
+    simulator = Simulator(caster)
+    ctx = simulator.get_mutable_context()
+    assert caster.GetOutputPort("gaze").Eval(ctx)[0] == -np.inf  # no sample yet
+    caster.GetInputPort("x_T").FixValue(ctx, np.zeros(3))
+    eye = np.array(s.scene.p_R_eye)
+    at_drill = scene.X_RTh @ np.array([0.0, 0.0, -0.1]) - eye  # the AR drill at home
+    sample = make_sample(0.5, True, eye, RotationMatrix(), np.zeros(3), at_drill)
     caster.GetInputPort("gaze_sample").FixValue(ctx, sample)
+    simulator.AdvanceTo(0.01)
+    out = caster.GetOutputPort("gaze").Eval(ctx).copy()
+    assert out[0] == 0.5 and out[1] == 1.0 and LABELS[int(out[2])] == "drill"
+    # The handle moves the AR drill away: the sample already cast keeps its result ...
+    caster.GetInputPort("x_T").FixValue(ctx, np.array([0.05, 0.0, 0.0]))
+    simulator.AdvanceTo(0.02)
+    np.testing.assert_array_equal(caster.GetOutputPort("gaze").Eval(ctx), out)
+    # ... and the next sample along the same ray is cast with the drill where it is now.
+    sample[0] = 0.533
+    caster.GetInputPort("gaze_sample").FixValue(ctx, sample)
+    simulator.AdvanceTo(0.03)
     out = caster.GetOutputPort("gaze").Eval(ctx)
-    assert out[0] == 0.5 and out[1] == 1.0 and LABELS[int(out[2])] == "vertebra"
+    assert out[0] == 0.533 and LABELS[int(out[2])] != "drill"
     sample[0], sample[1] = 0.6, 0.0  # a blink
     caster.GetInputPort("gaze_sample").FixValue(ctx, sample)
+    simulator.AdvanceTo(0.04)
     out = caster.GetOutputPort("gaze").Eval(ctx)
     assert out[1] == 0.0 and out[2] == NONE and np.all(np.isnan(out[3:]))
 

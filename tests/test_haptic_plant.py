@@ -2,12 +2,13 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from pydrake.systems.analysis import Simulator
 
 from ortho_drake.scenario import DeviceConfig, load_scenario
-from ortho_drake.systems.haptic_plant import DeltaMechanism, HapticPlant
+from ortho_drake.systems.delta_kinematics import DeltaMechanism
+from ortho_drake.systems.haptic_plant import HapticPlant
 
 MECH = DeltaMechanism(DeviceConfig())
 CFG = DeviceConfig()
@@ -50,11 +51,12 @@ joint = st.floats(min_value=CFG.joint_lower, max_value=CFG.joint_upper)
 def test_fk_ik_round_trip(theta):
     theta = np.array(theta)
     try:
-        p = MECH.forward(theta)
+        p = np.array(MECH.forward(theta))
     except ValueError:
-        return  # that joint triple does not assemble
+        p = None  # that joint triple does not assemble
+    assume(p is not None)
     back = MECH.inverse(p)
-    assert np.linalg.norm(MECH.forward(back) - p) < 1e-9
+    assert np.linalg.norm(np.array(MECH.forward(back)) - p) < 1e-9
     np.testing.assert_allclose(back, theta, atol=1e-7)
 
 
@@ -65,7 +67,7 @@ def test_ik_round_trip_over_the_workspace_grid():
             for z in np.linspace(0.095, 0.2, 8):
                 p = np.array([x, y, z])
                 if x * x + y * y <= 0.08**2:
-                    worst = max(worst, np.linalg.norm(MECH.forward(MECH.inverse(p)) - p))
+                    worst = max(worst, np.linalg.norm(np.array(MECH.forward(MECH.inverse(p))) - p))
     assert worst < 1e-9
 
 
@@ -74,15 +76,17 @@ def test_jacobian_and_bias_match_finite_differences():
     for _ in range(20):
         theta = MECH.inverse(np.array([*rng.uniform(-0.05, 0.05, 2), rng.uniform(0.1, 0.19)]))
         h = 1e-6
-        J_fd = np.column_stack([(MECH.forward(theta + h * e) - MECH.forward(theta - h * e))
-                                / (2 * h) for e in np.eye(3)])
-        J = MECH.jacobian(theta)
+        J_fd = np.column_stack([(np.array(MECH.forward(theta + h * e))
+                                 - np.array(MECH.forward(theta - h * e))) / (2 * h)
+                                for e in np.eye(3)])
+        J = np.array(MECH.jacobian(theta))
         np.testing.assert_allclose(J, J_fd, atol=1e-7)
         thetadot = rng.normal(size=3)
-        acc_fd = (MECH.jacobian(theta + h * thetadot) - MECH.jacobian(theta - h * thetadot)) \
-            @ thetadot / (2 * h)
+        acc_fd = (np.array(MECH.jacobian(theta + h * thetadot))
+                  - np.array(MECH.jacobian(theta - h * thetadot))) @ thetadot / (2 * h)
         p = MECH.forward(theta)
-        np.testing.assert_allclose(MECH.bias_acceleration(theta, thetadot, p, J @ thetadot),
+        kinematics = MECH.kinematics(theta, p)
+        np.testing.assert_allclose(MECH.bias_acceleration(kinematics, thetadot, p, J @ thetadot),
                                    acc_fd, atol=1e-6)
 
 
@@ -130,7 +134,7 @@ def test_work_equals_kinetic_energy_without_losses():
     sim.AdvanceTo(0.05)
     theta = plant.GetOutputPort("theta").Eval(ctx)
     thetadot = ctx.get_discrete_state(1).value()  # state group 1: joint rates
-    M = plant.mech.mass_matrix(plant.mech.jacobian(theta))
+    M = np.array(plant.mech.mass_matrix(plant.mech.jacobian(theta)))
     kinetic = 0.5 * thetadot @ M @ thetadot
     work = F @ (plant.GetOutputPort("x_T").Eval(ctx) - x0)
     assert kinetic == pytest.approx(work, rel=0.02)

@@ -15,7 +15,7 @@ from ortho_drake.logs import read_logs
 from ortho_drake.meshcat_controls import MeshcatDistraction, MeshcatPush, MeshcatSetting
 from ortho_drake.replay import local_meshcat
 from ortho_drake.scenario import load_scenario
-from ortho_drake.trial import build_trial, simulate_trial
+from ortho_drake.trial import build_trial
 from ortho_drake.visualization import ROOM_IN_WORLD
 
 
@@ -35,22 +35,50 @@ def test_without_meshcat_nothing_is_built(meshcat):
     assert {"MeshcatVisualizer", "SceneOverlay"} <= meshcat_systems(build_trial(s, meshcat=meshcat))
 
 
-def test_scene_paths_exist_and_follow_the_run(meshcat):
-    s = load_scenario(scenario_text="{setting: shared, protocol: {duration: 2.0, "
-                                    "distraction_duration: 0.0}}")
+def test_scene_in_meshcat_follows_the_simulation(meshcat):
+    s = load_scenario(scenario_text="{setting: shared, protocol: {distraction_duration: 0.0}}")
     trial = build_trial(s, meshcat=meshcat)
-    logs = simulate_trial(trial, s)
+    simulator = Simulator(trial.diagram)
+    simulator.AdvanceTo(1.5)
+    context = simulator.get_context()
+    trial.diagram.ForcedPublish(context)  # draw exactly this state
     for path in ("/ortho/bone", "/ortho/path", "/ortho/hole", "/ortho/room/haptic_device",
                  "/ortho/room/display", "/ortho/room/ar/vertebra", "/ortho/room/ar/path",
                  "/ortho/room/ar/drill", "/ortho/room/gaze/point", "/ortho/room/bars/w",
                  "/ortho/room/bars/alpha", "/ortho/room/bars/depth", "/drake/visualizer"):
         assert meshcat.HasPath(path), path
-    overlay = trial.diagram.GetSubsystemByName("meshcat_overlay")
-    # The AR drill is drawn at the handle: the overlay's last pose equals the scene's.
-    x_final = logs["x_T"][-1]
-    X = overlay.scene.X_R_drill(x_final)
-    np.testing.assert_allclose(X.translation(), overlay.scene.X_RTh @ x_final, atol=1e-12)
-    assert overlay.last_eye is None or np.all(np.isfinite(overlay.last_eye))
+    station = trial.subsystem("station")
+    station_context = station.GetMyContextFromRoot(context)
+    x_T = station.GetOutputPort("omega.x_T").Eval(station_context)
+    front = station.GetOutputPort("truth.front").Eval(station_context)[0]
+    assert x_T[2] > 5e-4 and front > 2e-5  # the handle and the drill have moved
+    # The AR drill and the handle are drawn where the handle is, in the room frame R: the
+    # registered AR scene's origin moved by x_T (the task frame T_h has the axes of H).
+    X_RTh = trial.station.geometry.X_RTh
+    expected = X_RTh.GetAsMatrix4().copy()
+    expected[:3, 3] = X_RTh @ x_T
+    for path in ("/ortho/room/ar/drill", "/ortho/room/handle"):
+        np.testing.assert_allclose(_packed_transform(meshcat, path), expected, atol=1e-12)
+    # The hole is a unit cylinder scaled to the depth cut, centred half way down the plan.
+    X_hole = _packed_transform(meshcat, "/ortho/hole")
+    np.testing.assert_allclose(X_hole[:3, 3], trial.station.geometry.X_WT @ [0, 0, front / 2],
+                               atol=1e-12)
+    # The plant's drill, and the gaze point where the pipeline cast it.
+    plant = trial.station.plant
+    plant_context = plant.GetMyContextFromRoot(context)
+    drill = plant.GetBodyByName("drill")
+    X_WD = plant.EvalBodyPoseInWorld(plant_context, drill).GetAsMatrix4()
+    assert np.linalg.norm(X_WD[:3, 3]) > 0.1  # a real pose, not the identity
+    np.testing.assert_allclose(_packed_transform(
+        meshcat, f"/drake/visualizer/ur5_drill/{drill.name()}"), X_WD, atol=1e-12)
+    pipeline = trial.subsystem("controller").GetSubsystemByName("attention")
+    gaze = pipeline.GetOutputPort("gaze").Eval(pipeline.GetMyContextFromRoot(context))
+    assert gaze[1] == 1.0  # a valid sample at 1.5 s with the surgeon attending
+    X_point = _packed_transform(meshcat, "/ortho/room/gaze/point")
+    np.testing.assert_allclose(X_point[:3, 3], gaze[3:6], atol=1e-12)
+    # /ortho/room is the room frame R placed in the world like the robot's scene.
+    np.testing.assert_allclose(_packed_transform(meshcat, "/ortho/room"),
+                               ROOM_IN_WORLD.GetAsMatrix4(), atol=1e-12)
 
 
 def test_live_simulate_prints_the_url_and_keeps_real_time(tmp_path, capsys):
@@ -104,30 +132,6 @@ def _packed_transform(meshcat, path: str) -> np.ndarray:
     return np.asarray(message["matrix"]).reshape(4, 4).T  # sent column-major
 
 
-def test_drill_and_gaze_point_in_meshcat_match_the_simulation(meshcat):
-    s = load_scenario(scenario_text="{setting: shared, protocol: {distraction_duration: 0.0}}")
-    trial = build_trial(s, meshcat=meshcat)
-    simulator = Simulator(trial.diagram)
-    simulator.AdvanceTo(1.2)
-    context = simulator.get_context()
-    trial.diagram.ForcedPublish(context)  # draw exactly this state
-    plant = trial.station.plant
-    plant_context = plant.GetMyContextFromRoot(context)
-    drill = plant.GetBodyByName("drill")
-    X_WD = plant.EvalBodyPoseInWorld(plant_context, drill).GetAsMatrix4()
-    assert np.linalg.norm(X_WD[:3, 3]) > 0.1  # a real pose, not the identity
-    np.testing.assert_allclose(_packed_transform(
-        meshcat, f"/drake/visualizer/ur5_drill/{drill.name()}"), X_WD, atol=1e-12)
-    pipeline = trial.diagram.GetSubsystemByName("attention")
-    gaze = pipeline.GetOutputPort("gaze").Eval(pipeline.GetMyContextFromRoot(context))
-    assert gaze[1] == 1.0  # a valid sample at 1.2 s with the surgeon attending
-    X_point = _packed_transform(meshcat, "/ortho/room/gaze/point")
-    np.testing.assert_allclose(X_point[:3, 3], gaze[3:6], atol=1e-12)
-    # /ortho/room is the room frame R placed in the world like the robot's scene.
-    np.testing.assert_allclose(_packed_transform(meshcat, "/ortho/room"),
-                               ROOM_IN_WORLD.GetAsMatrix4(), atol=1e-12)
-
-
 def _click(meshcat, button: str) -> None:
     """What the browser sends when a button is clicked."""
     meshcat._InjectWebsocketMessage(msgpack.packb({"type": "button", "name": button}))
@@ -138,11 +142,12 @@ def test_browser_buttons_start_and_end_a_distraction_and_switch_setting(meshcat)
     trial = build_trial(s, meshcat=meshcat, interactive=True)
     simulator = Simulator(trial.diagram)
     context = simulator.get_context()
-    st = trial.diagram.GetSubsystemByName("station")
+    controller, participant = trial.subsystem("controller"), trial.subsystem("participant")
 
     def inputs():
-        c = st.GetMyContextFromRoot(context)
-        return st.GetInputPort("w").Eval(c)[0], st.GetInputPort("attending").Eval(c)[0]
+        return (controller.GetOutputPort("w").Eval(controller.GetMyContextFromRoot(context))[0],
+                participant.GetOutputPort("attending").Eval(
+                    participant.GetMyContextFromRoot(context))[0])
 
     simulator.AdvanceTo(0.1)
     assert inputs() == (1.0, 1.0)  # robot, attending: no protocol distraction in the browser
@@ -150,12 +155,12 @@ def test_browser_buttons_start_and_end_a_distraction_and_switch_setting(meshcat)
     _click(meshcat, MeshcatDistraction.START)
     simulator.AdvanceTo(0.2)
     assert inputs() == (0.0, 0.0)
-    gaze = trial.diagram.GetSubsystemByName("surgeon_gaze")  # the simulated gaze looks away too
+    gaze = participant.GetSubsystemByName("surgeon_gaze")  # the simulated gaze looks away too
     assert gaze.GetInputPort("distracted").Eval(gaze.GetMyContextFromRoot(context))[0] == 1.0
     _click(meshcat, MeshcatDistraction.END)
     _click(meshcat, "setting: shared")
     simulator.AdvanceTo(0.3)
-    pipeline = trial.diagram.GetSubsystemByName("attention")
+    pipeline = controller.GetSubsystemByName("attention")
     w_shared = pipeline.GetOutputPort("w").Eval(pipeline.GetMyContextFromRoot(context))[0]
     assert inputs() == (w_shared, 1.0)
     # The logs hold the browser's distraction (its metrics work on it) and the settings used.

@@ -1,6 +1,8 @@
 """The robot side on its own: affine map, Cartesian servo on the simulated UR5, drill-bone and
 F/T sensor models."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
@@ -9,15 +11,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, Multiplexer, VectorLogSink
 
-from ortho_drake.models.ur5 import ur5_model
-from ortho_drake.scenario import PatientConfig, load_scenario
-from ortho_drake.station import add_ur5_hardware, initial_configuration
-from ortho_drake.systems.affine_map import (
-    HapticToRobotMap,
-    plan_rotation,
-    task_frame,
-    vertebra_pose,
-)
+from ortho_drake.geometry import plan_rotation, task_frame, task_geometry, vertebra_pose
+from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
+from ortho_drake.scenario import PatientConfig, Scenario, ScenarioError, load_scenario
+from ortho_drake.station import add_ur5_hardware
+from ortho_drake.systems.affine_map import HapticToRobotMap
 from ortho_drake.systems.drill_bone import feed_for_thrust, layer_at, thrust_steady
 from ortho_drake.systems.ft_sensor import FtToTaskForce
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
@@ -28,12 +26,16 @@ def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
     X_WT = task_frame(patient)
     axis = X_WT.rotation().col(2)
     assert np.max(np.abs(axis)) < 0.95  # not along any base axis
-    amap = HapticToRobotMap(patient, 3.0, X_WT.rotation())
-    p0 = amap.p_WD(np.zeros(3))
+    # The geometry of this plan (the map needs the frames and the scale, not the arm's pose).
+    geometry = dataclasses.replace(task_geometry(Scenario()), X_WV=vertebra_pose(patient),
+                                   X_WT=X_WT, R_VT=plan_rotation(patient.d_V), k_scale=3.0,
+                                   R_WD0=X_WT.rotation())
+    amap = HapticToRobotMap(geometry)
+    p0 = geometry.p_WD(np.zeros(3))
     np.testing.assert_allclose(p0, X_WT.translation(), atol=1e-15)  # handle home = entry
-    p1 = amap.p_WD(np.array([0.0, 0.0, 0.003]))
+    p1 = geometry.p_WD(np.array([0.0, 0.0, 0.003]))
     np.testing.assert_allclose(p1 - p0, 0.001 * axis, atol=1e-15)
-    lateral = amap.p_WD(np.array([0.003, 0.0, 0.0])) - p0
+    lateral = geometry.p_WD(np.array([0.003, 0.0, 0.0])) - p0
     assert abs(lateral @ axis) < 1e-15 and np.linalg.norm(lateral) == pytest.approx(0.001)
     # The same through the system's ports, as eq. 3 with homogeneous coordinates.
     ctx = amap.CreateDefaultContext()
@@ -48,8 +50,7 @@ def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
 
 def _servo_rig(scenario, X_target):
     builder = DiagramBuilder()
-    q0, _ = initial_configuration(scenario)
-    ur5 = add_ur5_hardware(builder, scenario, q0)
+    ur5 = add_ur5_hardware(builder, scenario, task_geometry(scenario).q0)
     servo = builder.AddSystem(Ur5CartesianServo(scenario.robot))
     target = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_target)))
     builder.Connect(target.get_output_port(), servo.GetInputPort("X_WD_des"))
@@ -76,8 +77,8 @@ def _tip_poses(servo, q_log):
 
 def test_servo_tracks_a_5_mm_step_along_the_axis_as_its_gain_predicts():
     s = load_scenario()
-    X_WT = task_frame(s.patient)
-    _, R_WD0 = initial_configuration(s)
+    geometry = task_geometry(s)
+    X_WT, R_WD0 = geometry.X_WT, geometry.R_WD0
     axis = X_WT.rotation().col(2)
     X_target = RigidTransform(R_WD0, X_WT.translation() + 0.005 * axis)
     diagram, servo, state_log, cmd_log = _servo_rig(s, X_target)
@@ -106,8 +107,8 @@ def test_servo_tracks_a_5_mm_step_along_the_axis_as_its_gain_predicts():
 
 def test_servo_scales_commands_to_the_joint_velocity_limit_and_flags_it():
     s = load_scenario(scenario_text="{robot: {joint_velocity_limit: 0.05}}")
-    X_WT = task_frame(s.patient)
-    _, R_WD0 = initial_configuration(s)
+    geometry = task_geometry(s)
+    X_WT, R_WD0 = geometry.X_WT, geometry.R_WD0
     X_target = RigidTransform(R_WD0, X_WT.translation() + [0.0, 0.05, 0.0])  # 5 cm away
     diagram, servo, state_log, cmd_log = _servo_rig(s, X_target)
     sim = Simulator(diagram)
@@ -142,9 +143,8 @@ def test_bone_layers_and_thrust_law():
 
 
 def test_ft_to_task_force_compensates_the_tool_weight_and_rotates_to_T():
-    s = load_scenario()
-    X_WT = task_frame(s.patient)
-    q0, _ = initial_configuration(s)
+    geometry = task_geometry(load_scenario())
+    X_WT, q0 = geometry.X_WT, geometry.q0
     conv = FtToTaskForce(X_WT)
     ctx = conv.CreateDefaultContext()
     plant, pctx = conv.plant, conv.plant_context
@@ -163,7 +163,7 @@ def test_ft_to_task_force_compensates_the_tool_weight_and_rotates_to_T():
 
 
 def test_unknown_sim_time_step_of_servo_is_rejected():
-    with pytest.raises(Exception, match=r"robot\.servo_period = 0\.0"):
+    with pytest.raises(ScenarioError, match=r"robot\.servo_period = 0\.0: must be > 0\.0"):
         load_scenario(scenario_text="{robot: {servo_period: 0.0}}")
 
 
@@ -172,9 +172,8 @@ def test_joint_controller_computes_the_inverse_dynamics_pid_law():
     from pydrake.multibody.tree import SpatialInertia
 
     from ortho_drake.systems.ur5_joint_controller import JointController
-    from ortho_drake.ur5_ik import make_kinematic_ur5
 
-    plant = make_kinematic_ur5()
+    plant = kinematic_ur5()
     kp, ki, kd, h = 400.0, 8000.0, 40.0, 0.001
     ctrl = JointController(plant, kp, ki, kd, h)
     ctx = ctrl.CreateDefaultContext()

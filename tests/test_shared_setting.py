@@ -12,9 +12,12 @@ START, LENGTH = 10.0, 20.0
 
 @pytest.fixture(scope="module")
 def shared():
-    # Feeds tripled (v_drill 3 mm/s, hand 3 mm/s of handle) to keep the hole short in CI.
+    # Feeds tripled (v_drill 3 mm/s, hand 3 mm/s of handle) to keep the hole short in CI; no
+    # off-task glances, whose random timing would blur the response to the distraction that
+    # these tests time (a glance right after the distraction ends delays w by ~1 s).
     s = load_scenario(scenario_text=(
         "{setting: shared, haptic: {v_drill: 0.003}, hand: {preferred_speed: 0.003}, "
+        "gaze: {offtask_glance_rate: 0.0}, "
         f"protocol: {{distraction_onset: time, distraction_start: {START}, "
         f"distraction_duration: {LENGTH}}}}}"))
     logs, summary = run_trial(s)
@@ -68,4 +71,8 @@ def test_recorded_gaze_replays_through_the_whole_loop(tmp_path):
     assert "gaze_truth" not in logs  # replayed: no simulated ground truth
     stamps = np.unique(logs["classified"][:, 0])
     assert set(np.round(stamps[stamps >= 0], 9)) <= set(np.round(recorded[:, 0], 9))
-    assert logs["w"][-1, 0] > 0.8  # attending gaze raises w
+    # The loop's attention is the pipeline's on those samples (the handle barely moves in 3 s,
+    # so the AR drill is where the offline run has it), and attending gaze raised it.
+    offline = run_gaze_only(s, 3.0, samples=recorded)
+    assert logs["w"][-1, 0] == pytest.approx(offline["w"][-1, 0], abs=0.02)
+    assert logs["alpha"][-1, 0] > 0.3

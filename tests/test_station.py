@@ -9,8 +9,9 @@ import pytest
 from conftest import slope
 
 from ortho_drake.cli import main
+from ortho_drake.metrics import trial_summary
 from ortho_drake.scenario import ScenarioError, load_scenario
-from ortho_drake.trial import run_trial, summarize_trial
+from ortho_drake.trial import run_trial
 
 FAST_ROBOT = ("{setting: robot, hand: {present: false}, haptic: {v_drill: 0.003}, "
               "protocol: {distraction_duration: 0.0}}")
@@ -36,7 +37,7 @@ def test_w1_robot_drills_the_30_mm_hole_at_the_designed_speed_and_stops(robot_ho
     assert np.max(depth) < 0.03 + 0.05e-3
     last = t > t[-1] - 1.0
     assert abs(slope(t[last], depth[last])) < 0.05 * design
-    assert summary["hand_impulse_Ns"] == 0.0
+    assert summary["impulse_Ns"] == 0.0
     assert np.max(np.abs(logs["f_hand_T"])) == 0.0
 
 
@@ -58,7 +59,7 @@ def test_thrust_rises_in_cortex_and_falls_in_cancellous_bone(robot_hole):
 
 def test_the_drill_stays_on_the_planned_axis(robot_hole):
     _, logs, summary = robot_hole
-    assert summary["max_lateral_offset_m"] < 0.1e-3
+    assert summary["max_lateral_m"] < 0.1e-3
     assert not np.any(logs["velocity_limited"])
     assert not np.any(logs["ft_saturated"])
 
@@ -72,7 +73,7 @@ def test_w0_attending_hand_drills_the_hole_and_carries_the_thrust():
     dt = np.diff(t, append=t[-1])
     impulse_z = np.sum(logs["f_hand_T"][:, 2] * dt)
     thrust_impulse = np.sum(logs["thrust"][:, 0] * dt)
-    assert summary["hand_impulse_Ns"] > 0.0
+    assert summary["impulse_Ns"] > 0.0
     # The hand beats the thrust (fed back in full at w = 0) plus the device's damping.
     damping = 50.0 * (logs["x_T"][-1, 2] - logs["x_T"][0, 2])
     assert impulse_z == pytest.approx(thrust_impulse + damping, rel=0.05)
@@ -120,11 +121,11 @@ def test_cli_simulate_runs_the_drilling_task(tmp_path, capsys):
                "{protocol: {duration: 1.0, distraction_duration: 0.0}}"])
     assert rc == 0
     out = capsys.readouterr().out
-    for key in ("depth_reached_m", "completion_time_s", "peak_thrust_N", "hand_impulse_Ns"):
+    for key in ("depth_reached_m", "completion_time_s", "peak_thrust_N", "impulse_Ns"):
         assert key in out
     logs = np.load(tmp_path / "trial.npz")
     assert logs["t"][-1] == pytest.approx(1.0)
-    assert summarize_trial(dict(logs))["simulated_s"] == pytest.approx(1.0)
+    assert trial_summary(dict(logs))["simulated_s"] == pytest.approx(1.0)
 
 
 def test_gravity_compensated_ft_reads_zero_before_contact_from_t0():

@@ -157,3 +157,12 @@ def test_bad_study_input_is_refused(tmp_path, capsys):
             run_study(s, 3, tmp_path / "r", replay=replay)
     assert main(["study", "--replay", "0:drone", "--out", str(tmp_path / "y")]) == 2
     assert "replay setting = 'drone'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("option", [["--meshcat"], ["--record", "x.html"],
+                                    ["--graphviz", "g.dot"], ["--setting", "robot"]])
+def test_study_refuses_the_single_run_options_instead_of_ignoring_them(option, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        main(["study", *option])
+    assert stopped.value.code == 2
+    assert f"unrecognized arguments: {' '.join(option)}" in capsys.readouterr().err

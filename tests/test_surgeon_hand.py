@@ -5,14 +5,14 @@ import pytest
 from conftest import slope
 from pydrake.systems.analysis import Simulator
 
-from ortho_drake.haptic_demo import build_haptic_demo, simulate
+from ortho_drake.haptic_demo import build_haptic_demo, simulate_demo
 from ortho_drake.scenario import load_scenario
 from ortho_drake.systems.surgeon_hand import HandIntent
 
 
 def demo(text: str, duration: float):
     s = load_scenario(scenario_text=text)
-    return s, simulate(build_haptic_demo(s), s, duration)
+    return s, simulate_demo(build_haptic_demo(s), s, duration)
 
 
 def test_w0_attending_hand_feeds_at_its_preferred_speed_through_thrust():
@@ -93,7 +93,7 @@ def test_tremor_is_band_limited_to_8_12_hz_with_the_configured_rms():
                                     "hand: {tremor_rms: 0.2}, demo: {thrust: 0.0}, "
                                     "protocol: {distraction_onset: time, distraction_start: 0.0,"
                                     " distraction_duration: 9}}")
-    logs = simulate(build_haptic_demo(s), s, 8.0)
+    logs = simulate_demo(build_haptic_demo(s), s, 8.0)
     f = logs["f_hand_T"][logs["t"] > 1.0, 0]
     f = f - f.mean()
     spectrum = np.abs(np.fft.rfft(f)) ** 2

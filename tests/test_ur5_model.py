@@ -5,14 +5,13 @@ import pytest
 from pydrake.math import RollPitchYaw
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from ortho_drake.models.ur5 import dh_forward, ur5_model, ur5_urdf_text
+from ortho_drake.geometry import task_frame
+from ortho_drake.models.ur5 import dh_forward, kinematic_ur5, ur5_model, ur5_urdf_text
 from ortho_drake.scenario import load_scenario
-from ortho_drake.systems.affine_map import task_frame
 from ortho_drake.systems.ur5_servo import damped_pseudoinverse, rotation_error
 from ortho_drake.ur5_ik import (
     UnreachablePlanError,
     elbow_up,
-    make_kinematic_ur5,
     solve_initial_configuration,
 )
 
@@ -22,7 +21,7 @@ def test_shipped_urdf_is_the_generators_output():
 
 
 def test_fk_equals_dh_at_100_random_configurations():
-    plant = make_kinematic_ur5()
+    plant = kinematic_ur5()
     ctx = plant.CreateDefaultContext()
     flange = plant.GetFrameByName(ur5_model().flange_frame)
     rng = np.random.default_rng(0)
@@ -36,7 +35,7 @@ def test_fk_equals_dh_at_100_random_configurations():
 
 
 def test_model_limits_and_tool_frames():
-    plant = make_kinematic_ur5()
+    plant = kinematic_ur5()
     names = ur5_model()
     for name in names.joint_names:
         joint = plant.GetJointByName(name)
@@ -51,7 +50,7 @@ def test_model_limits_and_tool_frames():
 
 
 def test_jacobian_matches_finite_differences():
-    plant = make_kinematic_ur5()
+    plant = kinematic_ur5()
     ctx = plant.CreateDefaultContext()
     tip = plant.GetFrameByName(ur5_model().tip_frame)
     q = np.array([0.4, -1.2, -1.9, -1.0, 1.4, 0.3])
@@ -73,7 +72,7 @@ def test_initial_configuration_puts_the_tip_on_the_plan_elbow_up():
     s = load_scenario()
     X_WT = task_frame(s.patient)
     q = solve_initial_configuration(X_WT, s.robot.q_nominal)
-    plant = make_kinematic_ur5()
+    plant = kinematic_ur5()
     ctx = plant.CreateDefaultContext()
     plant.SetPositions(ctx, q)
     X = plant.CalcRelativeTransform(ctx, plant.world_frame(),

@@ -25,6 +25,7 @@ Run ``python -m ortho_drake.models.ur5`` to rewrite the shipped file (a test che
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,6 +96,14 @@ def _rpy(alpha: float) -> str:
 
 def _cylinder_inertia(m: float, r: float, h: float) -> tuple[float, float]:
     return m * (3 * r * r + h * h) / 12.0, m * r * r / 2.0
+
+
+def _fixed_joint(name: str, parent: str, child: str, origin: str) -> str:
+    return f"""  <joint name="{name}" type="fixed">
+    <parent link="{parent}"/><child link="{child}"/>
+    <origin {origin}/>
+  </joint>
+"""
 
 
 def _link(name: str, mass: float, com, axis_rpy: str, radius: float, length: float,
@@ -179,27 +188,17 @@ def ur5_urdf_text() -> str:
     d6, a6, al6 = DH_D[5], DH_A[5], DH_ALPHA[5]
     tip = TOOL_TIP_OFFSET
     parts.append(f"""  <link name="tool0"/>
-  <joint name="flange_joint" type="fixed">
-    <parent link="wrist_3_link"/><child link="tool0"/>
-    <origin xyz="{a6:.17g} 0 {d6:.17g}" rpy="{_rpy(al6)}"/>
-  </joint>
-  <link name="ft_sensor_link">
+{_fixed_joint("flange_joint", "wrist_3_link", "tool0",
+               f'xyz="{a6:.17g} 0 {d6:.17g}" rpy="{_rpy(al6)}"')}  <link name="ft_sensor_link">
     <inertial><origin xyz="0 0 {SENSOR_LENGTH / 2:.6g}"/><mass value="{SENSOR_MASS}"/>
       <inertia ixx="5.6e-6" ixy="0" ixz="0" iyy="5.6e-6" iyz="0" izz="1e-5"/></inertial>
     <visual><origin xyz="0 0 {SENSOR_LENGTH / 2:.6g}"/>
       <geometry><cylinder radius="{SENSOR_RADIUS}" length="{SENSOR_LENGTH}"/></geometry>
       <material name="sensor_black"/></visual>
   </link>
-  <joint name="sensor_mount" type="fixed">
-    <parent link="tool0"/><child link="ft_sensor_link"/>
-    <origin xyz="0 0 0"/>
-  </joint>
-  <link name="ft_sensor"/>
-  <joint name="ft_sensor_frame" type="fixed">
-    <parent link="ft_sensor_link"/><child link="ft_sensor"/>
-    <origin xyz="0 0 {SENSOR_LENGTH}"/>
-  </joint>
-  <link name="drill">
+{_fixed_joint("sensor_mount", "tool0", "ft_sensor_link", 'xyz="0 0 0"')}  <link name="ft_sensor"/>
+{_fixed_joint("ft_sensor_frame", "ft_sensor_link", "ft_sensor",
+               f'xyz="0 0 {SENSOR_LENGTH}"')}  <link name="drill">
     <inertial><origin xyz="0 0 {DRILL_LENGTH / 2:.6g}"/><mass value="{DRILL_MASS}"/>
       <inertia ixx="{_cylinder_inertia(DRILL_MASS, DRILL_RADIUS, DRILL_LENGTH)[0]:.6g}" ixy="0"
         ixz="0" iyy="{_cylinder_inertia(DRILL_MASS, DRILL_RADIUS, DRILL_LENGTH)[0]:.6g}" iyz="0"
@@ -215,16 +214,8 @@ def ur5_urdf_text() -> str:
     </collision>
   </link>
   <!-- The F/T sensor reads this weld's reaction wrench (tool on the sensor face). -->
-  <joint name="ft_sensor_joint" type="fixed">
-    <parent link="ft_sensor"/><child link="drill"/>
-    <origin xyz="0 0 0"/>
-  </joint>
-  <link name="drill_tip"/>
-  <joint name="drill_tip_frame" type="fixed">
-    <parent link="drill"/><child link="drill_tip"/>
-    <origin xyz="0 0 {tip:.6g}"/>
-  </joint>
-</robot>
+{_fixed_joint("ft_sensor_joint", "ft_sensor", "drill", 'xyz="0 0 0"')}  <link name="drill_tip"/>
+{_fixed_joint("drill_tip_frame", "drill", "drill_tip", f'xyz="0 0 {tip:.6g}"')}</robot>
 """)
     return "".join(parts)
 
@@ -238,6 +229,20 @@ def add_ur5(plant):
     (instance,) = Parser(plant).AddModels(str(model.path))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(model.base_frame, instance))
     return instance
+
+
+@functools.cache
+def kinematic_ur5():
+    """The finalized continuous MultibodyPlant of the UR5 + drill that every kinematic and
+    inverse-dynamics model of the arm uses (the controller's servo and F/T transform, the
+    simulated arm's joint controller, the initial inverse kinematics): parsed once per process
+    and never changed after; each user makes its own Context."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    add_ur5(plant)
+    plant.Finalize()
+    return plant
 
 
 if __name__ == "__main__":

@@ -28,12 +28,12 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
 from ortho_drake.scenario import PatientConfig
-from ortho_drake.systems.affine_map import task_frame
 
 
 def _dot(a, b) -> float:
@@ -82,15 +82,16 @@ class DrillBoneForce(LeafSystem):
     _STATE = ("front", "thrust", "fx", "fy", "fz", "tx", "ty", "tz", "depth", "layer", "lateral",
               "feed", "px", "py", "pz")
 
-    def __init__(self, patient: PatientConfig, drill_body_index, p_BTip: np.ndarray,
-                 period: float, poses_model: AbstractValue, velocities_model: AbstractValue):
-        """``poses_model``/``velocities_model``: the plant's port values (``Allocate()``), which
-        fix the C++ types of the two input ports."""
+    def __init__(self, patient: PatientConfig, X_WT: RigidTransform, drill_body_index,
+                 p_BTip: np.ndarray, period: float, poses_model: AbstractValue,
+                 velocities_model: AbstractValue):
+        """``X_WT``: the task frame (the plan); ``poses_model``/``velocities_model``: the
+        plant's port values (``Allocate()``), which fix the C++ types of the two input ports."""
         super().__init__()
         self.patient = patient
         self.body_index = drill_body_index
         self.p_BTip = np.asarray(p_BTip, dtype=float)
-        self.X_WT = task_frame(patient)
+        self.X_WT = X_WT
         X_TW = self.X_WT.inverse()
         # Plain lists for the 1 kHz update (see tip_state).
         self._index = int(drill_body_index)

@@ -1,14 +1,14 @@
 """The ATI Mini40 F/T sensor and the controller-side force for the haptic feedback.
 
-``FtSensor`` (hardware side): the wrench the tool exerts on the sensor, in the sensor frame S,
-as the Mini40 reports it (the order of ``lcmt_force_torque``: fx, fy, fz, tx, ty, tz). It is the
-negated reaction of the weld ``ft_sensor_joint`` (Drake's reaction forces: parent on child, at
-the child's joint frame, which is S), so it includes the tool's weight and everything the bone
-does to the drill; plus Gaussian noise (RandomSource, seeded through SetRandomContext). Past the
-SI-80-4 calibration range (80, 80, 240 N; 4 N*m) each channel saturates at its range, as the
-real transducer does, and ``saturated`` reads 1.
+``FtSensor`` (the station's simulated Mini40): the wrench the tool exerts on the sensor, in the
+sensor frame S, as the Mini40 reports it (the order of ``lcmt_force_torque``: fx, fy, fz, tx,
+ty, tz). It is the negated reaction of the weld ``ft_sensor_joint`` (Drake's reaction forces:
+parent on child, at the child's joint frame, which is S), so it includes the tool's weight and
+everything the bone does to the drill; plus Gaussian noise (RandomSource, seeded through
+SetRandomContext). Past the SI-80-4 calibration range (80, 80, 240 N; 4 N*m) each channel
+saturates at its range, as the real transducer does, and ``saturated`` reads 1.
 
-``FtToTaskForce`` (controller side): the force of the bone on the drill in the robot task frame
+``FtToTaskForce`` (the controller's): the force of the bone on the drill in the robot task frame
 T, from the measured wrench and joint angles: f_T = R_TW (R_WS f_S - m_tool g_W) (static
 gravity compensation of the tool's known mass; the tool's accelerations here are < 0.01 m/s^2,
 so its inertial force is below 0.01 N). This is the f_sensor of the haptic controller. A
@@ -24,9 +24,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import RandomSource
 
-from ortho_drake.models.ur5 import ur5_model
+from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
 from ortho_drake.scenario import FtSensorConfig
-from ortho_drake.ur5_ik import make_kinematic_ur5
 
 
 class FtTransducer(LeafSystem):
@@ -85,12 +84,13 @@ class FtSensor(Diagram):
 
 class FtToTaskForce(LeafSystem):
     """Input ports ``wrench_S`` (6), ``q`` (6). Output ``f_sensor_T`` (3, N): the bone's force on
-    the drill in the robot task frame T, gravity-compensated."""
+    the drill in the robot task frame T (``X_WT``), gravity-compensated; R_WS from the
+    controller's own kinematic model at the measured q."""
 
     def __init__(self, X_WT: RigidTransform, gravity: float = 9.81):
         super().__init__()
         names = ur5_model()
-        self.plant = make_kinematic_ur5()
+        self.plant = kinematic_ur5()
         self.plant_context = self.plant.CreateDefaultContext()
         self.sensor = self.plant.GetFrameByName(names.sensor_frame)
         self.R_TW = X_WT.rotation().inverse().matrix()

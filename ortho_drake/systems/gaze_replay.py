@@ -28,7 +28,11 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.systems.gaze import GAZE_SAMPLE_SIZE, direction_from_quaternion
+from ortho_drake.systems.gaze_sample import (
+    GAZE_SAMPLE_SIZE,
+    direction_from_quaternion,
+    placeholder_sample,
+)
 
 HEAD = ("timestamp", "valid", "head_px", "head_py", "head_pz", "head_qw", "head_qx", "head_qy",
         "head_qz", "origin_x", "origin_y", "origin_z")
@@ -48,7 +52,7 @@ def _number(text: str, row: int, column: str) -> float:
 
 
 def load_gaze_csv(path: str | Path) -> np.ndarray:
-    """The rows of a gaze CSV as gaze samples (N x 15, the layout of ``systems/gaze.py``)."""
+    """The rows of a gaze CSV as gaze samples (N x 15, the layout of ``systems/gaze_sample.py``)."""
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         columns = reader.fieldnames or []
@@ -113,8 +117,7 @@ class GazeReplaySource(LeafSystem):
                              f"got {samples.shape}")
         self.samples = samples
         self.times = samples[:, 0]
-        self.placeholder = np.zeros(GAZE_SAMPLE_SIZE)
-        self.placeholder[0], self.placeholder[5] = -1.0, 1.0
+        self.placeholder = placeholder_sample()
         self.DeclareVectorOutputPort("gaze_sample", GAZE_SAMPLE_SIZE, self._calc,
                                      {self.time_ticket()})
 

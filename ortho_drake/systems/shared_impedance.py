@@ -86,10 +86,9 @@ class SharedImpedanceController(LeafSystem):
         super().__init__()
         self.config = config
         self.z_stop = z_stop
-        self._w = self.DeclareVectorInputPort("w", 1)
-        self._f_sensor = self.DeclareVectorInputPort("f_sensor_T", 3)
-        self._x = self.DeclareVectorInputPort("x_T", 3)
-        self._xdot = self.DeclareVectorInputPort("xdot_T", 3)
+        self._w, self._f_sensor, self._x, self._xdot = (
+            self.DeclareVectorInputPort(name, size)
+            for name, size in (("w", 1), ("f_sensor_T", 3), ("x_T", 3), ("xdot_T", 3)))
         # State groups f_cmd (3), f_add (3), fault (1), filtered f_sensor (3); the first three
         # are the outputs, held between samples (a zero-order hold).
         self._groups = [self.DeclareDiscreteState(n) for n in (3, 3, 1, 3)]

@@ -25,13 +25,13 @@ from the target, so the sign here is the converging one, p_d - p.
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.models.ur5 import ur5_model
+from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
 from ortho_drake.scenario import RobotConfig
-from ortho_drake.ur5_ik import make_kinematic_ur5
 
 
 def rotation_error(R_d: RotationMatrix, R: RotationMatrix) -> np.ndarray:
@@ -50,30 +50,28 @@ def damped_pseudoinverse(J: np.ndarray, threshold: float, max_damping: float) ->
 
 class Ur5CartesianServo(LeafSystem):
     """Input ports: ``q`` (6, measured joint positions, rad), ``X_WD_des`` (RigidTransform of
-    the drill tip target). Output ports: ``v_cmd`` (6, rad/s, the speedj command),
-    ``velocity_limited`` (1), ``X_WD`` (RigidTransform, the drill tip pose from q).
+    the drill tip target). Output ports: ``v_cmd`` (6, rad/s, the speedj command) and
+    ``velocity_limited`` (1), both held between servo samples.
+
+    The Jacobian and the tip pose come from the controller's own kinematic model of the arm
+    (``kinematic_ur5``) evaluated at the measured q, never from the simulated plant.
     """
 
     def __init__(self, config: RobotConfig):
         super().__init__()
         self.config = config
-        self.plant = make_kinematic_ur5()
+        self.plant = kinematic_ur5()
         self.plant_context = self.plant.CreateDefaultContext()
         self.tip = self.plant.GetFrameByName(ur5_model().tip_frame)
         self._q = self.DeclareVectorInputPort("q", 6)
         self._X_des = self.DeclareAbstractInputPort(
-            "X_WD_des", self._abstract_transform())
+            "X_WD_des", AbstractValue.Make(RigidTransform()))
         self._state = self.DeclareDiscreteState(7)  # v_cmd (6), limited (1)
         self.DeclarePeriodicDiscreteUpdateEvent(config.servo_period, 0.0, self._update)
         self.DeclareVectorOutputPort("v_cmd", 6, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._state).value()[:6]), {self.xd_ticket()})
         self.DeclareVectorOutputPort("velocity_limited", 1, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._state).value()[6:]), {self.xd_ticket()})
-
-    @staticmethod
-    def _abstract_transform():
-        from pydrake.common.value import AbstractValue
-        return AbstractValue.Make(RigidTransform())
 
     def command(self, q: np.ndarray, X_WD_des: RigidTransform) -> tuple[np.ndarray, bool]:
         """The limited joint-velocity command for measured q and the target."""

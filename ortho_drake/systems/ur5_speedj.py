@@ -1,13 +1,14 @@
-"""The simulated UR5 "hardware": a discrete MultibodyPlant whose joints track speedj commands.
+"""The speedj reference of the simulated UR5's control box (the station's ``ur5`` device).
 
-The real CB3 controller takes joint velocity commands (speedj) and tracks them. We emulate it
-with Drake's built-in InverseDynamicsController on the plant: the commanded velocity, ramped at
-the speedj acceleration, is integrated to a desired position (``SpeedjIntegrator``), and the
-controller computes
-tau = M(q)(a_d + Kp (q_d - q) + Ki int(q_d - q) + Kd (v_d - v)) + C(q, v) v + g(q) with
-Kp = 3 omega^2, Ki = omega^3, Kd = 3 omega (``RobotConfig.tracking_bandwidth``): a triple
-closed-loop pole at -omega per joint, and no steady error under the drilling load.
-Torques are clipped to the UR5's effort limits (150 N*m, 28 N*m) by a Saturation block.
+The real CB3 controller takes joint velocity commands (speedj) and tracks them. The station
+emulates it (``station.add_ur5_hardware``): the commanded velocity, ramped at the speedj
+acceleration, is integrated to a desired position (``SpeedjIntegrator``, here), which the
+discrete inverse-dynamics PID of ``systems/ur5_joint_controller.py`` tracks,
+tau = M(q)(a_d + Kp (q_d - q) + Ki z + Kd (v_d - v)) + C(q, v) v - tau_g(q), z the discrete
+integral of q_d - q, with Kp = 3 omega^2, Ki = omega^3, Kd = 3 omega
+(``RobotConfig.tracking_bandwidth``): a triple closed-loop pole at -omega per joint, and no
+steady error under the drilling load. Torques are clipped to the UR5's effort limits
+(150 N*m, 28 N*m) by a Saturation block.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The eye tracker's sample and the gaze ray caster.
+"""The eye tracker's sample: the layout of the ``gaze.sample`` port, and the eye state behind it.
 
 A gaze sample is one vector port of ``GAZE_SAMPLE_SIZE`` = 15 numbers, as the headset gives it
 (the same layout as a row of the replay CSV, see ``systems/gaze_replay.py``):
@@ -10,11 +10,12 @@ the head pose in the room R, and the gaze ray in the head frame: origin (the eye
 direction. The paper's headset gives the gaze orientation as a quaternion q_HeadGaze in the head
 frame; :func:`direction_from_quaternion` turns it into d_Head (the gaze frame's +z).
 
-``GazeRayCaster`` transforms the ray to the room (origin p_RHead + R_RHead o_Head, direction
-R_RHead d_Head), casts it against the scene (``ortho_drake/scene.py``) with the AR drill at the
-handle, and outputs the gaze point, the label of the object hit (``NONE`` = -1 for a miss) and
-the sample's validity. An invalid sample stays invalid and is not cast. A sample marked valid
-whose quaternion or direction is not finite, or has zero length, raises ValueError naming it.
+A simulated participant's eyes (``systems/surgeon_gaze.py``) give the simulated headset
+(``systems/eye_tracker.py``) an eye state of ``EYE_STATE_SIZE`` = 12 numbers, the truth the
+tracker measures with its errors:
+
+    [time (s), open (0/1: 0 during a blink), p_R_eye (3, m), q_RHead (4, w x y z),
+     d_R (3, unit gaze direction in the room)]
 """
 
 from __future__ import annotations
@@ -24,13 +25,18 @@ import math
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
-from pydrake.systems.framework import LeafSystem
-
-from ortho_drake.scene import NONE, GazeScene
 
 GAZE_SAMPLE_SIZE = 15
 GAZE_FIELDS = ("timestamp", "valid", "px", "py", "pz", "qw", "qx", "qy", "qz",
                "ox", "oy", "oz", "dx", "dy", "dz")
+EYE_STATE_SIZE = 12
+
+
+def placeholder_sample() -> np.ndarray:
+    """The sample a port holds before the first one: invalid, stamped -1 s."""
+    sample = np.zeros(GAZE_SAMPLE_SIZE)
+    sample[0], sample[5] = -1.0, 1.0
+    return sample
 
 
 def direction_from_quaternion(q_wxyz) -> np.ndarray:
@@ -67,35 +73,3 @@ def sample_ray(sample: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"gaze sample at t = {t}: non-finite head or eye position")
     R = RotationMatrix(Quaternion(q / nq)).matrix()
     return sample[2:5] + R @ sample[9:12], R @ (d / nd)
-
-
-class GazeRayCaster(LeafSystem):
-    """Input ports: ``gaze_sample`` (15), ``x_T`` (3, handle position, places the AR drill).
-    Output ``gaze`` (9): [timestamp, valid, label, p_R (3, gaze point; NaN on a miss or when
-    invalid), d_R (3, unit gaze direction in the room; NaN when invalid)].
-
-    Computed when a new sample arrives (a new timestamp); the last result is reused otherwise.
-    """
-
-    def __init__(self, scene: GazeScene):
-        super().__init__()
-        self.scene = scene
-        self._sample = self.DeclareVectorInputPort("gaze_sample", GAZE_SAMPLE_SIZE)
-        self._x = self.DeclareVectorInputPort("x_T", 3)
-        self._last: tuple[float, np.ndarray] | None = None
-        self.DeclareVectorOutputPort("gaze", 9, self._calc)
-
-    def cast(self, sample: np.ndarray, x_T: np.ndarray) -> np.ndarray:
-        nan3 = np.full(3, np.nan)
-        if sample[1] < 0.5:
-            return np.concatenate([[sample[0], 0.0, NONE], nan3, nan3])
-        origin, direction = sample_ray(sample)
-        point, label = self.scene.cast(origin, direction, x_T)
-        return np.concatenate([[sample[0], 1.0, label], nan3 if point is None else point,
-                               direction])
-
-    def _calc(self, context, output):
-        sample = self._sample.Eval(context)
-        if self._last is None or self._last[0] != sample[0]:
-            self._last = (sample[0], self.cast(sample, self._x.Eval(context)))
-        output.SetFromVector(self._last[1])
