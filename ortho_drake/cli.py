@@ -1,45 +1,124 @@
-"""The ``ortho-drake`` command line.
+"""The ortho-drake command line: one drilling trial, the haptic side alone, the user study.
 
-    ortho-drake simulate [--scenario_file F --scenario_name N] [--scenario_text YAML]
-                         [--setting robot|human|shared|schedule] [--out DIR] [--graphviz FILE]
-                         [--meshcat] [--record FILE.html]
-    ortho-drake haptic-demo [scenario options] [--setting S] [--out DIR] [--graphviz FILE]
-                                              the haptic side alone, stand-in thrust
-    ortho-drake study [scenario options] [--out DIR] [-n P] [--workers W] [--replay P:SETTING]
-                                              the simulated user study (all three settings)
-
-Scenarios follow Drake's ``hardware_sim``: a file of named scenarios, one name in it, and YAML
-text that overrides fields, e.g. ``--scenario_text "{attention: {alpha0: 0.2}}"``. Without a
-file the built-in defaults (the paper's Table I) are used.
+Scenarios follow Drake's hardware_sim: a file of named scenarios, one name in it, and YAML text
+that overrides fields. Without a file the built-in defaults (the paper's Table I) are used.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
+import traceback
 from pathlib import Path
 
 from ortho_drake.scenario import Scenario, ScenarioError, load_scenario, validate
 
+EXAMPLES = """examples:
+  ortho-drake study                                     # the paper's study, 3 participants
+  ortho-drake simulate                                  # one trial, full robot control
+  ortho-drake simulate --setting shared                 # w from the simulated surgeon's gaze
+  ortho-drake simulate --setting human --scenario_text "{hand: {preferred_speed: 0.002}, seed: 4}"
+  ortho-drake simulate --scenario_file diagrams/scenarios.yaml --scenario_name human_lumbar
+  ortho-drake simulate --setting shared --scenario_text "{gaze_replay: example_gaze.csv}"
+  ortho-drake simulate --graphviz diagram.dot           # the Diagram's wiring only
+  ortho-drake simulate --setting shared --meshcat       # live in Meshcat, at real time
+  ortho-drake simulate --setting shared --record replay.html
+  ortho-drake study -n 12 --scenario_text "{attention: {alpha0: 0.2, T: 3.0}}"
+  ortho-drake haptic-demo --scenario_file diagrams/scenarios.yaml --scenario_name haptic_schedule
 
-def _add_scenario_args(parser: argparse.ArgumentParser, out: str) -> None:
-    """The options every sub-command takes: the scenario and the output folder."""
+Mistakes (a scenario value, a file, an option) end with exit code 2 and a message naming the
+field or file and the rule; add --debug for the Python traceback."""
+
+
+class UsageError(ValueError):
+    """A user mistake found by the command line itself (an option, a file to write)."""
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions that are the user's mistakes, not the program's."""
+    from ortho_drake.resources import MissingFileError
+    from ortho_drake.study import StudyError
+    from ortho_drake.systems.gaze_replay import GazeCsvError
+    from ortho_drake.ur5_ik import UnreachablePlanError
+
+    return (ScenarioError, GazeCsvError, StudyError, UnreachablePlanError, MissingFileError,
+            UsageError)
+
+
+# ---------------------------------------------------------------------------------------------
+# Options
+
+
+def _common(out: str) -> argparse.ArgumentParser:
+    """The options every sub-command takes: the scenario, the output folder, verbosity."""
+    parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--scenario_file", type=Path, default=None,
-                        help="YAML file of named scenarios (e.g. diagrams/scenarios.yaml)")
-    parser.add_argument("--scenario_name", default=None, help="scenario name in the file")
+                        help="YAML file of named scenarios (the shipped diagrams/scenarios.yaml "
+                             "is found by that name from any folder)")
+    parser.add_argument("--scenario_name", default=None,
+                        help="scenario name in the file (needs --scenario_file)")
     parser.add_argument("--scenario_text", default="{}",
                         help="YAML overriding scenario fields, e.g. \"{haptic: {v_drill: 0.002}}\"")
     parser.add_argument("--out", type=Path, default=Path(out),
-                        help=f"output folder for logs and summaries (default: {out})")
+                        help=f"output folder (default: {out}); checked writable before running")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the Python traceback of an error")
+    return parser
 
 
-def _add_single_run_args(parser: argparse.ArgumentParser) -> None:
+def _single_run(parser: argparse.ArgumentParser) -> None:
     """The options of a single run (simulate, haptic-demo)."""
     parser.add_argument("--setting", default=None,
                         help="override the scenario's setting (robot, human, shared, schedule)")
     parser.add_argument("--graphviz", type=Path, default=None,
-                        help="write the Diagram's wiring (Graphviz dot) to this file")
+                        help="write the Diagram's wiring (Graphviz dot) to this file and stop; "
+                             "with --run, then simulate too")
+    parser.add_argument("--run", action="store_true",
+                        help="with --graphviz: simulate after writing the wiring")
+
+
+def _parser() -> argparse.ArgumentParser:
+    formatter = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(prog="ortho-drake", description=__doc__,
+                                     epilog=EXAMPLES, formatter_class=formatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sim = sub.add_parser("simulate", parents=[_common("out")], formatter_class=formatter,
+                         help="simulate one drilling trial (the whole loop)",
+                         description="Simulates one drilling trial and writes trial.npz and "
+                                     "summary.json to --out.", epilog=EXAMPLES)
+    _single_run(sim)
+    sim.add_argument("--meshcat", action="store_true",
+                     help="show the scene live in Meshcat at real time (prints the URL)")
+    sim.add_argument("--record", type=Path, default=None,
+                     help="write a self-contained replay of the run to this .html file")
+    demo = sub.add_parser("haptic-demo", parents=[_common("out")], formatter_class=formatter,
+                          help="the haptic side alone, with a stand-in thrust",
+                          description="The omega.3 model, the shared impedance law and the "
+                                      "participant against a stand-in thrust (no robot); "
+                                      "writes haptic_demo.npz and summary.json.")
+    _single_run(demo)
+    study = sub.add_parser("study", parents=[_common("out/study")], formatter_class=formatter,
+                           help="the user study: participants x the three settings",
+                           description="Runs P participants x robot, human and shared "
+                                       "control (each trial's setting is the study's, so "
+                                       "--setting does not apply) and writes the table, the "
+                                       "figures and every trial's logs to --out.",
+                           epilog=EXAMPLES)
+    study.add_argument("-n", "--participants", type=int, default=3,
+                       help="number of virtual participants (default 3, as the paper)")
+    study.add_argument("--workers", type=int, default=None,
+                       help="parallel worker processes (default: one per core)")
+    study.add_argument("--replay", metavar="P:SETTING", default=None,
+                       help="also write a Meshcat replay of one trial, e.g. 0:shared "
+                            "(OUT/replay_p0_shared.html)")
+    return parser
+
+
+# ---------------------------------------------------------------------------------------------
+# Checks made before any simulation
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
@@ -50,23 +129,84 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     return scenario
 
 
+def _writable_dir(path: Path, what: str, named: Path | None = None) -> None:
+    """Creates the folder ``path`` if needed and checks a file can be written in it; errors
+    name ``what`` and ``named`` (the path the user gave, default ``path``)."""
+    named = path if named is None else named
+    for folder in (path, *path.parents):
+        if folder.exists() and not folder.is_dir():
+            raise UsageError(f"{what} {str(named)!r}: {str(folder)!r} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".ortho_drake_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise UsageError(f"{what} {str(named)!r}: cannot write in {str(path)!r}: "
+                         f"{e.strerror or e}") from None
+
+
+def _writable_file(path: Path, what: str) -> None:
+    """Checks the file ``path`` can be written (creating its folder if needed)."""
+    if path.is_dir():
+        raise UsageError(f"{what} {str(path)!r} is a folder, not a file")
+    _writable_dir(path.parent, what, path)
+
+
+def _check_gaze_use(scenario: Scenario, interactive: bool) -> None:
+    """A recording given to a run that does not read the gaze is refused; one shorter than the
+    run is warned about."""
+    if not scenario.gaze_replay:
+        return
+    if scenario.setting != "shared" and not interactive:
+        raise UsageError(f"gaze_replay = {scenario.gaze_replay!r} is given but setting = "
+                         f"{scenario.setting!r} does not use the gaze (only 'shared' does): "
+                         "use --setting shared, or drop gaze_replay")
+    from ortho_drake.systems.gaze_replay import coverage_warning, load_gaze_csv
+
+    warning = coverage_warning(load_gaze_csv(scenario.gaze_replay), scenario.protocol.duration,
+                               scenario.eye_tracker.rate)
+    if warning:
+        print(f"ortho-drake: warning: {warning}", file=sys.stderr)
+
+
 def _print_summary(title: str, summary: dict) -> None:
     print(title)
     for key, value in summary.items():
         print(f"  {key:28s} {value: .6g}")
 
 
+# ---------------------------------------------------------------------------------------------
+# Commands
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from ortho_drake.metrics import trial_summary
+    from ortho_drake.progress import bar, wanted
     from ortho_drake.trial import build_trial, run_trial
 
     scenario = _scenario(args)
+    _check_gaze_use(scenario, args.meshcat)
+    if args.graphviz is not None:
+        _writable_file(args.graphviz, "--graphviz")
+    if args.record is not None:
+        _writable_file(args.record, "--record")
+    if args.graphviz is None or args.run:
+        _writable_dir(args.out, "--out")
     if args.graphviz is not None:
         args.graphviz.write_text(build_trial(scenario).diagram.GetGraphvizString(max_depth=2))
-    if args.meshcat or args.record is not None:
-        summary = trial_summary(_simulate_with_meshcat(args, scenario))
-    else:
-        _, summary = run_trial(scenario, args.out)
+        print(f"wiring: {args.graphviz}")
+        if not args.run:
+            return 0
+    with bar(scenario.protocol.duration, "simulated", "s",
+             wanted(args.quiet) and not args.meshcat) as shown:
+        def progress(t: float) -> None:
+            shown.update(t - shown.n)
+
+        if args.meshcat or args.record is not None:
+            summary = trial_summary(_simulate_with_meshcat(args, scenario, progress))
+        else:
+            _, summary = run_trial(scenario, args.out, progress=progress)
     _print_summary(f"drilling trial, setting = {scenario.setting}, seed = {scenario.seed}",
                    summary)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -74,18 +214,18 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _simulate_with_meshcat(args: argparse.Namespace, scenario: Scenario) -> dict:
+def _simulate_with_meshcat(args: argparse.Namespace, scenario: Scenario, progress) -> dict:
     """The trial drawn in Meshcat (live with ``--meshcat``, recorded with ``--record``);
     writes and returns its logs."""
     from ortho_drake.logs import write_npz
     from ortho_drake.replay import local_meshcat, simulate_with_meshcat
 
-    # Live: the usual port from 7000, a URL to open; a recording only: any free port.
-    meshcat = local_meshcat(port=None if args.meshcat else 0)
     stop = None
     if args.meshcat:
         from ortho_drake.meshcat_controls import MeshcatDistraction
 
+        # Live: the usual port from 7000, a URL to open.
+        meshcat = local_meshcat(port=None)
         scenario.simulator.target_realtime_rate = 1.0
         print(f"Meshcat: {meshcat.web_url()}\n  you are the surgeon: the slider pushes the "
               f"handle, \"{MeshcatDistraction.START}\" / \"{MeshcatDistraction.END}\" "
@@ -95,7 +235,17 @@ def _simulate_with_meshcat(args: argparse.Namespace, scenario: Scenario) -> dict
 
         def stop():
             return meshcat.GetButtonClicks("Stop") > 0
-    logs = simulate_with_meshcat(scenario, meshcat, args.record, args.meshcat, stop)
+    else:
+        # A recording only: any free port, and no "listening at" line for a page nobody opens.
+        drake_log = logging.getLogger("drake")
+        level = drake_log.level
+        drake_log.setLevel(logging.WARNING)
+        try:
+            meshcat = local_meshcat(port=0)
+        finally:
+            drake_log.setLevel(level)
+    logs = simulate_with_meshcat(scenario, meshcat, args.record, args.meshcat, stop,
+                                 None if args.meshcat else progress)
     if args.record is not None:
         print(f"replay: {args.record}")
     write_npz(args.out / "trial.npz", logs)
@@ -106,8 +256,18 @@ def _haptic_demo(args: argparse.Namespace) -> int:
     from ortho_drake.haptic_demo import build_haptic_demo, run_haptic_demo
 
     scenario = _scenario(args)
+    if scenario.gaze_replay:
+        raise UsageError(f"gaze_replay = {scenario.gaze_replay!r}: the haptic demo has no "
+                         "gaze (w follows the setting's schedule); drop gaze_replay")
+    if args.graphviz is not None:
+        _writable_file(args.graphviz, "--graphviz")
+    if args.graphviz is None or args.run:
+        _writable_dir(args.out, "--out")
     if args.graphviz is not None:
         args.graphviz.write_text(build_haptic_demo(scenario).diagram.GetGraphvizString())
+        print(f"wiring: {args.graphviz}")
+        if not args.run:
+            return 0
     summary = run_haptic_demo(scenario, args.out)
     _print_summary(f"haptic demo, setting = {scenario.setting}, seed = {scenario.seed}", summary)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -116,61 +276,39 @@ def _haptic_demo(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from ortho_drake.study import StudyError, format_table, run_study
+    from ortho_drake.progress import wanted
+    from ortho_drake.study import format_table, parse_replay, replay_path, run_study
 
     scenario = _scenario(args)
-    out = args.out
-    try:
-        summary = run_study(scenario, args.participants, out, args.workers, progress=True,
-                            replay=args.replay)
-    except StudyError as e:
-        print(f"ortho-drake: {e}", file=sys.stderr)
-        return 2
+    if args.replay is not None:
+        parse_replay(args.replay, args.participants)
+    _writable_dir(args.out, "--out")
+    if scenario.gaze_replay:
+        print(f"ortho-drake: note: every shared trial replays {scenario.gaze_replay!r} instead "
+              "of the participants' simulated gaze", file=sys.stderr)
+    summary = run_study(scenario, args.participants, args.out, args.workers,
+                        progress=wanted(args.quiet), replay=args.replay)
     print(format_table(summary))
-    print(f"outputs: {out}/ (trials.csv, summary.json, fig_metrics.png, fig_overview.png, "
+    print(f"outputs: {args.out}/ (trials.csv, summary.json, fig_metrics.png, fig_overview.png, "
           "trials/*.npz)")
     if args.replay is not None:
-        from ortho_drake.study import parse_replay, replay_path
-
-        print(f"replay: {replay_path(out, *parse_replay(args.replay, args.participants))}")
+        print(f"replay: {replay_path(args.out, *parse_replay(args.replay, args.participants))}")
     return 0
 
 
+COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study}
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="ortho-drake", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-    sim = sub.add_parser("simulate", help="simulate one drilling trial (the whole loop)")
-    _add_scenario_args(sim, "out")
-    _add_single_run_args(sim)
-    sim.add_argument("--meshcat", action="store_true",
-                     help="show the scene live in Meshcat at real time (prints the URL)")
-    sim.add_argument("--record", type=Path, default=None,
-                     help="write a self-contained replay of the run to this .html file")
-    demo = sub.add_parser("haptic-demo", help="the haptic side alone, with a stand-in thrust")
-    _add_scenario_args(demo, "out")
-    _add_single_run_args(demo)
-    study = sub.add_parser("study", help="the user study: participants x 3 settings (each "
-                           "trial's setting is the study's, so --setting does not apply)")
-    _add_scenario_args(study, "out/study")
-    study.add_argument("-n", "--participants", type=int, default=3,
-                       help="number of virtual participants (default 3, as the paper)")
-    study.add_argument("--workers", type=int, default=None,
-                       help="parallel worker processes (default: one per core)")
-    study.add_argument("--replay", metavar="P:SETTING", default=None,
-                       help="also write a Meshcat replay of one trial, e.g. 0:shared "
-                            "(OUT/replay_p0_shared.html)")
-    args = parser.parse_args(argv)
+    args = _parser().parse_args(argv)
     try:
-        if args.command == "simulate":
-            return _simulate(args)
-        if args.command == "haptic-demo":
-            return _haptic_demo(args)
-        if args.command == "study":
-            return _study(args)
-    except ScenarioError as e:
-        print(f"ortho-drake: scenario error: {e}", file=sys.stderr)
+        return COMMANDS[args.command](args)
+    except _user_errors() as e:
+        if args.debug:
+            traceback.print_exc()
+        kind = "scenario error: " if isinstance(e, ScenarioError) else ""
+        print(f"ortho-drake: {kind}{e}", file=sys.stderr)
         return 2
-    return 1
 
 
 if __name__ == "__main__":

@@ -15,37 +15,58 @@ from ortho_drake.metrics import distraction_window, smooth  # noqa: E402
 from ortho_drake.scene import is_surgery  # noqa: E402
 
 COLORS = {"robot": "#d9822b", "human": "#3b75af", "shared": "#3a923a"}
-_METRIC_AXES = (("distraction_displacement_m", 1e3, "drill movement in distraction (mm)"),
-                ("distraction_std_m", 1e3, "SD of drill position in distraction (mm)"),
-                ("impulse_Ns", 1.0, "impulse of the participant (N·s)"))
+SETTING_LABELS = {"robot": "robot (w = 1)", "human": "human (w = 0)",
+                  "shared": "shared (attention)"}
+# Every metric of the study's table: key, scale to the unit shown, title.
+METRIC_PANELS = (("distraction_displacement_m", 1e3, "drill movement in distraction (mm)"),
+                 ("distraction_std_m", 1e3, "SD of drill position in distraction (mm)"),
+                 ("distraction_path_m", 1e3, "drill path length in distraction (mm)"),
+                 ("impulse_Ns", 1.0, "impulse of the participant (N·s)"),
+                 ("completion_time_s", 1.0, "completion time (s)"),
+                 ("max_lateral_m", 1e3, "max lateral deviation (mm)"),
+                 ("peak_thrust_N", 1.0, "peak thrust (N)"))
 
 
 def metrics_figure(rows: list[dict], path: Path) -> plt.Figure:
-    """Bars (mean ± SD) per setting with each participant's values, for the three metrics."""
+    """One panel per metric of the table, each on its own scale: a bar per setting (mean, in
+    the setting's colour, ± SD) and each participant's value; the legend names the settings."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     settings = [s for s in COLORS if any(r["setting"] == s for r in rows)]
     participants = sorted({r["participant"] for r in rows})
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.6))
-    for ax, (key, scale, label) in zip(axes, _METRIC_AXES, strict=True):
+    fig, grid = plt.subplots(2, 4, figsize=(13, 6.2))
+    axes = grid.ravel()
+    for ax, (key, scale, title) in zip(axes, METRIC_PANELS, strict=False):
         values = {s: np.array([r[key] * scale for r in rows if r["setting"] == s])
                   for s in settings}
         x = np.arange(len(settings))
-        ax.bar(x, [values[s].mean() for s in settings],
-               yerr=[values[s].std(ddof=1) if len(values[s]) > 1 else 0 for s in settings],
-               color=[COLORS[s] for s in settings], alpha=0.6, capsize=4, label="mean ± SD")
+        means = [float(np.nanmean(values[s])) for s in settings]
+        bars = ax.bar(x, means, yerr=[np.nanstd(values[s], ddof=1) if len(values[s]) > 1 else 0
+                                      for s in settings],
+                      color=[COLORS[s] for s in settings], alpha=0.65, capsize=4)
+        # The value on each bar: a small one (the robot's impulse) still reads.
+        ax.bar_label(bars, labels=[f"{m:.3g}" for m in means], fontsize=8, padding=2)
         for p in participants:
             ys = [next(r[key] * scale for r in rows if r["setting"] == s
                        and r["participant"] == p) for s in settings]
-            ax.plot(x, ys, "-o", color="0.3", lw=0.8, ms=3, alpha=0.7)
-        ax.set_xticks(x, [f"{s}\n(w = 1)" if s == "robot" else f"{s}\n(w = 0)" if s == "human"
-                          else f"{s}\n(attention)" for s in settings])
-        ax.set_ylabel(label)
+            ax.plot(x, ys, "-o", color="0.25", lw=0.8, ms=3, alpha=0.7)
+        ax.set_xticks(x, settings)
+        ax.set_title(title, fontsize=9.5)
+        ax.margins(y=0.12)  # room for the value labels
+        ax.set_ylim(bottom=0.0)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].plot([], [], "-o", color="0.3", lw=0.8, ms=3, label="participant")
-    axes[0].legend(loc="upper right", fontsize=8)
+    legend = axes[-1]
+    legend.axis("off")
+    handles = [Patch(color=COLORS[s], alpha=0.65, label=f"{SETTING_LABELS[s]}: mean ± SD")
+               for s in settings]
+    handles.append(Line2D([], [], marker="o", color="0.25", lw=0.8, ms=3,
+                          label="one participant"))
+    legend.legend(handles=handles, loc="center", fontsize=9, frameon=False)
     fig.suptitle(f"Simulated user study, {len(participants)} participants "
                  "(lower is better)", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110, metadata={"Software": None})
+    fig.savefig(path, dpi=100, metadata={"Software": None})
     return fig
 
 

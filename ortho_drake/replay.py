@@ -27,11 +27,12 @@ def local_meshcat(port: int | None = None) -> Meshcat:
 
 
 def simulate_with_meshcat(scenario: Scenario, meshcat: Meshcat, record: Path | None = None,
-                          interactive: bool = False,
-                          stop: Callable[[], bool] | None = None) -> dict[str, np.ndarray]:
+                          interactive: bool = False, stop: Callable[[], bool] | None = None,
+                          progress: Callable[[float], None] | None = None
+                          ) -> dict[str, np.ndarray]:
     """Simulates one trial drawn in ``meshcat`` (``interactive``: the browser is the surgeon,
-    see ``ortho_drake.meshcat_controls``); with ``record``, writes the replay there. Returns
-    the logs."""
+    see ``ortho_drake.meshcat_controls``); with ``record``, writes the replay there;
+    ``progress(t)`` is told the simulated time every second. Returns the logs."""
     from ortho_drake.trial import build_trial, simulate_trial
 
     trial = build_trial(scenario, meshcat=meshcat, interactive=interactive)
@@ -39,7 +40,7 @@ def simulate_with_meshcat(scenario: Scenario, meshcat: Meshcat, record: Path | N
         record = Path(record)
         record.parent.mkdir(parents=True, exist_ok=True)
         meshcat.StartRecording()
-    logs = simulate_trial(trial, scenario, stop=stop)
+    logs = simulate_trial(trial, scenario, stop=stop, progress=progress)
     if record is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()

@@ -559,6 +559,13 @@ def validate(s: Scenario) -> Scenario:
         raise ScenarioError(f"demo.w_times = {dm.w_times!r}: must be strictly increasing")
     for i, w in enumerate(dm.w_values):
         _check_bound(f"demo.w_values[{i}]", float(w), dict(lo=0.0, hi=1.0, unit="1"))
+    if s.gaze_replay:
+        from ortho_drake.systems.gaze_replay import GazeCsvError, load_gaze_csv
+
+        try:
+            load_gaze_csv(s.gaze_replay)
+        except GazeCsvError as e:
+            raise ScenarioError(f"gaze_replay = {s.gaze_replay!r}: {e}") from None
     sim = s.simulator
     if sim.max_step_size <= 0 or not math.isfinite(sim.max_step_size):
         raise ScenarioError(f"simulator.max_step_size = {sim.max_step_size!r}: must be > 0 (s)")
@@ -626,19 +633,44 @@ def _schema_for_check(schema: type) -> type:
     return dc.make_dataclass(schema.__name__, fields)
 
 
+def _parse_yaml(text: str, where: str) -> Any:
+    """YAML text as Python data; a syntax error is a ScenarioError naming ``where``, the line,
+    the column and the problem."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise ScenarioError(f"{where}: YAML syntax error{at}: {problem}") from None
+
+
 def load_scenario(filename: str | Path | None = None, scenario_name: str | None = None,
                   scenario_text: str = "{}") -> Scenario:
     """Loads a Scenario: defaults, then ``scenario_name`` from ``filename``, then the overrides
     in ``scenario_text`` (YAML), then validation.
 
     ``filename`` holds a mapping from scenario names to scenarios (like hardware_sim's
-    ``example_scenarios.yaml``); without it the built-in defaults are used.
+    ``example_scenarios.yaml``); the shipped ``scenarios.yaml`` is found by that name from any
+    folder (``ortho_drake/resources.py``). Without it the built-in defaults are used, and a
+    ``scenario_name`` is an error (there is nothing to look it up in).
     """
+    from ortho_drake.resources import SCENARIOS, MissingFileError, find_file
+
     check_schema = _schema_for_check(Scenario)
     scenario = Scenario()
+    if filename is None and scenario_name is not None:
+        names = sorted(_parse_yaml(SCENARIOS.read_text(), str(SCENARIOS)))
+        raise ScenarioError(
+            f"scenario name {scenario_name!r} needs a scenario file to look it up in, e.g. "
+            f"--scenario_file diagrams/scenarios.yaml (shipped; names: {', '.join(names)})")
     if filename is not None:
-        text = Path(filename).read_text()
-        raw = yaml.safe_load(text) or {}
+        try:
+            path = find_file(filename, "scenario file")
+            text = path.read_text()
+        except (MissingFileError, OSError) as e:
+            raise ScenarioError(str(e)) from None
+        raw = _parse_yaml(text, str(filename)) or {}
         if not isinstance(raw, dict):
             raise ScenarioError(f"{filename}: expected a mapping of scenario names")
         if scenario_name is None:
@@ -647,9 +679,9 @@ def load_scenario(filename: str | Path | None = None, scenario_name: str | None 
             raise ScenarioError(
                 f"scenario name {scenario_name!r} not in {filename} (has {sorted(raw)})")
         _check_yaml_against_schema(raw[scenario_name] or {}, check_schema, "")
-        scenario = yaml_load_typed(schema=Scenario, filename=str(filename),
+        scenario = yaml_load_typed(schema=Scenario, filename=str(path),
                                    child_name=scenario_name, defaults=scenario)
-    raw_text = yaml.safe_load(scenario_text) or {}
+    raw_text = _parse_yaml(scenario_text, "scenario text") or {}
     _check_yaml_against_schema(raw_text, check_schema, "")
     scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
     return validate(scenario)

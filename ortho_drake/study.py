@@ -18,8 +18,7 @@ import csv
 import json
 import multiprocessing
 import os
-import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ from scipy.stats import wilcoxon
 from ortho_drake.logs import write_npz
 from ortho_drake.metrics import METRICS, trial_metrics
 from ortho_drake.population import SETTINGS, setting_order, trial_scenario
+from ortho_drake.progress import bar
 from ortho_drake.scenario import Scenario, dump_scenario, load_scenario
 
 # Settings by wall time per trial with the default scenario (shared: the gaze pipeline; human:
@@ -65,21 +65,13 @@ def _check_output(out_dir: Path) -> None:
         raise StudyError(f"output folder {str(out_dir)!r} is not writable: {e}") from None
 
 
-def _progress(done: int, total: int) -> None:
-    width = 30
-    filled = int(width * done / total)
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} trials")
-    if done == total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
-
-
 def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: int | None = None,
                progress: bool = False, force_w1: bool = False,
                settings: tuple[str, ...] = SETTINGS) -> list[dict]:
-    """Runs P x 3 trials (in parallel over ``workers`` processes); returns the metric rows in
-    (participant, setting) order. ``settings`` restricts the settings run; ``force_w1`` runs
-    the shared setting with the attention model disabled (w forced to 1)."""
+    """Runs P x 3 trials (in parallel over ``workers`` processes; ``progress`` draws a bar on
+    stderr); returns the metric rows in (participant, setting) order. ``settings`` restricts
+    the settings run; ``force_w1`` runs the shared setting with the attention model disabled
+    (w forced to 1)."""
     if participants < 1:
         raise StudyError(f"participants = {participants}: the study needs at least 1")
     if workers is None:
@@ -95,18 +87,20 @@ def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: in
     # changes nothing else: every trial has its own seed and rows are sorted below).
     jobs.sort(key=lambda job: SLOWEST_FIRST.index(job[3]))
     rows = []
-    if workers == 1 or len(jobs) == 1:
-        for job in jobs:
-            rows.append(_run_one(job))
-            if progress:
-                _progress(len(rows), len(jobs))
-    else:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as ex:
-            for row in ex.map(_run_one, jobs):
-                rows.append(row)
-                if progress:
-                    _progress(len(rows), len(jobs))
+    # The bar is drawn before the first trial starts and counts trials as they finish.
+    with bar(len(jobs), f"study ({min(workers, len(jobs))} workers)", "trials",
+             progress) as shown:
+        if workers == 1 or len(jobs) == 1:
+            for job in jobs:
+                rows.append(_run_one(job))
+                shown.update(1)
+        else:
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
+                                     mp_context=context) as ex:
+                for future in as_completed([ex.submit(_run_one, job) for job in jobs]):
+                    rows.append(future.result())
+                    shown.update(1)
     return sorted(rows, key=lambda r: (r["participant"], SETTINGS.index(r["setting"])))
 
 

@@ -78,11 +78,11 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
                 meshcat: Meshcat | None = None, interactive: bool = False,
                 log: bool = True) -> Trial:
     """The trial Diagram. ``push`` = (times, forces): piecewise-constant extra force on the
-    handle (N, task frame), none by default; ``log`` adds the loggers of ``LOGGED``. With a ``meshcat`` the scene is drawn there
-    (ortho_drake/visualization.py); with ``interactive`` too, the person at the browser is the
-    surgeon (ortho_drake/meshcat_controls.py): a slider pushes the handle instead of ``push``,
-    buttons start and end the distraction instead of the protocol's schedule and switch the
-    setting."""
+    handle (N, task frame), none by default; ``log`` adds the loggers of ``LOGGED``. With a
+    ``meshcat`` the scene is drawn there (ortho_drake/visualization.py); with ``interactive``
+    too, the person at the browser is the surgeon (ortho_drake/meshcat_controls.py): a slider
+    pushes the handle instead of ``push``, buttons start and end the distraction instead of the
+    protocol's schedule and switch the setting."""
     if interactive and meshcat is None:
         raise ValueError("build_trial: interactive = True needs a meshcat (the browser's "
                          "controls drive the trial)")
@@ -134,10 +134,11 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
 
 
 def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = None,
-                   stop=None) -> dict[str, np.ndarray]:
+                   stop=None, progress=None) -> dict[str, np.ndarray]:
     """Simulates from the scenario's seed until the hole is done (+SETTLE) or ``duration``;
-    ``stop()`` returning True (a Meshcat Stop button) ends it early. Returns the logs, with
-    ``completion_time`` (NaN if the hole was not finished)."""
+    ``stop()`` returning True (a Meshcat Stop button) ends it early; ``progress(t)`` is told
+    the simulated time every second. Returns the logs, with ``completion_time`` (NaN if the
+    hole was not finished)."""
     st = trial.subsystem("station")
     depth_port = st.GetOutputPort("truth.depth")
     target = scenario.protocol.target_depth - scenario.protocol.completion_tolerance
@@ -156,16 +157,17 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
         return EventStatus.Succeeded()
 
     simulator = simulate(trial.diagram, scenario,
-                         scenario.protocol.duration if duration is None else duration, monitor)
+                         scenario.protocol.duration if duration is None else duration, monitor,
+                         progress)
     logs = read_logs(trial.loggers, simulator.get_context())
     logs["completion_time"] = np.array([done_at[0] if done_at else np.nan])
     return logs
 
 
 def run_trial(scenario: Scenario, out_dir: Path | None = None, duration: float | None = None,
-              push=None) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+              push=None, progress=None) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Builds and simulates a trial; writes ``trial.npz`` into ``out_dir`` if given."""
-    logs = simulate_trial(build_trial(scenario, push), scenario, duration)
+    logs = simulate_trial(build_trial(scenario, push), scenario, duration, progress=progress)
     if out_dir is not None:
         write_npz(Path(out_dir) / "trial.npz", logs)
     return logs, trial_summary(logs)

@@ -39,6 +39,15 @@ ROOM_COLORS = {"table": Rgba(0.55, 0.42, 0.3, 1.0), "haptic_device": Rgba(0.25, 
                "display": Rgba(0.1, 0.1, 0.12, 1.0)}
 
 
+def camera_view(geometry: TaskGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """(target, camera position) in W of the opening view: looking at a point 3 cm above the
+    entry point (so the drill's lower part, the vertebra and the hole share the frame) from
+    0.3 m away, in front of and beside the plan, a little above it."""
+    entry = geometry.X_WT.translation()
+    target = entry + np.array([0.0, 0.0, 0.01])
+    return target, target + np.array([0.06, -0.08, 0.025])
+
+
 def _mesh(meshcat: Meshcat, path: str, mesh, color: Rgba) -> None:
     meshcat.SetTriangleMesh(path, np.asarray(mesh.vertices).T, np.asarray(mesh.faces).T,
                             color)
@@ -78,8 +87,9 @@ class SceneOverlay(LeafSystem):
         # A unit-length cylinder, scaled along its axis to the depth cut.
         m.SetObject("/ortho/hole", Cylinder(0.0017, 1.0), HOLE)
         m.SetTransform("/ortho/room", ROOM_IN_WORLD)
-        # Look at the robot and the room from the front-right.
-        m.SetCameraPose([1.3, -0.9, 0.9], [0.0, 0.45, 0.0])
+        # Open on the surgical site: the drill, the vertebra and the hole fill the view.
+        site, camera = camera_view(geometry)
+        m.SetCameraPose(camera, site)
         for obj in scene.objects:
             if obj.label in ROOM_COLORS:
                 _mesh(m, f"/ortho/room/{obj.label}", obj.mesh, ROOM_COLORS[obj.label])

@@ -6,7 +6,7 @@ import trimesh
 from pydrake.math import RollPitchYaw
 
 from ortho_drake.geometry import task_geometry
-from ortho_drake.scenario import Scenario, load_scenario
+from ortho_drake.scenario import Scenario, ScenarioError, load_scenario
 from ortho_drake.scene import LABELS, NONE, GazeScene, LabelledRayCaster, label_id
 from ortho_drake.systems.gaze_ray_caster import GazeRayCaster
 from ortho_drake.systems.gaze_replay import (
@@ -154,11 +154,36 @@ def test_gaze_csv_round_trip_and_quaternion_form(tmp_path):
     (HEADER, [ROW, ROW], r"row 2: timestamp 0\.0 does not increase \(row 1: 0\.0\)"),
     (HEADER, [["0.1"] + ROW[1:], ROW], r"row 2: timestamp 0\.0 does not increase"),
     (HEADER, [ROW[:12] + ["0", "0", "0"]], r"row 1: direction .* has no length"),
-    (HEADER, [ROW[:5] + ["nan", "0", "0", "0"] + ROW[9:]], r"row 1: head quaternion"),
+    (HEADER, [ROW[:5] + ["0", "0", "0", "0"] + ROW[9:]], r"row 1: head quaternion"),
+    (HEADER, [ROW[:5] + ["nan", "0", "0", "0"] + ROW[9:]],
+     r"row 1, column 'head_qw': 'nan' is not a finite number"),
+    (HEADER, [["nan"] + ROW[1:], ["0.1"] + ROW[1:]],
+     r"row 1, column 'timestamp': 'nan' is not a finite number"),
+    (HEADER, [ROW[:1] + ["nan"] + ROW[2:]], r"row 1, column 'valid': 'nan' is not a finite"),
+    (HEADER, [ROW[:1] + ["0.5"] + ROW[2:]], r"row 1, column 'valid': '0\.5' must be 0 or 1"),
+    (HEADER, [ROW, ["0.1", "1", "nan"] + ROW[3:]],
+     r"row 2, column 'head_px': 'nan' is not a finite number"),
+    (HEADER, [ROW[:9] + ["inf"] + ROW[10:]], r"row 1, column 'origin_x': 'inf' is not a finite"),
+    (HEADER, [ROW[:12] + ["nan", "0", "1"]], r"row 1, column 'dir_x': 'nan' is not a finite"),
+    (HEADER, [], "no samples"),
 ])
-def test_malformed_gaze_csv_names_row_and_column(tmp_path, header, rows, match):
-    with pytest.raises(GazeCsvError, match=match):
-        load_gaze_csv(_csv(tmp_path, header, rows))
+def test_malformed_gaze_csv_names_file_row_and_column(tmp_path, header, rows, match):
+    path = _csv(tmp_path, header, rows)
+    with pytest.raises(GazeCsvError, match=f"^{path}: {match}"):
+        load_gaze_csv(path)
+
+
+def test_missing_gaze_csv_and_a_folder_are_named(tmp_path):
+    with pytest.raises(GazeCsvError, match=r"gaze recording '.*nope\.csv': no such file"):
+        load_gaze_csv(tmp_path / "nope.csv")
+    with pytest.raises(GazeCsvError, match=r"is not a file \(a directory\?\)"):
+        load_gaze_csv(tmp_path)
+
+
+def test_the_shipped_example_recording_loads_from_any_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    samples = load_gaze_csv("example_gaze.csv")
+    assert len(samples) >= 100 and np.all(np.diff(samples[:, 0]) > 0)
 
 
 def test_replay_source_holds_the_last_sample():
@@ -174,4 +199,14 @@ def test_replay_source_holds_the_last_sample():
     assert src.get_output_port().Eval(ctx)[0] == -1.0  # before the recording: placeholder
     with pytest.raises(ValueError, match="N x 15"):
         GazeReplaySource(np.zeros((3, 14)))
-    assert load_scenario(scenario_text="{gaze_replay: rec.csv}").gaze_replay == "rec.csv"
+    s = load_scenario(scenario_text="{gaze_replay: example_gaze.csv}")
+    assert s.gaze_replay == "example_gaze.csv"
+    with pytest.raises(ScenarioError, match=r"gaze_replay = 'rec\.csv': .* no such file"):
+        load_scenario(scenario_text="{gaze_replay: rec.csv}")  # checked when it loads
+
+
+def test_the_shipped_example_recording_is_the_generators_output(tmp_path):
+    from ortho_drake.example_gaze import write_example
+    from ortho_drake.resources import EXAMPLE_GAZE
+
+    assert write_example(tmp_path / "g.csv").read_bytes() == EXAMPLE_GAZE.read_bytes()

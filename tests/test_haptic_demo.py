@@ -37,7 +37,7 @@ def test_cli_simulate_writes_logs_and_summary(tmp_path, capsys):
     out = tmp_path / "run"
     graph = tmp_path / "diagram.dot"
     rc = main(["haptic-demo", "--scenario_text", "{demo: {duration: 1.0}}", "--out", str(out),
-               "--graphviz", str(graph)])
+               "--graphviz", str(graph), "--run"])  # --run: the wiring, then the run
     assert rc == 0
     printed = capsys.readouterr().out
     assert "handle_travel_m" in printed

@@ -96,11 +96,14 @@ def test_live_simulate_prints_the_url_and_keeps_real_time(tmp_path, capsys):
     assert logs["t"][-1] == pytest.approx(1.0, abs=0.011)
 
 
-def test_record_writes_an_offline_replay_that_chromium_renders(tmp_path):
+def test_record_writes_an_offline_replay_that_chromium_renders(tmp_path, capfd):
     html = tmp_path / "replay.html"
     rc = main(["simulate", "--setting", "robot", "--record", str(html), "--out", str(tmp_path),
                "--scenario_text", "{protocol: {duration: 1.0, distraction_duration: 0.0}}"])
     assert rc == 0
+    # A recording only: no Meshcat URL is announced for a page nobody is meant to open.
+    printed = capfd.readouterr()
+    assert "listening" not in printed.out + printed.err and f"replay: {html}" in printed.out
     text = html.read_text()
     assert "animation" in text and len(text) > 100_000
     chromium = shutil.which("chromium")
@@ -119,10 +122,25 @@ def test_record_writes_an_offline_replay_that_chromium_renders(tmp_path):
     img = matplotlib.image.imread(shot)[40:, :, :3]  # below the "Open Controls" bar
     assert img.std() > 0.02  # not blank
     r, g, b = img[:, :, 0], img[:, :, 1], img[:, :, 2]
-    # The white drill: bright and neutral (the background is bluish grey, b - r ~ 0.05).
+    # The view opens on the surgical site: the white drill (bright and neutral; the background
+    # is bluish grey, b - r ~ 0.05) and the translucent vertebra (warm over the background:
+    # r - b ~ 0.1) take a good part of the frame. (The old whole-room view had no vertebra
+    # pixels at all by this measure.)
     white = (r > 0.8) & (np.abs(b - r) < 0.015) & (np.abs(g - r) < 0.015)
-    blue = (b > 0.6) & (r < 0.45)  # the UR5's blue links
-    assert white.sum() > 20 and blue.sum() > 50
+    bone = (r > 0.5) & (g > 0.48) & (r - b > 0.06) & (r - b < 0.16) & (r - g < 0.07)
+    assert white.sum() > 20 and bone.mean() > 0.015
+
+
+def test_the_camera_opens_on_the_surgical_site():
+    from ortho_drake.geometry import task_geometry
+    from ortho_drake.visualization import camera_view
+
+    geometry = task_geometry(load_scenario())
+    target, camera = camera_view(geometry)
+    entry = geometry.X_WT.translation()
+    assert np.linalg.norm(target - entry) < 0.03  # looking at the hole
+    assert 0.05 < np.linalg.norm(camera - target) < 0.15  # close enough to fill the view
+    assert camera[2] > target[2]  # from above the site, not from under the table
 
 
 def _packed_transform(meshcat, path: str) -> np.ndarray:

@@ -3,6 +3,7 @@ figures, bad input."""
 
 from pathlib import Path
 
+import matplotlib.colors
 import numpy as np
 import pytest
 
@@ -65,8 +66,8 @@ def test_default_study_reproduces_the_papers_ordering(paper_study):
     _, rows, _ = paper_study
     summary = summarize(rows)
     mean = {k: {m: v["mean"] for m, v in summary["settings"][k].items()} for k in SETTINGS}
-    # Margins found (seed 0): movement in distraction shared 0.27 mm vs robot 6.4 mm (x24),
-    # SD 0.07 vs 1.83 mm (x26); impulse shared 39 vs human 365 N*s (x9). The test asks for
+    # Margins found (seed 0): movement in distraction shared 0.16 mm vs robot 6.4 mm (x40),
+    # SD 0.023 vs 1.83 mm (x79); impulse shared 21 vs human 365 N*s (x17). The test asks for
     # factors 2, 2 and 1.5, so it fails if the attention model stops doing its job.
     assert mean["shared"]["distraction_displacement_m"] * 2 < \
         mean["robot"]["distraction_displacement_m"]
@@ -120,11 +121,28 @@ def test_figures_have_units_legends_and_shaded_phases_and_a_replay_is_written(tm
     rows = [{k: (float(v) if k not in ("setting",) else v) for k, v in r.items()}
             for r in csv.DictReader(open(tmp_path / "trials.csv"))]
     fig = metrics_figure(rows, tmp_path / "m.png")
-    labels = [ax.get_ylabel() for ax in fig.axes]
-    assert labels == ["drill movement in distraction (mm)",
-                      "SD of drill position in distraction (mm)",
-                      "impulse of the participant (N·s)"]
-    assert fig.axes[0].get_legend() is not None
+    # Every metric of the table in a panel of its own, on its own scale, coloured by setting.
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title() for ax in panels] == [
+        "drill movement in distraction (mm)", "SD of drill position in distraction (mm)",
+        "drill path length in distraction (mm)", "impulse of the participant (N·s)",
+        "completion time (s)", "max lateral deviation (mm)", "peak thrust (N)"]
+    from ortho_drake.metrics import METRICS
+    from ortho_drake.plots import COLORS, METRIC_PANELS
+
+    assert {key for key, _, _ in METRIC_PANELS} == set(METRICS)
+    impulse = panels[3]
+    bars = impulse.patches
+    assert [b.get_facecolor()[:3] for b in bars] == [
+        matplotlib.colors.to_rgb(COLORS[s]) for s in SETTINGS]
+    # Every bar carries its value, so a bar too small to see at its panel's scale (the robot's
+    # impulse beside the human's) still reads.
+    robot_impulse = next(r["impulse_Ns"] for r in rows if r["setting"] == "robot")
+    assert [t.get_text() for t in impulse.texts][0] == f"{robot_impulse:.3g}"
+    legend = [t.get_text() for ax in fig.axes if ax.get_legend() for t in
+              ax.get_legend().get_texts()]
+    assert legend == ["robot (w = 1): mean ± SD", "human (w = 0): mean ± SD",
+                      "shared (attention): mean ± SD", "one participant"]
     with np.load(tmp_path / "trials" / "p0_shared.npz") as logs:
         fig = overview_figure(dict(logs), tmp_path / "o.png", "t")
     a1, a2, a3 = fig.axes

@@ -14,9 +14,10 @@ CSV format (one header row, then one row per headset sample; comma separated):
 - ``dir_*``: the gaze direction in the head frame; or ``gaze_q*``: the gaze orientation in the
   head frame as a quaternion, whose +z is the gaze direction (as the HoloLens gives it).
 
-Errors name the problem: a missing column (by name), a row whose value is not a number (row
-number counted from 1 after the header, column name), a timestamp that does not increase (both
-rows), a valid row whose quaternion or direction has no length.
+Errors name the file and the problem: a missing column (by name), a value that is not a finite
+number (row number counted from 1 after the header, column name; in an invalid row only the
+timestamp and ``valid`` are read), ``valid`` other than 0 or 1, a timestamp that does not
+increase (both rows), a valid row whose quaternion or direction has no length.
 """
 
 from __future__ import annotations
@@ -41,59 +42,88 @@ GAZE_QUATERNION = ("gaze_qw", "gaze_qx", "gaze_qy", "gaze_qz")
 
 
 class GazeCsvError(ValueError):
-    """A problem in a gaze CSV; the message names the row and column."""
+    """A problem in a gaze CSV; the message names the file, the row and the column."""
 
 
-def _number(text: str, row: int, column: str) -> float:
+def _number(text: str | None, row: int, column: str) -> float:
     try:
-        return float(text)
+        value = float(text)
     except (TypeError, ValueError):
         raise GazeCsvError(f"row {row}, column {column!r}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise GazeCsvError(f"row {row}, column {column!r}: {text!r} is not a finite number")
+    return value
+
+
+def _row(row: dict, number: int, ray: tuple[str, ...]) -> list[float]:
+    """One checked row as a gaze sample (15)."""
+    t = _number(row["timestamp"], number, "timestamp")
+    valid = _number(row["valid"], number, "valid")
+    if valid not in (0.0, 1.0):
+        raise GazeCsvError(f"row {number}, column 'valid': {row['valid']!r} must be 0 or 1")
+    if valid == 0.0:  # tracking lost: the ray columns may be empty or anything
+        return [t, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    values = [t, 1.0] + [_number(row[c], number, c) for c in HEAD[2:]]
+    r = [_number(row[c], number, c) for c in ray]
+    if ray is GAZE_QUATERNION:
+        try:
+            r = list(direction_from_quaternion(r))
+        except ValueError as e:
+            raise GazeCsvError(f"row {number}: {e}") from None
+    elif math.hypot(*r) == 0.0:
+        raise GazeCsvError(f"row {number}: direction {r} has no length")
+    if math.hypot(*values[5:9]) == 0.0:
+        raise GazeCsvError(f"row {number}: head quaternion {values[5:9]} is not a rotation")
+    return values + r
 
 
 def load_gaze_csv(path: str | Path) -> np.ndarray:
-    """The rows of a gaze CSV as gaze samples (N x 15, the layout of ``systems/gaze_sample.py``)."""
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        columns = reader.fieldnames or []
+    """The rows of a gaze CSV as gaze samples (N x 15, the layout of
+    ``systems/gaze_sample.py``); raises GazeCsvError naming the file, row and column of the
+    first problem. The shipped ``example_gaze.csv`` is found by that name from any folder."""
+    from ortho_drake.resources import MissingFileError, find_file
+
+    try:
+        path = find_file(path, "gaze recording")
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+            columns = list(rows[0].keys()) if rows else []
+    except (MissingFileError, OSError, UnicodeDecodeError, csv.Error) as e:
+        raise GazeCsvError(str(e)) from None
+    try:
         missing = [c for c in HEAD if c not in columns]
+        if not rows:
+            raise GazeCsvError("no samples")
         if missing:
-            raise GazeCsvError(f"{path}: missing column(s) {missing}")
+            raise GazeCsvError(f"missing column(s) {missing}")
         if all(c in columns for c in DIRECTION):
             ray = DIRECTION
         elif all(c in columns for c in GAZE_QUATERNION):
             ray = GAZE_QUATERNION
         else:
-            raise GazeCsvError(f"{path}: missing the gaze direction: columns {list(DIRECTION)} "
-                               f"or {list(GAZE_QUATERNION)}")
+            raise GazeCsvError(f"missing the gaze direction: columns {list(DIRECTION)} or "
+                               f"{list(GAZE_QUATERNION)}")
         samples = []
-        for row_number, row in enumerate(reader, start=1):
-            head = [_number(row[c], row_number, c) for c in HEAD[:2]]
-            valid = head[1] > 0.5
-            values = head
-            if valid:
-                values += [_number(row[c], row_number, c) for c in HEAD[2:]]
-                r = [_number(row[c], row_number, c) for c in ray]
-                if ray is GAZE_QUATERNION:
-                    try:
-                        r = list(direction_from_quaternion(r))
-                    except ValueError as e:
-                        raise GazeCsvError(f"row {row_number}: {e}") from None
-                elif not math.isfinite(sum(r)) or math.hypot(*r) == 0.0:
-                    raise GazeCsvError(f"row {row_number}: direction {r} has no length")
-                q = values[5:9]
-                if not math.isfinite(sum(q)) or math.hypot(*q) == 0.0:
-                    raise GazeCsvError(f"row {row_number}: head quaternion {q} is not a rotation")
-                values += r
-            else:
-                values += [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        for number, row in enumerate(rows, start=1):
+            values = _row(row, number, ray)
             if samples and not values[0] > samples[-1][0]:
-                raise GazeCsvError(f"row {row_number}: timestamp {values[0]} does not increase "
-                                   f"(row {row_number - 1}: {samples[-1][0]})")
+                raise GazeCsvError(f"row {number}: timestamp {values[0]} does not increase "
+                                   f"(row {number - 1}: {samples[-1][0]})")
             samples.append(values)
-    if not samples:
-        raise GazeCsvError(f"{path}: no samples")
+    except GazeCsvError as e:
+        raise GazeCsvError(f"{path}: {e}") from None
     return np.array(samples)
+
+
+def coverage_warning(samples: np.ndarray, duration: float, rate: float) -> str | None:
+    """A warning if a recording ends before a run of ``duration`` s does (None otherwise):
+    after its last sample the replay holds it, no new gaze arrives, and attention and w keep
+    the values they had."""
+    end = float(samples[-1, 0])
+    if end + 1.0 / rate >= duration:
+        return None
+    return (f"the gaze recording ends at {end:.3g} s, before the run's {duration:.3g} s: after "
+            "its last sample no new gaze arrives, so attention and w keep their last values")
 
 
 def write_gaze_csv(path: str | Path, samples: np.ndarray) -> None:

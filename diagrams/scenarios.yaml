@@ -1,0 +1,1 @@
+../ortho_drake/data/scenarios.yaml

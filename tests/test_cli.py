@@ -1,0 +1,212 @@
+"""The command line as a user meets it: every mistake is exit code 2 and a message naming the
+field or file, the row and the rule, with no traceback, before any simulation; progress."""
+
+import sys
+
+import numpy as np
+import pytest
+
+from ortho_drake.cli import main
+
+HEADER = ("timestamp,valid,head_px,head_py,head_pz,head_qw,head_qx,head_qy,head_qz,"
+          "origin_x,origin_y,origin_z,dir_x,dir_y,dir_z")
+ROW = "0.0,1,0,-0.5,1.45,1,0,0,0,0,0,0,0,0.8,-0.6"
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Fails the test if anything is simulated."""
+    import ortho_drake.haptic_demo
+    import ortho_drake.trial
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("simulated before the mistake was reported")
+
+    monkeypatch.setattr(ortho_drake.trial, "simulate", refuse)
+    monkeypatch.setattr(ortho_drake.haptic_demo, "simulate", refuse)
+
+
+def _csv(tmp_path, *rows: str) -> str:
+    path = tmp_path / f"gaze_{len(list(tmp_path.glob('gaze_*.csv')))}.csv"
+    path.write_text("\n".join((HEADER, *rows)) + "\n")
+    return str(path)
+
+
+# The rows of the README's "Errors" table: arguments -> what the message must say.
+def _cases(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    return {
+        "yaml syntax": (["simulate", "--scenario_text", "{haptic: {k_x: [1, 2}"],
+                        "scenario text: YAML syntax error at line 1, column"),
+        "unknown key": (["simulate", "--scenario_text", "{haptic: {kx: 1}}"],
+                        "haptic.kx: unknown key"),
+        "out of range": (["simulate", "--scenario_text", "{haptic: {k_x: -1}}"],
+                         "haptic.k_x = -1.0: must be >= 0.0 (N/m)"),
+        "missing scenario file": (["simulate", "--scenario_file", str(tmp_path / "nope.yaml"),
+                                   "--scenario_name", "x"], "nope.yaml': no such file"),
+        "scenario file is a folder": (["simulate", "--scenario_file", str(tmp_path),
+                                       "--scenario_name", "x"], "is not a file (a directory?)"),
+        "name without a file": (["simulate", "--scenario_name", "human_lumbar"],
+                                "scenario name 'human_lumbar' needs a scenario file"),
+        "unknown scenario name": (["simulate", "--scenario_file", "diagrams/scenarios.yaml",
+                                   "--scenario_name", "lumbar"],
+                                  "scenario name 'lumbar' not in diagrams/scenarios.yaml"),
+        "missing gaze csv": (["simulate", "--setting", "shared", "--scenario_text",
+                              f"{{gaze_replay: '{tmp_path / 'no.csv'}'}}"],
+                             "no.csv': no such file"),
+        "nan timestamp": (["simulate", "--setting", "shared", "--scenario_text",
+                           f"{{gaze_replay: '{_csv(tmp_path, 'nan' + ROW[3:])}'}}"],
+                          "row 1, column 'timestamp': 'nan' is not a finite number"),
+        "valid not 0 or 1": (["simulate", "--setting", "shared", "--scenario_text",
+                              f"{{gaze_replay: '{_csv(tmp_path, '0.0,nan' + ROW[5:])}'}}"],
+                             "row 1, column 'valid': 'nan' is not a finite number"),
+        "nan eye position": (["simulate", "--setting", "shared", "--scenario_text",
+                              "{gaze_replay: '" + _csv(tmp_path, ROW, ROW.replace(
+                                  "0.0,1,0,-0.5", "0.1,1,nan,-0.5")) + "'}"],
+                             "row 2, column 'head_px': 'nan' is not a finite number"),
+        "timestamps not increasing": (["simulate", "--setting", "shared", "--scenario_text",
+                                       f"{{gaze_replay: '{_csv(tmp_path, ROW, ROW)}'}}"],
+                                      "row 2: timestamp 0.0 does not increase (row 1: 0.0)"),
+        "replay unused by setting": (["simulate", "--setting", "robot", "--scenario_text",
+                                      "{gaze_replay: example_gaze.csv}"],
+                                     "setting = 'robot' does not use the gaze"),
+        "unwritable --out": (["simulate", "--out", str(blocker / "out")],
+                             "is a file, not a folder"),
+        "unwritable --record": (["simulate", "--record", str(blocker / "r.html")],
+                                "is a file, not a folder"),
+        "--graphviz a folder": (["simulate", "--graphviz", str(tmp_path)],
+                                "is a folder, not a file"),
+        "bad setting": (["simulate", "--setting", "robotic"],
+                        "setting = 'robotic': must be one of"),
+        "study participants": (["study", "-n", "0", "--out", str(tmp_path / "s")],
+                               "participants = 0: the study needs at least 1"),
+        "study replay": (["study", "--replay", "0:drone", "--out", str(tmp_path / "s")],
+                         "replay setting = 'drone': must be one of"),
+        "haptic demo with gaze": (["haptic-demo", "--scenario_text",
+                                   "{gaze_replay: example_gaze.csv}"],
+                                  "the haptic demo has no gaze"),
+    }
+
+
+CASES = ("yaml syntax", "unknown key", "out of range", "missing scenario file",
+         "scenario file is a folder", "name without a file", "unknown scenario name",
+         "missing gaze csv", "nan timestamp", "valid not 0 or 1", "nan eye position",
+         "timestamps not increasing", "replay unused by setting", "unwritable --out",
+         "unwritable --record", "--graphviz a folder", "bad setting", "study participants",
+         "study replay", "haptic demo with gaze")
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_each_mistake_is_exit_2_with_a_named_message_and_no_traceback(
+        case, tmp_path, capsys, no_simulation):
+    argv, message = _cases(tmp_path)[case]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) <= 2
+
+
+def test_debug_shows_the_traceback(capsys, no_simulation):
+    assert main(["simulate", "--debug", "--scenario_text", "{haptic: {k_x: -1}}"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "haptic.k_x = -1.0" in err
+
+
+@pytest.mark.parametrize("argv", [["haptic-demo", "--record", "x.html"],
+                                  ["haptic-demo", "--meshcat"],
+                                  ["simulate", "--participants", "3"]])
+def test_options_a_command_does_not_take_are_refused(argv, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        main(argv)
+    assert stopped.value.code == 2
+    assert "unrecognized arguments" in capsys.readouterr().err
+
+
+def test_graphviz_alone_writes_the_wiring_and_stops(tmp_path, capsys, no_simulation):
+    dot = tmp_path / "trial.dot"
+    assert main(["simulate", "--graphviz", str(dot), "--out", str(tmp_path / "out")]) == 0
+    assert "controller" in dot.read_text() and "station" in dot.read_text()
+    assert not (tmp_path / "out").exists()  # nothing else was written
+    assert f"wiring: {dot}" in capsys.readouterr().out
+
+
+def test_the_shipped_scenarios_and_recording_are_found_from_any_folder(tmp_path, monkeypatch,
+                                                                         capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "--scenario_file", "diagrams/scenarios.yaml", "--scenario_name",
+                 "human_lumbar", "--quiet", "--scenario_text",
+                 "{protocol: {duration: 0.2, distraction_duration: 0.0}}"]) == 0
+    assert main(["simulate", "--setting", "shared", "--quiet", "--scenario_text",
+                 "{gaze_replay: example_gaze.csv, protocol: {duration: 0.2, "
+                 "distraction_duration: 0.0}}"]) == 0
+    assert "setting = shared" in capsys.readouterr().out
+
+
+def test_a_recording_shorter_than_the_run_is_warned_about(tmp_path, capsys):
+    path = _csv(tmp_path, ROW)
+    assert main(["simulate", "--setting", "shared", "--quiet", "--out", str(tmp_path / "o"),
+                 "--scenario_text", f"{{gaze_replay: '{path}', protocol: {{duration: 0.2, "
+                                    "distraction_duration: 0.0}}"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: the gaze recording ends at 0 s, before the run's 0.2 s" in err
+    assert "attention and w keep their last values" in err
+
+
+def test_simulate_shows_progress_in_simulated_time_on_a_terminal(tmp_path, capsys,
+                                                                   monkeypatch):
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert main(["simulate", "--out", str(tmp_path), "--scenario_text",
+                 "{protocol: {duration: 2.0, distraction_duration: 0.0}}"]) == 0
+    err = capsys.readouterr().err
+    assert "simulated:" in err and "2/2 s" in err and "elapsed" in err
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False)  # a pipe or a file: quiet
+    assert main(["simulate", "--out", str(tmp_path), "--scenario_text",
+                 "{protocol: {duration: 1.0, distraction_duration: 0.0}}"]) == 0
+    assert "simulated:" not in capsys.readouterr().err
+
+
+def test_study_shows_progress_before_its_first_trial_ends(tmp_path, capsys, monkeypatch):
+    from test_study import SHORT
+
+    import ortho_drake.study as study
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    seen = []
+    run_one = study._run_one
+
+    def spy(job):  # what stderr held when the first trial had run (serial run: in order)
+        row = run_one(job)
+        seen.append(capsys.readouterr().err)
+        return row
+
+    monkeypatch.setattr(study, "_run_one", spy)
+    assert main(["study", "-n", "1", "--workers", "1", "--out", str(tmp_path),
+                 "--scenario_text", SHORT]) == 0
+    assert "study (1 workers):" in seen[0] and "0/3 trials" in seen[0]
+    assert "1/3 trials" not in seen[0]
+    assert "3/3 trials" in capsys.readouterr().err
+
+
+def test_help_carries_the_examples(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert "ortho-drake simulate --setting shared --meshcat" in out and "``" not in out
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    assert "--graphviz" in capsys.readouterr().out
+
+
+def test_progress_chunks_change_no_simulated_value():
+    from ortho_drake.scenario import load_scenario
+    from ortho_drake.trial import run_trial
+
+    s = load_scenario(scenario_text="{setting: shared, protocol: {duration: 2.5, "
+                                    "distraction_duration: 0.0}}")
+    plain, _ = run_trial(s)
+    times = []
+    chunked, _ = run_trial(s, progress=times.append)
+    assert times == [1.0, 2.0, 2.5]
+    for key in plain:
+        np.testing.assert_array_equal(plain[key], chunked[key], err_msg=key)
