@@ -79,7 +79,10 @@ class EyeTracker(LeafSystem):
         self.error = TrackerError(config, seed)
         self.rate = config.rate
         self._eye = self.DeclareVectorInputPort("eye", EYE_STATE_SIZE)
-        self.DeclareVectorOutputPort("sample", GAZE_SAMPLE_SIZE, self._calc)
+        # A function of the eye state alone: recomputed when the eye state changes (30 Hz), not
+        # at every simulator step.
+        self.DeclareVectorOutputPort("sample", GAZE_SAMPLE_SIZE, self._calc,
+                                     {self._eye.ticket()})
 
     def measure(self, eye: np.ndarray) -> np.ndarray:
         """The sample for one eye state."""
