@@ -80,9 +80,6 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, scenario.robot.time_step)
     plant.set_name("ur5_plant")
     instance = add_ur5(plant)
-    # Outputs computed from the current state, not sampled at the last step: otherwise the
-    # reaction forces (the F/T reading) are zero at t = 0, before the first step.
-    plant.SetUseSampledOutputPorts(False)
     plant.Finalize()
     plant.SetDefaultPositions(instance, q0)
     # The arm's simple cylinders overlap at the joints: no self-contact.
@@ -137,11 +134,9 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None) -> St
     drill = plant.GetBodyByName(names.tool_body, instance)
     bone = builder.AddNamedSystem("drill_bone", DrillBoneForce(
         scenario.patient, geometry.X_WT, drill.index(), np.array([0.0, 0.0, TOOL_TIP_OFFSET]),
-        scenario.robot.time_step, plant.get_body_poses_output_port().Allocate(),
-        plant.get_body_spatial_velocities_output_port().Allocate()))
-    builder.Connect(plant.get_body_poses_output_port(), bone.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                    bone.GetInputPort("body_spatial_velocities"))
+        scenario.robot.time_step))
+    builder.Connect(ur5.q_port, bone.GetInputPort("q"))
+    builder.Connect(ur5.v_port, bone.GetInputPort("v"))
     builder.Connect(bone.GetOutputPort("applied_spatial_force"),
                     plant.get_applied_spatial_force_input_port())
     for name in TRUTH_PORTS:
@@ -150,10 +145,9 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None) -> St
     builder.ExportOutput(ur5.scene_graph.get_query_output_port(), "truth.query_object")
 
     # ft: the Mini40 between the flange and the drill.
-    joint = plant.GetJointByName(names.sensor_joint, instance)
-    ft = builder.AddNamedSystem("ft", FtSensor(
-        scenario.ft_sensor, joint.index(), plant.get_reaction_forces_output_port().Allocate()))
-    builder.Connect(plant.get_reaction_forces_output_port(), ft.GetInputPort("reaction_forces"))
+    ft = builder.AddNamedSystem("ft", FtSensor(scenario.ft_sensor))
+    builder.Connect(bone.GetOutputPort("wrench_W"), ft.GetInputPort("bone_wrench_W"))
+    builder.Connect(ur5.q_port, ft.GetInputPort("q"))
     builder.ExportOutput(ft.GetOutputPort("wrench_S"), "ft.wrench_S")
     builder.ExportOutput(ft.GetOutputPort("saturated"), "ft.saturated")
 

@@ -9,7 +9,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantValueSource, Multiplexer, VectorLogSink
+from pydrake.systems.primitives import (
+    ConstantValueSource,
+    ConstantVectorSource,
+    Multiplexer,
+    VectorLogSink,
+)
 
 from ortho_drake.geometry import plan_rotation, task_frame, task_geometry, vertebra_pose
 from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
@@ -147,9 +152,12 @@ def test_ft_to_task_force_compensates_the_tool_weight_and_rotates_to_T():
     X_WT, q0 = geometry.X_WT, geometry.q0
     conv = FtToTaskForce(X_WT)
     ctx = conv.CreateDefaultContext()
-    plant, pctx = conv.plant, conv.plant_context
+    # The sensor's rotation from the parsed model (the converter uses the compiled DH chain).
+    plant = kinematic_ur5()
+    pctx = plant.CreateDefaultContext()
     plant.SetPositions(pctx, q0)
-    R_SW = plant.CalcRelativeRotationMatrix(pctx, conv.sensor, plant.world_frame()).matrix()
+    R_SW = plant.CalcRelativeRotationMatrix(pctx, plant.GetFrameByName(ur5_model().sensor_frame),
+                                            plant.world_frame()).matrix()
     weight_W = np.array([0, 0, -9.81 * ur5_model().tool_mass])
     bone_T = np.array([0.3, -0.2, -5.0])
     bone_W = X_WT.rotation().matrix() @ bone_T
@@ -206,33 +214,82 @@ def test_joint_controller_computes_the_inverse_dynamics_pid_law():
         JointController(floating, kp, ki, kd, h)
 
 
-def test_ft_transducer_negates_the_reaction_and_saturates_at_its_range():
+def test_ft_model_equals_the_plants_weld_reaction_and_saturates_at_its_range():
+    """The sensor's static model against Drake's reaction of the weld it sits in, with the arm
+    held at the entry pose and a wrench on the bit."""
     from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 
+    from ortho_drake.models.ur5 import TOOL_TIP_OFFSET
     from ortho_drake.scenario import FtSensorConfig
     from ortho_drake.systems.ft_sensor import FtTransducer
 
+    s = load_scenario()
+    q0 = task_geometry(s).q0
+    builder = DiagramBuilder()
+    ur5 = add_ur5_hardware(builder, s, q0)
+    builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(6))).get_output_port(),
+                    ur5.speedj.GetInputPort("v_cmd"))
+    bone_W = np.array([1.5, -2.0, 6.0, 0.05, -0.02, 0.01])  # force, torque at the tip, in W
+    force = ExternallyAppliedSpatialForce()
+    force.body_index = ur5.plant.GetBodyByName("drill").index()
+    force.p_BoBq_B = [0.0, 0.0, TOOL_TIP_OFFSET]
+    force.F_Bq_W = SpatialForce(bone_W[3:], bone_W[:3])
+    source = builder.AddSystem(ConstantValueSource(AbstractValue.Make([force])))
+    builder.Connect(source.get_output_port(), ur5.plant.get_applied_spatial_force_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.5)  # the arm settles against the load
+    context = ur5.plant.GetMyContextFromRoot(simulator.get_context())
+    joint = ur5.plant.GetJointByName(ur5_model().sensor_joint)
+    reaction = ur5.plant.get_reaction_forces_output_port().Eval(context)[joint.index()]
+    measured_by_drake = -np.r_[reaction.translational(), reaction.rotational()]
+    q = ur5.plant.GetPositions(context)
+    transducer = FtTransducer(FtSensorConfig())
+    np.testing.assert_allclose(transducer.wrench(bone_W, q), measured_by_drake, atol=2e-3)
+
+    # Noise on top, and past the calibration range each channel reads its range, flagged.
     config = FtSensorConfig()
-    model = AbstractValue.Make([SpatialForce(np.zeros(3), np.zeros(3))] * 2)
-    transducer = FtTransducer(config, 1, model)
     ctx = transducer.CreateDefaultContext()
     noise = np.array([1.0, -1.0, 0.5, 0.0, 2.0, -2.0])
     transducer.GetInputPort("noise").FixValue(ctx, noise)
+    transducer.GetInputPort("q").FixValue(ctx, q)
     scale = np.r_[np.full(3, config.force_noise), np.full(3, config.torque_noise)]
 
-    def read(torque, force):
-        reaction = [SpatialForce(np.zeros(3), np.zeros(3)),
-                    SpatialForce(np.asarray(torque, float), np.asarray(force, float))]
-        transducer.GetInputPort("reaction_forces").FixValue(ctx, AbstractValue.Make(reaction))
+    def read(bone):
+        transducer.GetInputPort("bone_wrench_W").FixValue(ctx, np.asarray(bone, float))
         return (transducer.GetOutputPort("wrench_S").Eval(ctx).copy(),
                 transducer.GetOutputPort("saturated").Eval(ctx)[0])
 
-    wrench, saturated = read([0.1, -0.2, 0.3], [1.0, 2.0, -5.0])
-    np.testing.assert_allclose(wrench, scale * noise - [1.0, 2.0, -5.0, 0.1, -0.2, 0.3])
+    wrench, saturated = read(bone_W)
+    np.testing.assert_allclose(wrench, transducer.wrench(bone_W, q) + scale * noise)
     assert saturated == 0.0
-    # Past the calibration range each channel reads its range, and the flag says so.
-    wrench, saturated = read([0.0, 10.0, 0.0], [0.0, -500.0, 0.0])
-    assert wrench[1] == config.force_range[1] and wrench[4] == -config.torque_range
-    assert saturated == 1.0
-    wrench, saturated = read([0.0, 0.0, 0.0], [np.nan, 0.0, 0.0])
+    wrench, saturated = read([0.0, 0.0, -500.0, 0.0, 0.0, 0.0])
+    assert np.max(np.abs(wrench[:3])) == config.force_range[2] and saturated == 1.0
+    wrench, saturated = read([np.nan, 0.0, 0.0, 0.0, 0.0, 0.0])
     assert np.isnan(wrench[0]) and saturated == 0.0  # passed on for the controller's fault
+
+
+def test_speedj_ramp_in_cpp_equals_its_python_reference():
+    from ortho_drake.systems.ur5_speedj import SpeedjIntegrator, speedj_update
+
+    rng = np.random.default_rng(3)
+    q0 = rng.normal(size=6)
+    period, acceleration = 0.001, 4.0
+    speedj = SpeedjIntegrator(q0, period, acceleration)
+    simulator = Simulator(speedj)
+    ctx = simulator.get_mutable_context()
+    q, v = q0.copy(), np.zeros(6)
+    np.testing.assert_allclose(speedj.GetOutputPort("x_des").Eval(ctx), np.r_[q0, v])
+    for k in range(1, 60):
+        # Small commands are followed within one step, large ones ramp at the limit.
+        v_cmd = rng.normal(0, 0.001 if k % 2 else 0.5, 6)
+        speedj.get_input_port().FixValue(ctx, v_cmd)
+        simulator.AdvanceTo((k - 0.5) * period)  # the update at (k - 1) h, with v_cmd
+        expected = speedj_update(q, v, v_cmd, period, acceleration * period)
+        q, v = np.array(expected[:6]), np.array(expected[6:12])
+        np.testing.assert_allclose(speedj.GetOutputPort("x_des").Eval(ctx), expected[:12],
+                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(speedj.GetOutputPort("a_des").Eval(ctx), expected[12:],
+                                   rtol=1e-9, atol=1e-9)
+        assert np.max(np.abs(expected[12:])) <= acceleration * (1 + 1e-12)

@@ -2,7 +2,9 @@
 
 The bone is a stack of layers along the robot-side task frame's z (entry cortical shell,
 cancellous core, far cortex; ``PatientConfig.layers``). Every ``period`` the system reads the
-drill body's pose and spatial velocity from the plant and computes, at the drill tip:
+arm's joint state, takes the drill tip's pose and velocity from the compiled kinematics of the
+arm (``ortho_drake/ur5_fk.py``, the DH table the shipped model is built from), and computes,
+at the tip:
 
 - Axial thrust. Uncut bone is a wall at the cutting front (the deepest point cut so far): the
   bit pressing into it by e > 0 meets the contact force F = k_c e + c_c edot (>= 0), and the
@@ -34,6 +36,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
 from ortho_drake.scenario import PatientConfig
+from ortho_drake.ur5_fk import tip_state
 
 
 def _dot(a, b) -> float:
@@ -72,36 +75,32 @@ def layer_at(patient: PatientConfig, depth: float) -> int:
 
 
 class DrillBoneForce(LeafSystem):
-    """Input ports: ``body_poses``, ``body_spatial_velocities`` (from the MultibodyPlant).
-    Output ports: ``applied_spatial_force`` (to the plant), ``thrust`` (1, N), ``depth`` (1, m,
-    tip depth along the plan), ``front`` (1, m, deepest cut), ``layer`` (1, index, -1 outside),
-    ``lateral_offset`` (1, m, tip distance from the planned axis), ``p_tip_T`` (3, m, the tip in
-    the task frame).
+    """Input ports: ``q`` (6, rad) and ``v`` (6, rad/s), the arm's state (the tip's pose and
+    velocity come from the compiled DH kinematics, ``ortho_drake/ur5_fk.py``). Output ports:
+    ``applied_spatial_force`` (to the plant, on the drill body), ``thrust`` (1, N), ``depth``
+    (1, m, tip depth along the plan), ``front`` (1, m, deepest cut), ``layer`` (1, index, -1
+    outside), ``lateral_offset`` (1, m, tip distance from the planned axis), ``p_tip_T`` (3, m,
+    the tip in the task frame).
     """
 
     _STATE = ("front", "thrust", "fx", "fy", "fz", "tx", "ty", "tz", "depth", "layer", "lateral",
               "feed", "px", "py", "pz")
 
     def __init__(self, patient: PatientConfig, X_WT: RigidTransform, drill_body_index,
-                 p_BTip: np.ndarray, period: float, poses_model: AbstractValue,
-                 velocities_model: AbstractValue):
-        """``X_WT``: the task frame (the plan); ``poses_model``/``velocities_model``: the
-        plant's port values (``Allocate()``), which fix the C++ types of the two input ports."""
+                 p_BTip: np.ndarray, period: float):
+        """``X_WT``: the task frame (the plan); the force acts on the body ``drill_body_index``
+        at ``p_BTip`` (the tip in the body frame)."""
         super().__init__()
         self.patient = patient
         self.body_index = drill_body_index
         self.p_BTip = np.asarray(p_BTip, dtype=float)
         self.X_WT = X_WT
-        X_TW = self.X_WT.inverse()
-        # Plain lists for the 1 kHz update (see tip_state).
-        self._index = int(drill_body_index)
-        self._p_BTip, self._p_TWo = self.p_BTip.tolist(), X_TW.translation().tolist()
-        self._R_TW = X_TW.rotation().matrix().tolist()
+        X_TW = X_WT.inverse()
+        self._R_TW, self._p_TWo = X_TW.rotation().matrix(), X_TW.translation()
         self._R_WT = self.X_WT.rotation().matrix().tolist()
         self.period = period
-        self._poses = self.DeclareAbstractInputPort("body_poses", poses_model)
-        self._velocities = self.DeclareAbstractInputPort("body_spatial_velocities",
-                                                         velocities_model)
+        self._q = self.DeclareVectorInputPort("q", 6)
+        self._v = self.DeclareVectorInputPort("v", 6)
         self._state = self.DeclareDiscreteState(len(self._STATE))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareAbstractOutputPort(
@@ -115,29 +114,19 @@ class DrillBoneForce(LeafSystem):
                 {self.xd_ticket()})
         self.DeclareVectorOutputPort("p_tip_T", 3, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._state).value()[12:15]), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("wrench_W", 6, lambda c, o: o.SetFromVector(
+            c.get_discrete_state(self._state).value()[2:8]), {self.xd_ticket()})
 
-    def tip_state(self, X_WB, V_WB) -> tuple[list, list, list]:
-        """Tip position and velocity in T, and the drill axis in T (3-lists: this runs at
-        1 kHz, where numpy's per-call overhead on 3-vectors dominated)."""
-        M = X_WB.GetAsMatrix34().tolist()
-        pB = self._p_BTip
-        r = [row[0] * pB[0] + row[1] * pB[1] + row[2] * pB[2] for row in M]
-        w = V_WB.rotational().tolist()
-        v = V_WB.translational().tolist()
-        v_W = (v[0] + w[1] * r[2] - w[2] * r[1], v[1] + w[2] * r[0] - w[0] * r[2],
-               v[2] + w[0] * r[1] - w[1] * r[0])
-        p_W = (M[0][3] + r[0], M[1][3] + r[1], M[2][3] + r[2])
-        z_W = (M[0][2], M[1][2], M[2][2])
-        R, o = self._R_TW, self._p_TWo
-        return ([_dot(R[i], p_W) + o[i] for i in range(3)], [_dot(R[i], v_W) for i in range(3)],
-                [_dot(R[i], z_W) for i in range(3)])
+    def tip_in_task_frame(self, q: np.ndarray, v: np.ndarray) -> tuple[list, list, list]:
+        """Tip position and velocity in T, and the drill axis in T, at the arm state (q, v)."""
+        p_W, v_W, z_W = tip_state(q, v)
+        R = self._R_TW
+        return ((R @ p_W + self._p_TWo).tolist(), (R @ v_W).tolist(), (R @ z_W).tolist())
 
     def _update(self, context, discrete_state):
         p = self.patient
         front = context.get_discrete_state(self._state).value()[0]
-        X_WB = self._poses.Eval(context)[self._index]
-        V_WB = self._velocities.Eval(context)[self._index]
-        p_T, v_T, axis_T = self.tip_state(X_WB, V_WB)
+        p_T, v_T, axis_T = self.tip_in_task_frame(self._q.Eval(context), self._v.Eval(context))
         depth = p_T[2]
         layer = layer_at(p, front)
         thrust, feed = 0.0, 0.0

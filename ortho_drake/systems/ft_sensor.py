@@ -2,11 +2,17 @@
 
 ``FtSensor`` (the station's simulated Mini40): the wrench the tool exerts on the sensor, in the
 sensor frame S, as the Mini40 reports it (the order of ``lcmt_force_torque``: fx, fy, fz, tx,
-ty, tz). It is the negated reaction of the weld ``ft_sensor_joint`` (Drake's reaction forces:
-parent on child, at the child's joint frame, which is S), so it includes the tool's weight and
-everything the bone does to the drill; plus Gaussian noise (RandomSource, seeded through
-SetRandomContext). Past the SI-80-4 calibration range (80, 80, 240 N; 4 N*m) each channel
-saturates at its range, as the real transducer does, and ``saturated`` reads 1.
+ty, tz): the tool's static equilibrium with the bone's wrench on the bit and the tool's weight,
+
+    f_S = R_SW (F_bone + m g_W),
+    tau_S = R_SW tau_bone + r_tip x R_SW F_bone + r_cm x R_SW m g_W,
+
+(r_tip, r_cm: the bit's tip and the tool's centre of mass in S; R_SW from the compiled DH
+kinematics at the arm's q), plus Gaussian noise (RandomSource, seeded through
+SetRandomContext). This is the weld's reaction less the tool's inertial force, which here is
+below 0.01 N (tool accelerations < 0.01 m/s^2), and needs no 1 kHz read of the plant's
+list-valued reaction port. Past the SI-80-4 calibration range (80, 80, 240 N; 4 N*m) each
+channel saturates at its range, as the real transducer does, and ``saturated`` reads 1.
 
 ``FtToTaskForce`` (the controller's): the force of the bone on the drill in the robot task frame
 T, from the measured wrench and joint angles: f_T = R_TW (R_WS f_S - m_tool g_W) (static
@@ -18,65 +24,94 @@ non-finite measurement is passed on (the haptic controller then goes passive and
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import RandomSource
 
-from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
+from ortho_drake.models.ur5 import TOOL_TIP_OFFSET, ur5_model
 from ortho_drake.scenario import FtSensorConfig
+from ortho_drake.ur5_fk import sensor_rotation
 
 
 class FtTransducer(LeafSystem):
-    """Reaction forces + unit noise -> measured wrench_S (6) and saturated (1)."""
+    """Bone wrench + arm state + unit noise -> measured wrench_S (6) and saturated (1).
 
-    def __init__(self, config: FtSensorConfig, joint_index, reaction_model: AbstractValue):
+    Inputs ``bone_wrench_W`` (6: force (N) and torque (N*m) of the bone on the bit, at the
+    tip, in W), ``q`` (6, rad), ``noise`` (6, unit Gaussian)."""
+
+    def __init__(self, config: FtSensorConfig, gravity: float = 9.81):
         super().__init__()
         self.config = config
-        self.joint_index = int(joint_index)
-        self._reaction = self.DeclareAbstractInputPort("reaction_forces", reaction_model)
+        names = ur5_model()
+        self._weight_W = np.array([0.0, 0.0, -gravity * names.tool_mass])
+        self._r_tip = np.array([0.0, 0.0, TOOL_TIP_OFFSET])
+        self._r_cm = np.asarray(names.p_SScm, dtype=float)
+        self._bone = self.DeclareVectorInputPort("bone_wrench_W", 6)
+        self._q = self.DeclareVectorInputPort("q", 6)
         self._noise = self.DeclareVectorInputPort("noise", 6)
-        # Per channel (fx, fy, fz, tx, ty, tz): noise scale and calibration range, as lists for
-        # the 1 kHz calculation.
-        self._scale = [config.force_noise] * 3 + [config.torque_noise] * 3
-        self._limit = [float(r) for r in config.force_range] + [config.torque_range] * 3
+        # Per channel (fx, fy, fz, tx, ty, tz): noise scale and calibration range.
+        self._scale = np.array([config.force_noise] * 3 + [config.torque_noise] * 3)
+        self._limit = np.array([float(r) for r in config.force_range] + [config.torque_range] * 3)
         # Both outputs come from one computation, cached per context.
         self._measured = self.DeclareCacheEntry(
             "measured", ValueProducer(allocate=AbstractValue.Make(np.zeros(7)).Clone,
                                       calc=self._calc_measured),
-            {self._reaction.ticket(), self._noise.ticket()})
+            {self._bone.ticket(), self._q.ticket(), self._noise.ticket()})
         self.DeclareVectorOutputPort("wrench_S", 6, lambda c, o: o.SetFromVector(
             self._measured.Eval(c)[:6]), {self._measured.ticket()})
         self.DeclareVectorOutputPort("saturated", 1, lambda c, o: o.SetAtIndex(
             0, self._measured.Eval(c)[6]), {self._measured.ticket()})
 
+    def wrench(self, bone_W: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The noiseless wrench of the tool on the sensor (6, in S), module docstring."""
+        return _measure(np.asarray(q, float), np.asarray(bone_W, float), np.zeros(6),
+                        self._scale, np.full(6, np.inf), self._weight_W, self._r_tip,
+                        self._r_cm)[:6]
+
     def _calc_measured(self, context, value):
-        # Plain floats: this runs at 1 kHz, where numpy's per-call overhead dominated.
-        F = self._reaction.Eval(context)[self.joint_index]  # on the tool, at S, in S
-        wrench = F.translational().tolist() + F.rotational().tolist()
-        # The tool on the sensor, plus noise; a NaN passes through min/max unchanged.
-        raw = [s * n - w for s, n, w in zip(self._scale, self._noise.Eval(context).tolist(),
-                                            wrench, strict=True)]
-        saturated = any(abs(r) > lim for r, lim in zip(raw, self._limit, strict=True))
-        value.set_value(np.array([min(max(r, -lim), lim)
-                                  for r, lim in zip(raw, self._limit, strict=True)]
-                                 + [float(saturated)]))
+        value.set_value(_measure(self._q.Eval(context), self._bone.Eval(context),
+                                 self._noise.Eval(context), self._scale, self._limit,
+                                 self._weight_W, self._r_tip, self._r_cm))
+
+
+@njit(cache=True)
+def _measure(q, bone_W, noise, scale, limit, weight_W, r_tip, r_cm) -> np.ndarray:
+    """[wrench_S (6), saturated]: the static model plus noise, clipped to the ranges (a NaN
+    passes through the clip unchanged and is not counted as saturation)."""
+    R_SW = sensor_rotation(q).T
+    f_bone = R_SW @ bone_W[:3]
+    weight = R_SW @ weight_W
+    torque = R_SW @ bone_W[3:] + np.cross(r_tip, f_bone) + np.cross(r_cm, weight)
+    out = np.empty(7)
+    out[:3] = f_bone + weight
+    out[3:6] = torque
+    saturated = 0.0
+    for i in range(6):
+        raw = out[i] + scale[i] * noise[i]
+        if abs(raw) > limit[i]:
+            saturated = 1.0
+            raw = limit[i] if raw > 0 else -limit[i]
+        out[i] = raw
+    out[6] = saturated
+    return out
 
 
 class FtSensor(Diagram):
-    """The Mini40: input ``reaction_forces`` (from the plant; ``reaction_model`` is that port's
-    ``Allocate()``); outputs ``wrench_S`` (6) and ``saturated`` (1)."""
+    """The Mini40: inputs ``bone_wrench_W`` (6) and ``q`` (6); outputs ``wrench_S`` (6) and
+    ``saturated`` (1)."""
 
-    def __init__(self, config: FtSensorConfig, joint_index, reaction_model: AbstractValue):
+    def __init__(self, config: FtSensorConfig):
         super().__init__()
         builder = DiagramBuilder()
-        transducer = builder.AddNamedSystem("transducer", FtTransducer(
-            config, joint_index, reaction_model))
+        transducer = builder.AddNamedSystem("transducer", FtTransducer(config))
         noise = builder.AddNamedSystem("noise", RandomSource(RandomDistribution.kGaussian, 6,
                                                              config.period))
         builder.Connect(noise.get_output_port(), transducer.GetInputPort("noise"))
-        builder.ExportInput(transducer.GetInputPort("reaction_forces"), "reaction_forces")
+        builder.ExportInput(transducer.GetInputPort("bone_wrench_W"), "bone_wrench_W")
+        builder.ExportInput(transducer.GetInputPort("q"), "q")
         builder.ExportOutput(transducer.GetOutputPort("wrench_S"), "wrench_S")
         builder.ExportOutput(transducer.GetOutputPort("saturated"), "saturated")
         builder.BuildInto(self)
@@ -85,23 +120,27 @@ class FtSensor(Diagram):
 class FtToTaskForce(LeafSystem):
     """Input ports ``wrench_S`` (6), ``q`` (6). Output ``f_sensor_T`` (3, N): the bone's force on
     the drill in the robot task frame T (``X_WT``), gravity-compensated; R_WS from the
-    controller's own kinematic model at the measured q."""
+    controller's own compiled kinematics of the arm at the measured q (``ortho_drake/ur5_fk.py``,
+    the DH table)."""
 
     def __init__(self, X_WT: RigidTransform, gravity: float = 9.81):
         super().__init__()
-        names = ur5_model()
-        self.plant = kinematic_ur5()
-        self.plant_context = self.plant.CreateDefaultContext()
-        self.sensor = self.plant.GetFrameByName(names.sensor_frame)
         self.R_TW = X_WT.rotation().inverse().matrix()
-        self.weight_W = np.array([0.0, 0.0, -gravity * names.tool_mass])
+        self.weight_W = np.array([0.0, 0.0, -gravity * ur5_model().tool_mass])
         self._wrench = self.DeclareVectorInputPort("wrench_S", 6)
         self._q = self.DeclareVectorInputPort("q", 6)
-        self.DeclareVectorOutputPort("f_sensor_T", 3, self._calc)
+        self.DeclareVectorOutputPort("f_sensor_T", 3, self._calc,
+                                     {self._wrench.ticket(), self._q.ticket()})
+
+    def force(self, wrench_S: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """f_T = R_TW (R_WS f_S - m_tool g_W)."""
+        return _task_force(self.R_TW, np.asarray(wrench_S, float), np.asarray(q, float),
+                           self.weight_W)
 
     def _calc(self, context, output):
-        self.plant.SetPositions(self.plant_context, self._q.Eval(context))
-        R_WS = self.plant.CalcRelativeRotationMatrix(
-            self.plant_context, self.plant.world_frame(), self.sensor).matrix()
-        f_S = self._wrench.Eval(context)[:3]
-        output.SetFromVector(self.R_TW @ (R_WS @ f_S - self.weight_W))
+        output.SetFromVector(self.force(self._wrench.Eval(context), self._q.Eval(context)))
+
+
+@njit(cache=True)
+def _task_force(R_TW, wrench_S, q, weight_W) -> np.ndarray:
+    return R_TW @ (sensor_rotation(q) @ wrench_S[:3] - weight_W)
