@@ -107,8 +107,34 @@ def test_non_finite_input_commands_zero_force_and_flags_fault(port, bad):
     assert ctrl.GetOutputPort("f_cmd_T").Eval(ctx)[0] == pytest.approx(-1.0)
 
 
-def test_w_outside_unit_interval_raises_naming_w():
+def test_w_outside_unit_interval_is_a_fault_too():
     ctrl, sim, ctx = _controller_context()
     ctrl.GetInputPort("w").FixValue(ctx, np.array([1.2]))
-    with pytest.raises(ValueError, match=r"input w = 1\.2 is outside \[0, 1\]"):
-        sim.AdvanceTo(0.002)
+    sim.AdvanceTo(0.002)
+    np.testing.assert_array_equal(ctrl.GetOutputPort("f_cmd_T").Eval(ctx), [0, 0, 0])
+    assert ctrl.GetOutputPort("fault").Eval(ctx)[0] == 1.0
+
+
+def test_the_cpp_law_equals_its_python_reference_on_random_inputs():
+    rng = np.random.default_rng(7)
+    config = HapticControllerConfig()
+    z_stop = 0.09
+    ctrl = SharedImpedanceController(config, z_stop)
+    law = ctrl.GetSubsystemByName("law")
+    ctx = law.CreateDefaultContext()
+    state = np.zeros(10)
+    update = law.AllocateDiscreteVariables()
+    for k in range(200):
+        u = np.r_[rng.uniform(0, 1), rng.normal(0, 5, 3), rng.normal(0, 0.03, 3),
+                  rng.normal(0, 0.01, 3)]
+        if k % 25 == 0:
+            u[rng.integers(10)] = [np.nan, np.inf, -np.inf, 1.5][k // 25 % 4]
+        if k % 40 == 0:
+            u[6] = z_stop + 0.01  # past the plan's bottom: the drive's cap
+        ctx.SetDiscreteState(state)
+        law.get_input_port().FixValue(ctx, u)
+        law.CalcForcedDiscreteVariableUpdate(ctx, update)
+        expected = SharedImpedanceController.reference_update(config, z_stop, state, u)
+        np.testing.assert_allclose(update.get_vector().value(), expected, rtol=1e-12,
+                                   atol=1e-12, err_msg=f"input {u}")
+        state = expected

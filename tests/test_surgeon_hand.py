@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 
 from ortho_drake.haptic_demo import build_haptic_demo, simulate_demo
 from ortho_drake.scenario import load_scenario
-from ortho_drake.systems.surgeon_hand import HandIntent
+from ortho_drake.systems.surgeon_hand import SurgeonHand
 
 
 def demo(text: str, duration: float):
@@ -67,25 +67,36 @@ def test_hand_stops_pushing_at_the_target_depth():
 
 
 def test_a_stalled_hand_pushes_at_its_force_limit_and_no_more():
-    config = load_scenario(scenario_text="{hand: {force_limit: 4.0}}").hand
-    intent = HandIntent(config, target_depth=0.03)
-    sim = Simulator(intent)
+    config = load_scenario(scenario_text="{hand: {force_limit: 4.0, tremor_rms: 0.0, "
+                                         "reaction_delay: 0.0}}").hand
+    hand = SurgeonHand(config, target_depth=0.03)
+    sim = Simulator(hand)
     ctx = sim.get_mutable_context()
-    intent.GetInputPort("x_T").FixValue(ctx, np.zeros(3))
-    intent.GetInputPort("xdot_T").FixValue(ctx, np.zeros(3))  # held: it cannot move
-    intent.GetInputPort("cues").FixValue(ctx, np.array([1.0, 0.0]))
+    hand.GetInputPort("x_T").FixValue(ctx, np.zeros(3))
+    hand.GetInputPort("xdot_T").FixValue(ctx, np.zeros(3))  # held: it cannot move
+    hand.GetInputPort("attending").FixValue(ctx, [1.0])
+    hand.GetInputPort("depth").FixValue(ctx, [0.0])
     # push rate = push_gain * v_pref = 4.5 N/s: 4 N after 0.89 s, then held there.
     sim.AdvanceTo(0.5)
-    assert intent.GetOutputPort("push").Eval(ctx)[0] == pytest.approx(2.25, rel=0.01)
+    assert hand.GetOutputPort("push").Eval(ctx)[0] == pytest.approx(2.25, rel=0.01)
     sim.AdvanceTo(3.0)
-    assert intent.GetOutputPort("push").Eval(ctx)[0] == pytest.approx(4.0)
-    assert intent.GetOutputPort("f_grip_T").Eval(ctx)[2] == pytest.approx(4.0)
+    assert hand.GetOutputPort("push").Eval(ctx)[0] == pytest.approx(4.0)
+    # The grip holds the handle where it was grasped: the force on it is the push alone.
+    np.testing.assert_allclose(hand.GetOutputPort("f_ext_T").Eval(ctx), [0.0, 0.0, 4.0],
+                               atol=1e-12)
+    # Moved 1 mm aside and moving down, the grip pulls back by K_g and drags by D_g.
+    hand.GetInputPort("x_T").FixValue(ctx, np.array([0.001, 0.0, 0.0]))
+    hand.GetInputPort("xdot_T").FixValue(ctx, np.array([0.0, 0.0, 0.002]))
+    f = hand.GetOutputPort("f_ext_T").Eval(ctx)
+    assert f[0] == pytest.approx(-config.grip_stiffness * 0.001)
+    assert f[2] == pytest.approx(4.0 - config.grip_damping * 0.002)
     # Attention off: the push ramps to zero in fade_time * 4 / force_limit = 0.2 s.
-    intent.GetInputPort("cues").FixValue(ctx, np.array([0.0, 0.0]))
+    hand.GetInputPort("xdot_T").FixValue(ctx, np.zeros(3))
+    hand.GetInputPort("attending").FixValue(ctx, [0.0])
     sim.AdvanceTo(3.1)
-    assert intent.GetOutputPort("push").Eval(ctx)[0] == pytest.approx(2.0, abs=0.05)
+    assert hand.GetOutputPort("push").Eval(ctx)[0] == pytest.approx(2.0, abs=0.05)
     sim.AdvanceTo(3.25)
-    assert intent.GetOutputPort("push").Eval(ctx)[0] == 0.0
+    assert hand.GetOutputPort("push").Eval(ctx)[0] == 0.0
 
 
 def test_tremor_is_band_limited_to_8_12_hz_with_the_configured_rms():

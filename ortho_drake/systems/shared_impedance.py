@@ -35,25 +35,34 @@ default) before it enters the law. Bone thrust rises steeply with the feed rate,
 fed back to a lightly damped handle through the robot's servo lag is a high-gain loop that
 limit-cycles (stick-slip) without it; real F/T feedback is filtered for the same reason.
 
-Bad input: ``w`` outside [0, 1] raises (it is a wiring error). A non-finite value on any input
-(a sensor glitch, a dropped packet) makes the controller command zero force for that period
-and raise ``fault`` = 1 on its output, so the device goes passive instead of pushing on
-garbage; it recovers at the next finite sample.
+Bad input: a non-finite value on any input (a sensor glitch, a dropped packet), or ``w``
+outside [0, 1] (a wiring error), makes the controller command zero force for that period and
+raise ``fault`` = 1 on its output, so the device goes passive instead of pushing on garbage
+(the filter keeps its last good value); it recovers at the next good sample.
+
+The law runs in Drake's C++: it is written once, in :func:`shared_impedance_force`, which
+evaluates on floats (the reference, for tests and for anyone reading the equations) and on
+``pydrake.symbolic`` expressions, from which ``SharedImpedanceController`` builds a discrete
+``SymbolicVectorSystem``.
 """
 
 from __future__ import annotations
 
 import math
 
-from pydrake.systems.framework import LeafSystem
+import numpy as np
+from pydrake import symbolic as sym
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
 
 from ortho_drake.scenario import HapticControllerConfig
 
 
-def shared_impedance_force(config: HapticControllerConfig, w: float, x, xdot, f_sensor,
-                           z_stop: float = math.inf) -> tuple[list[float], list[float]]:
+def shared_impedance_force(config: HapticControllerConfig, w, x, xdot, f_sensor,
+                           z_stop: float = math.inf, minimum=min) -> tuple[list, list]:
     """The handle force of eq. 9 (without J^T and g) and the additional drilling force in it,
-    as 3-lists (plain floats: this runs at 1 kHz).
+    as 3-lists; the arguments are floats or symbolic expressions (then ``minimum`` is
+    ``pydrake.symbolic.min``).
 
     ``z_stop`` is the handle depth of the planned hole's bottom: the robot's drive ends there
     (x_d,z is capped at z_stop, so at w > 0 the handle settles on it, 1 s time constant at
@@ -61,7 +70,7 @@ def shared_impedance_force(config: HapticControllerConfig, w: float, x, xdot, f_
     """
     D = config.D
     K = (config.k_x, config.k_y, w * config.k_z_max)
-    x_d = (0.0, 0.0, min(config.v_drill * D[2] / config.k_z_max + x[2], z_stop))
+    x_d = (0.0, 0.0, minimum(config.v_drill * D[2] / config.k_z_max + x[2], z_stop))
     reduction = 1.0 - config.feedback_reduction * w
     f_add_z = -config.drilling_force_gain * w * reduction * f_sensor[2]
     f = [K[i] * (x_d[i] - x[i]) - D[i] * xdot[i] + reduction * f_sensor[i] for i in range(3)]
@@ -69,8 +78,32 @@ def shared_impedance_force(config: HapticControllerConfig, w: float, x, xdot, f_
     return f, [0.0, 0.0, f_add_z]
 
 
-class SharedImpedanceController(LeafSystem):
-    """Discrete (``config.period``, 1 kHz by default) shared impedance law, eq. 9.
+def feedback_filter_gain(config: HapticControllerConfig) -> float:
+    """alpha of the first-order low-pass f <- f + alpha (f_sensor - f) per period."""
+    tau = config.feedback_filter_time
+    return 1.0 if tau == 0.0 else min(config.period / tau, 1.0)
+
+
+def _law(config: HapticControllerConfig, z_stop: float) -> SymbolicVectorSystem:
+    """State [f_cmd (3), f_add (3), fault (1), f_filt (3)], input [w, f_sensor (3), x (3),
+    xdot (3)], one update per period, output the first seven states."""
+    state = sym.MakeVectorContinuousVariable(10, "s")
+    u = sym.MakeVectorContinuousVariable(10, "u")
+    w, f_sensor, x, xdot = u[0], u[1:4], u[4:7], u[7:10]
+    alpha = feedback_filter_gain(config)
+    f_filt = [state[7 + i] + alpha * (f_sensor[i] - state[7 + i]) for i in range(3)]
+    f, f_add = shared_impedance_force(config, w, x, xdot, f_filt, z_stop, minimum=sym.min)
+    # Every input finite (NaN and infinities fail the comparison) and w in [0, 1].
+    good = sym.logical_and(*[abs(u[i]) < math.inf for i in range(10)], w >= 0.0, w <= 1.0)
+    kept = [state[7 + i] for i in range(3)]
+    update = [sym.if_then_else(good, value, fallback) for value, fallback in zip(
+        [*f, *f_add, 0.0, *f_filt], [0.0] * 6 + [1.0] + kept, strict=True)]
+    return SymbolicVectorSystem(state=state, input=u, dynamics=update, output=state[:7],
+                                time_period=config.period)
+
+
+class SharedImpedanceController(Diagram):
+    """Discrete (``config.period``, 1 kHz by default) shared impedance law, eq. 9, in C++.
 
     ``z_stop`` (m, handle depth of the hole's bottom, k_scale * target depth): where the
     robot's drive stops (see :func:`shared_impedance_force`).
@@ -79,40 +112,34 @@ class SharedImpedanceController(LeafSystem):
     at the F/T sensor, in T, N), ``x_T`` (3, m) and ``xdot_T`` (3, m/s) of the handle.
     Output ports: ``f_cmd_T`` (3, N) the handle force command, held between samples;
     ``f_add_T`` (3, N) the additional drilling force inside it; ``fault`` (1) 1 while the last
-    sample had a non-finite input.
+    sample had a bad input.
     """
 
     def __init__(self, config: HapticControllerConfig, z_stop: float = math.inf):
         super().__init__()
         self.config = config
         self.z_stop = z_stop
-        self._w, self._f_sensor, self._x, self._xdot = (
-            self.DeclareVectorInputPort(name, size)
-            for name, size in (("w", 1), ("f_sensor_T", 3), ("x_T", 3), ("xdot_T", 3)))
-        # State groups f_cmd (3), f_add (3), fault (1), filtered f_sensor (3); the first three
-        # are the outputs, held between samples (a zero-order hold).
-        self._groups = [self.DeclareDiscreteState(n) for n in (3, 3, 1, 3)]
-        tau = config.feedback_filter_time
-        self._alpha = 1.0 if tau == 0.0 else min(config.period / tau, 1.0)
-        self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
-        for name, group in (("f_cmd_T", 0), ("f_add_T", 1), ("fault", 2)):
-            self.DeclareStateOutputPort(name, self._groups[group])
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([1, 3, 3, 3]))
+        law = builder.AddNamedSystem("law", _law(config, z_stop))
+        outputs = builder.AddNamedSystem("outputs", Demultiplexer([3, 3, 1]))
+        builder.Connect(inputs.get_output_port(), law.get_input_port())
+        builder.Connect(law.get_output_port(), outputs.get_input_port())
+        for i, name in enumerate(("w", "f_sensor_T", "x_T", "xdot_T")):
+            builder.ExportInput(inputs.get_input_port(i), name)
+        for i, name in enumerate(("f_cmd_T", "f_add_T", "fault")):
+            builder.ExportOutput(outputs.get_output_port(i), name)
+        builder.BuildInto(self)
+        self.set_name("shared_impedance")
 
-    def _update(self, context, discrete_state):
-        w = float(self._w.Eval(context)[0])
-        f_sensor = self._f_sensor.Eval(context).tolist()
-        x = self._x.Eval(context).tolist()
-        xdot = self._xdot.Eval(context).tolist()
-        if not math.isfinite(w + sum(f_sensor) + sum(x) + sum(xdot)):
-            for group, value in ((0, (0.0, 0.0, 0.0)), (1, (0.0, 0.0, 0.0)), (2, (1.0,))):
-                discrete_state.set_value(group, value)
-            return
-        if not 0.0 <= w <= 1.0:
-            raise ValueError(f"SharedImpedanceController: input w = {w} is outside [0, 1]")
-        alpha = self._alpha
-        f_filt = [f + alpha * (m - f)
-                  for f, m in zip(context.get_discrete_state(3).value().tolist(), f_sensor,
-                                 strict=True)]
-        f, f_add = shared_impedance_force(self.config, w, x, xdot, f_filt, self.z_stop)
-        for group, value in enumerate((f, f_add, (0.0,), f_filt)):
-            discrete_state.set_value(group, value)
+    @staticmethod
+    def reference_update(config: HapticControllerConfig, z_stop: float, state: np.ndarray,
+                         u: np.ndarray) -> np.ndarray:
+        """The law's update in plain Python (the same equations; for tests)."""
+        w, f_sensor, x, xdot = u[0], u[1:4], u[4:7], u[7:10]
+        if not (np.all(np.isfinite(u)) and 0.0 <= w <= 1.0):
+            return np.r_[np.zeros(6), 1.0, state[7:10]]
+        alpha = feedback_filter_gain(config)
+        f_filt = [state[7 + i] + alpha * (f_sensor[i] - state[7 + i]) for i in range(3)]
+        f, f_add = shared_impedance_force(config, w, x, xdot, f_filt, z_stop)
+        return np.r_[f, f_add, 0.0, f_filt]

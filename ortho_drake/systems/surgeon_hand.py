@@ -34,6 +34,7 @@ from pydrake.systems.primitives import (
     Adder,
     DiscreteTimeDelay,
     LinearSystem,
+    MatrixGain,
     Multiplexer,
     RandomSource,
 )
@@ -45,8 +46,9 @@ class HandIntent(LeafSystem):
     """The grip and pushing part of the hand model (no delay, no tremor).
 
     Input ports: ``x_T`` (3), ``xdot_T`` (3) of the handle; ``cues`` (2): [attending,
-    displayed drill depth (m)] as the participant perceives them. Outputs: ``f_grip_T`` (3, N),
-    ``pushing`` (1, 0 or 1) and ``push`` (1, N), the intent part of the axial force.
+    displayed drill depth (m)] as the participant perceives them. Outputs: ``state`` (6:
+    anchor a (3), push P (N), done, pushing), from which ``grip_force_gain`` gives the grip
+    force, ``pushing`` (1, 0 or 1) and ``push`` (1, N), the intent part of the axial force.
     """
 
     def __init__(self, config: HandConfig, target_depth: float):
@@ -60,7 +62,7 @@ class HandIntent(LeafSystem):
         self._state = self.DeclareDiscreteState(6)
         self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclareVectorOutputPort("f_grip_T", 3, self._calc_force)
+        self.DeclareStateOutputPort("state", self._state)
         self.DeclareVectorOutputPort("pushing", 1, lambda c, o: o.SetAtIndex(
             0, c.get_discrete_state(self._state).value()[5]), {self.xd_ticket()})
         self.DeclareVectorOutputPort("push", 1, lambda c, o: o.SetAtIndex(
@@ -89,13 +91,17 @@ class HandIntent(LeafSystem):
             push = max(push - cfg.force_limit * dt / cfg.fade_time, 0.0)
         discrete_state.set_value(self._state, np.append(anchor, (push, done, float(pushing))))
 
-    def _calc_force(self, context, output):
-        cfg = self.config
-        s = context.get_discrete_state(self._state).value()
-        x = self._x.Eval(context)
-        f = cfg.grip_stiffness * (s[:3] - x) - cfg.grip_damping * self._xdot.Eval(context)
-        f[2] += s[3]
-        output.SetFromVector(f)
+
+
+def grip_force_gain(config: HandConfig) -> np.ndarray:
+    """The 3 x 12 matrix taking [intent state (6), x (3), xdot (3)] to the grip force
+    f = K_g (a - x) - D_g xdot + P z_hat (N)."""
+    K, D = config.grip_stiffness, config.grip_damping
+    gain = np.zeros((3, 12))
+    for i in range(3):
+        gain[i, i], gain[i, 6 + i], gain[i, 9 + i] = K, -K, -D
+    gain[2, 3] = 1.0  # the push, along the axis
+    return gain
 
 
 def tremor_filter(config: HandConfig) -> LinearSystem | None:
@@ -138,9 +144,17 @@ class SurgeonHand(Diagram):
         builder.ExportInput(mux.get_input_port(1), "depth")
         builder.ExportInput(intent.GetInputPort("x_T"), "x_T")
         builder.ExportInput(intent.GetInputPort("xdot_T"), "xdot_T")
+        # The grip force, a linear function of the intent state and the handle, in C++ (it is
+        # read at every device step).
+        grip_inputs = builder.AddNamedSystem("grip_inputs", Multiplexer([6, 3, 3]))
+        grip = builder.AddNamedSystem("grip_force", MatrixGain(grip_force_gain(config)))
+        builder.Connect(intent.GetOutputPort("state"), grip_inputs.get_input_port(0))
+        builder.ConnectInput("x_T", grip_inputs.get_input_port(1))
+        builder.ConnectInput("xdot_T", grip_inputs.get_input_port(2))
+        builder.Connect(grip_inputs.get_output_port(), grip.get_input_port())
         filt = tremor_filter(config)
         if filt is None:
-            builder.ExportOutput(intent.GetOutputPort("f_grip_T"), "f_ext_T")
+            builder.ExportOutput(grip.get_output_port(), "f_ext_T")
         else:
             noise = builder.AddNamedSystem("tremor_noise", RandomSource(
                 RandomDistribution.kGaussian, 3, config.period))
@@ -148,7 +162,7 @@ class SurgeonHand(Diagram):
             adder = builder.AddNamedSystem("hand_force", Adder(2, 3))
             builder.Connect(noise.get_output_port(), filt.get_input_port())
             builder.Connect(filt.get_output_port(), adder.get_input_port(0))
-            builder.Connect(intent.GetOutputPort("f_grip_T"), adder.get_input_port(1))
+            builder.Connect(grip.get_output_port(), adder.get_input_port(1))
             builder.ExportOutput(adder.get_output_port(), "f_ext_T")
         builder.ExportOutput(intent.GetOutputPort("pushing"), "pushing")
         builder.ExportOutput(intent.GetOutputPort("push"), "push")
