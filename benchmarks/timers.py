@@ -1,0 +1,53 @@
+"""A timer harness: wall time spent in each Python LeafSystem callback of a trial, per
+simulated millisecond. Off in normal runs: ``install()`` wraps the callbacks of the project's
+system classes before any is built, so only a benchmark that asks for it pays for it.
+"""
+
+from __future__ import annotations
+
+import collections
+import functools
+import importlib
+import inspect
+import time
+
+MODULES = ("haptic_plant", "shared_impedance", "drill_bone", "ft_sensor", "ur5_speedj",
+           "ur5_servo", "surgeon_hand", "surgeon_gaze", "eye_tracker", "gaze_ray_caster",
+           "attention", "weight", "distraction", "affine_map")
+PREFIXES = ("_step", "_update", "_calc", "_poll")
+
+totals: dict[str, float] = collections.defaultdict(float)
+calls: collections.Counter = collections.Counter()
+
+
+def install() -> None:
+    """Wraps every event and output callback (``_step``, ``_update``, ``_calc*``, ``_poll``)
+    of the project's LeafSystems with a timer. Nested calls (an output evaluated inside an
+    update) count in both."""
+    for name in MODULES:
+        module = importlib.import_module(f"ortho_drake.systems.{name}")
+        for cls_name, cls in inspect.getmembers(module, inspect.isclass):
+            if cls.__module__ != module.__name__:
+                continue
+            for attr, function in list(vars(cls).items()):
+                if attr.startswith(PREFIXES) and callable(function):
+                    setattr(cls, attr, _timed(function, f"{cls_name}.{attr}"))
+
+
+def _timed(function, key: str):
+    @functools.wraps(function)
+    def timed(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            totals[key] += time.perf_counter() - t0
+            calls[key] += 1
+    return timed
+
+
+def table(simulated: float) -> list[dict]:
+    """Per callback: microseconds per simulated millisecond and calls per simulated second."""
+    return [{"callback": key, "us_per_sim_ms": totals[key] / simulated * 1e3,
+             "calls_per_s": calls[key] / simulated}
+            for key in sorted(totals, key=lambda k: -totals[k])]
