@@ -45,6 +45,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from ortho_drake.scenario import Scenario
 from ortho_drake.scene import SURGERY_LABELS, GazeScene, is_surgery, label_id
+from ortho_drake.systems.gaze_sample import sample_period
 
 TRUTH_FIXATION, TRUTH_SACCADE, TRUTH_BLINK = 0, 1, 2
 MIN_SACCADE = 2.0  # deg: smaller gaze shifts are kept within the fixation
@@ -201,8 +202,8 @@ class GazeBehavior:
         self.x_T = np.asarray(x_T, dtype=float)
         dt = 0.0 if self.t_prev is None else t - self.t_prev
         self._advance_events(t, distracted)
-        rate = self.s.eye_tracker.rate
-        if t >= self.blink_end and self.rng.random() < self.s.gaze.blink_rate / rate:
+        period = sample_period(self.s.eye_tracker.rate)
+        if t >= self.blink_end and self.rng.random() < self.s.gaze.blink_rate * period:
             self.blink_end = t + self.s.gaze.blink_duration
         target = self.sacc[4] if self.sacc is not None else self.fix
         saccade = False

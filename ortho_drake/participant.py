@@ -60,7 +60,8 @@ def make_participant(scenario: Scenario, geometry: TaskGeometry | None = None,
     builder.ExportOutput(external.get_output_port(), "participant.f_hand_T")
     if scenario.hand.present:
         hand = builder.AddNamedSystem("surgeon_hand", SurgeonHand(
-            scenario.hand, scenario.protocol.target_depth))
+            scenario.hand, scenario.protocol.target_depth, scenario.seed,
+            max(scenario.protocol.duration, scenario.demo.duration)))
         builder.ExportInput(hand.GetInputPort("x_T"), "omega.x_T")
         builder.ExportInput(hand.GetInputPort("xdot_T"), "omega.xdot_T")
         if meshcat is None:

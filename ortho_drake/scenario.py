@@ -102,16 +102,18 @@ class SegmenterConfig:
     # the speed is taken across it and its time can count toward attention; longer gaps
     # (tracking lost) do neither.
     max_gap: float = _num(0.3, "s", lo=0.0, lo_open=True)
-    # Rate at which the pipeline polls for new gaze samples, Hz (above the headset's rate).
-    poll_rate: float = _num(240.0, "Hz", lo=0.0, lo_open=True)
+    # Rate at which the pipeline polls for new gaze samples, Hz (above the headset's rate);
+    # its period is a whole number of milliseconds, at least 2 (events on the 1 ms grid).
+    poll_rate: float = _num(250.0, "Hz", lo=0.0, lo_open=True, hi=500.0)
 
 
 @dc.dataclass
 class EyeTrackerConfig:
     """The HoloLens 2 eye tracker as the simulated gaze source produces it."""
 
-    # Sample rate, Hz (30 standard; 60 or 90 with the extended eye-tracking API).
-    rate: float = _num(30.0, "Hz", lo=0.0, lo_open=True, hi=1000.0)
+    # Sample rate, Hz (30 standard; 60 or 90 with the extended eye-tracking API). Samples fall
+    # on the 1 ms grid: the period is 1/rate rounded to whole milliseconds (30 Hz: 33 ms).
+    rate: float = _num(30.0, "Hz", lo=0.0, lo_open=True, hi=500.0)
     # Accuracy: RMS angle between a fixation's mean gaze and the point looked at, deg.
     accuracy: float = _num(1.5, "deg", lo=0.0)
     # Precision: RMS sample-to-sample noise of the gaze direction, deg.
@@ -416,7 +418,8 @@ def _default_simulator() -> SimulatorConfig:
 class Scenario:
     """Everything a run needs. Defaults are the paper's Table I and a default participant."""
 
-    # Seed for every random element (tremor, sensor noise, ...), through SetRandomContext.
+    # Seed for every random element (tremor, sensor noise, gaze, ...): each draws its own
+    # stream of it (systems/noise.py), so one seed reproduces a run.
     seed: int = 0
     # Who controls: "robot" (w = 1), "human" (w = 0), "shared" (w from gaze attention),
     # "schedule" (w from the demo.w_* breakpoints).
@@ -527,6 +530,11 @@ def validate(s: Scenario) -> Scenario:
                 f"population.{f.name} = {spread}: needs sd >= 0 and lo <= mean <= hi")
     if s.segmenter.min_samples < 2:
         raise ScenarioError(f"segmenter.min_samples = {s.segmenter.min_samples}: must be >= 2")
+    poll_ms = 1000.0 / s.segmenter.poll_rate
+    if abs(poll_ms - round(poll_ms)) > 1e-9 or round(poll_ms) < 2:
+        raise ScenarioError(
+            f"segmenter.poll_rate = {s.segmenter.poll_rate} Hz: its period must be a whole "
+            "number of milliseconds, at least 2 (every event on the 1 ms grid), e.g. 250 Hz")
     if s.segmenter.poll_rate < s.eye_tracker.rate:
         raise ScenarioError(
             f"segmenter.poll_rate = {s.segmenter.poll_rate} Hz must be >= eye_tracker.rate = "

@@ -145,7 +145,8 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None) -> St
     builder.ExportOutput(ur5.scene_graph.get_query_output_port(), "truth.query_object")
 
     # ft: the Mini40 between the flange and the drill.
-    ft = builder.AddNamedSystem("ft", FtSensor(scenario.ft_sensor))
+    ft = builder.AddNamedSystem("ft", FtSensor(scenario.ft_sensor, scenario.seed,
+                                               scenario.protocol.duration))
     builder.Connect(bone.GetOutputPort("wrench_W"), ft.GetInputPort("bone_wrench_W"))
     builder.Connect(ur5.q_port, ft.GetInputPort("q"))
     builder.ExportOutput(ft.GetOutputPort("wrench_S"), "ft.wrench_S")

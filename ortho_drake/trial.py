@@ -90,7 +90,6 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     geometry = task_geometry(scenario)
     scene = GazeScene(scenario.scene, geometry)
     builder = DiagramBuilder()
-    # The participant first: Diagram.SetRandomContext seeds random sources in this order.
     participant = builder.AddNamedSystem("participant", make_participant(
         scenario, geometry, scene, controls))
     station = make_station(scenario, geometry)

@@ -1,11 +1,11 @@
 """FixationSegmenter and AttentionEstimator: the Drake systems around ``ortho_drake.fixation``.
 
-Both poll their input at ``SegmenterConfig.poll_rate`` (240 Hz by default, above any headset
+Both poll their input at ``SegmenterConfig.poll_rate`` (250 Hz by default, above any headset
 rate) and process a sample only when its timestamp is new, so they follow the headset's own
 clock (30, 60 or 90 Hz, or a replay's irregular timestamps) and never run on the 1 kHz path.
-The estimator polls half a poll period after the segmenter, so it sees each classified sample
-in the same poll cycle. The GMM refit happens inside the segmenter's sample event when due
-(every ``refit_interval`` of sample time).
+The estimator polls half a poll period (rounded down to whole milliseconds) after the
+segmenter, so it sees each classified sample in the same poll cycle. The GMM refit happens
+inside the segmenter's sample event when due (every ``refit_interval`` of sample time).
 """
 
 from __future__ import annotations
@@ -64,8 +64,10 @@ class AttentionEstimator(LeafSystem):
         # [last timestamp, alpha_raw, alpha]
         self._out = self.DeclareDiscreteState(np.array([-np.inf, 0.0, 0.0]))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / poll_rate, 0.5 / poll_rate,
-                                                    self._poll)
+        # Half a poll period after the segmenter, rounded down to the 1 ms grid.
+        period_ms = round(1000.0 / poll_rate)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_ms / 1000.0,
+                                                    (period_ms // 2) / 1000.0, self._poll)
         self.DeclareVectorOutputPort("alpha", 1, lambda c, o: o.SetAtIndex(
             0, c.get_discrete_state(self._out).value()[2]), {self.xd_ticket()})
         self.DeclareVectorOutputPort("alpha_raw", 1, lambda c, o: o.SetAtIndex(

@@ -34,6 +34,7 @@ from ortho_drake.systems.gaze_sample import (
     GAZE_SAMPLE_SIZE,
     make_sample,
     placeholder_sample,
+    sample_period,
 )
 
 _BIAS_STREAM, _NOISE_STREAM = 101, 102  # sub-streams of the seed
@@ -77,7 +78,7 @@ class EyeTracker(LeafSystem):
     def __init__(self, config: EyeTrackerConfig, seed: int):
         super().__init__()
         self.error = TrackerError(config, seed)
-        self.rate = config.rate
+        self.period = sample_period(config.rate)
         self._eye = self.DeclareVectorInputPort("eye", EYE_STATE_SIZE)
         # A function of the eye state alone: recomputed when the eye state changes (30 Hz), not
         # at every simulator step.
@@ -90,7 +91,7 @@ class EyeTracker(LeafSystem):
         if t < 0.0:
             return placeholder_sample()
         R_head = RotationMatrix(Quaternion(eye[5:9] / np.linalg.norm(eye[5:9])))
-        d = self.error.measure(eye[9:12], int(round(t * self.rate)))
+        d = self.error.measure(eye[9:12], int(round(t / self.period)))
         return make_sample(t, eye[1] > 0.5, eye[2:5], R_head, np.zeros(3),
                            R_head.inverse() @ d)
 

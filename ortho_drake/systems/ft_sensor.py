@@ -8,8 +8,8 @@ ty, tz): the tool's static equilibrium with the bone's wrench on the bit and the
     tau_S = R_SW tau_bone + r_tip x R_SW F_bone + r_cm x R_SW m g_W,
 
 (r_tip, r_cm: the bit's tip and the tool's centre of mass in S; R_SW from the compiled DH
-kinematics at the arm's q), plus Gaussian noise (RandomSource, seeded through
-SetRandomContext). This is the weld's reaction less the tool's inertial force, which here is
+kinematics at the arm's q), plus Gaussian noise drawn from the scenario's seed
+(``systems/noise.py``). This is the weld's reaction less the tool's inertial force, which here is
 below 0.01 N (tool accelerations < 0.01 m/s^2), and needs no 1 kHz read of the plant's
 list-valued reaction port. Past the SI-80-4 calibration range (80, 80, 240 N; 4 N*m) each
 channel saturates at its range, as the real transducer does, and ``saturated`` reads 1.
@@ -25,14 +25,13 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
-from pydrake.systems.primitives import RandomSource
 
 from ortho_drake.models.ur5 import TOOL_TIP_OFFSET, ur5_model
 from ortho_drake.scenario import FtSensorConfig
+from ortho_drake.systems.noise import FT_NOISE, gaussian, held
 from ortho_drake.ur5_fk import sensor_rotation
 
 
@@ -101,14 +100,14 @@ def _measure(q, bone_W, noise, scale, limit, weight_W, r_tip, r_cm) -> np.ndarra
 
 class FtSensor(Diagram):
     """The Mini40: inputs ``bone_wrench_W`` (6) and ``q`` (6); outputs ``wrench_S`` (6) and
-    ``saturated`` (1)."""
+    ``saturated`` (1). Its noise is drawn from ``seed`` for a run of up to ``duration`` s."""
 
-    def __init__(self, config: FtSensorConfig):
+    def __init__(self, config: FtSensorConfig, seed: int, duration: float):
         super().__init__()
         builder = DiagramBuilder()
         transducer = builder.AddNamedSystem("transducer", FtTransducer(config))
-        noise = builder.AddNamedSystem("noise", RandomSource(RandomDistribution.kGaussian, 6,
-                                                             config.period))
+        noise = builder.AddNamedSystem("noise", held(
+            gaussian(seed, FT_NOISE, 6, config.period, duration), config.period))
         builder.Connect(noise.get_output_port(), transducer.GetInputPort("noise"))
         builder.ExportInput(transducer.GetInputPort("bone_wrench_W"), "bone_wrench_W")
         builder.ExportInput(transducer.GetInputPort("q"), "q")

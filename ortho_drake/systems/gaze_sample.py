@@ -32,6 +32,12 @@ GAZE_FIELDS = ("timestamp", "valid", "px", "py", "pz", "qw", "qx", "qy", "qz",
 EYE_STATE_SIZE = 12
 
 
+def sample_period(rate: float) -> float:
+    """The headset's sample period on the simulation's 1 ms grid: 1/rate rounded to whole
+    milliseconds (30 Hz: 33 ms, 60 Hz: 17 ms, 90 Hz: 11 ms)."""
+    return max(round(1000.0 / rate), 1) / 1000.0
+
+
 def placeholder_sample() -> np.ndarray:
     """The sample a port holds before the first one: invalid, stamped -1 s."""
     sample = np.zeros(GAZE_SAMPLE_SIZE)

@@ -1,7 +1,7 @@
 """A handle for a Python algorithm object kept in a Drake context's abstract state.
 
 Drake copies abstract state values (pydrake deep-copies Python objects) whenever it prepares an
-unrestricted update, which for a gaze pipeline polling at 240 Hz means deep-copying GMM
+unrestricted update, which for a gaze pipeline polling at 250 Hz means deep-copying GMM
 histories and ray-casting scenes hundreds of times a second. A ``SharedHandle`` copies as
 itself: the context holds the algorithm by reference. The systems using it re-create the object
 in an initialization event, so every simulation starts from the scenario's state and seed; the

@@ -1,8 +1,8 @@
 """The simulated participant's eyes as a Drake system (the participant's half of the gaze).
 
 ``SurgeonGaze`` evaluates the participant's ``GazeBehavior`` (ortho_drake/gaze_behavior.py) at
-each sample instant of the headset (``EyeTrackerConfig.rate``) and holds the true eye state
-and the ground truth of that instant. The simulated headset in the station
+each sample instant of the headset (``EyeTrackerConfig.rate``, on the 1 ms grid) and holds
+the true eye state and the ground truth of that instant. The simulated headset in the station
 (``systems/eye_tracker.py``) turns the eye state into the sample it reports.
 """
 
@@ -15,7 +15,7 @@ from pydrake.systems.framework import LeafSystem
 from ortho_drake.gaze_behavior import TRUTH_BLINK, GazeBehavior
 from ortho_drake.scenario import Scenario
 from ortho_drake.scene import GazeScene
-from ortho_drake.systems.gaze_sample import EYE_STATE_SIZE
+from ortho_drake.systems.gaze_sample import EYE_STATE_SIZE, sample_period
 from ortho_drake.systems.shared_state import SharedHandle
 
 
@@ -30,7 +30,7 @@ class SurgeonGaze(LeafSystem):
         self.scenario = scenario
         self.scene = scene
         self.seed = scenario.seed if seed is None else seed
-        self.period = 1.0 / scenario.eye_tracker.rate
+        self.period = sample_period(scenario.eye_tracker.rate)
         self._distracted = self.DeclareVectorInputPort("distracted", 1)
         self._x = self.DeclareVectorInputPort("x_T", 3)
         self._behavior = self.DeclareAbstractState(AbstractValue.Make(SharedHandle()))

@@ -18,9 +18,10 @@ push P down the drilling axis:
   D_z = 50 N*s/m).
 - Reaction delay: the attending flag and the displayed depth reach the hand after
   ``reaction_delay`` (Drake's DiscreteTimeDelay), so the hand starts and stops late.
-- Tremor: Gaussian white noise (RandomSource, seeded through ``SetRandomContext``) through a
+- Tremor: Gaussian white noise drawn from the seed (``systems/noise.py``) through a
   fourth-order Butterworth band-pass on ``tremor_band`` (8-12 Hz, physiological
-  tremor), scaled to ``tremor_rms`` per axis.
+  tremor), scaled to ``tremor_rms`` per axis; filtered when the Diagram is built and played
+  back held at the hand's period.
 """
 
 from __future__ import annotations
@@ -28,18 +29,16 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 import scipy.signal
-from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     Adder,
     DiscreteTimeDelay,
-    LinearSystem,
     MatrixGain,
     Multiplexer,
-    RandomSource,
 )
 
 from ortho_drake.scenario import HandConfig
+from ortho_drake.systems.noise import TREMOR, gaussian, held
 
 
 class HandIntent(LeafSystem):
@@ -104,19 +103,18 @@ def grip_force_gain(config: HandConfig) -> np.ndarray:
     return gain
 
 
-def tremor_filter(config: HandConfig) -> LinearSystem | None:
-    """A discrete LinearSystem that turns unit white noise (3) into tremor force (3, N)."""
+def tremor_force(config: HandConfig, seed: int, duration: float) -> np.ndarray | None:
+    """The tremor force (3 x N, N, one column per hand period) of a run of ``duration`` s:
+    unit white noise through the band-pass, scaled so its stationary RMS (discrete Lyapunov
+    equation of the filter) is ``tremor_rms``; None without tremor."""
     if config.tremor_rms == 0.0:
         return None
     b, a = scipy.signal.butter(2, config.tremor_band, btype="bandpass", fs=1.0 / config.period)
     A, B, C, D = scipy.signal.tf2ss(b, a)
-    # Scale so the stationary output variance (discrete Lyapunov) gives tremor_rms.
     P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
     std = float(np.sqrt((C @ P @ C.T + D @ D.T)[0, 0]))
-    gain = config.tremor_rms / std
-    eye = np.eye(3)
-    return LinearSystem(np.kron(eye, A), np.kron(eye, B), np.kron(eye, gain * C),
-                        np.kron(eye, gain * D), config.period)
+    noise = gaussian(seed, TREMOR, 3, config.period, duration)
+    return scipy.signal.lfilter(b, a, noise, axis=1) * (config.tremor_rms / std)
 
 
 class SurgeonHand(Diagram):
@@ -127,7 +125,9 @@ class SurgeonHand(Diagram):
     hand force on the handle; ``pushing`` (1); ``push`` (1, N) its intent part.
     """
 
-    def __init__(self, config: HandConfig, target_depth: float):
+    def __init__(self, config: HandConfig, target_depth: float, seed: int = 0,
+                 duration: float = 120.0):
+        """``seed`` and ``duration`` (s, the longest run) draw the tremor."""
         super().__init__()
         builder = DiagramBuilder()
         intent = builder.AddNamedSystem("intent", HandIntent(config, target_depth))
@@ -152,16 +152,13 @@ class SurgeonHand(Diagram):
         builder.ConnectInput("x_T", grip_inputs.get_input_port(1))
         builder.ConnectInput("xdot_T", grip_inputs.get_input_port(2))
         builder.Connect(grip_inputs.get_output_port(), grip.get_input_port())
-        filt = tremor_filter(config)
-        if filt is None:
+        tremor = tremor_force(config, seed, duration)
+        if tremor is None:
             builder.ExportOutput(grip.get_output_port(), "f_ext_T")
         else:
-            noise = builder.AddNamedSystem("tremor_noise", RandomSource(
-                RandomDistribution.kGaussian, 3, config.period))
-            builder.AddNamedSystem("tremor_filter", filt)
+            source = builder.AddNamedSystem("tremor", held(tremor, config.period))
             adder = builder.AddNamedSystem("hand_force", Adder(2, 3))
-            builder.Connect(noise.get_output_port(), filt.get_input_port())
-            builder.Connect(filt.get_output_port(), adder.get_input_port(0))
+            builder.Connect(source.get_output_port(), adder.get_input_port(0))
             builder.Connect(grip.get_output_port(), adder.get_input_port(1))
             builder.ExportOutput(adder.get_output_port(), "f_ext_T")
         builder.ExportOutput(intent.GetOutputPort("pushing"), "pushing")
