@@ -66,8 +66,8 @@ def test_default_study_reproduces_the_papers_ordering(paper_study):
     _, rows, _ = paper_study
     summary = summarize(rows)
     mean = {k: {m: v["mean"] for m, v in summary["settings"][k].items()} for k in SETTINGS}
-    # Margins found (seed 0): movement in distraction shared 0.16 mm vs robot 6.4 mm (x40),
-    # SD 0.023 vs 1.83 mm (x79); impulse shared 21 vs human 365 N*s (x17). The test asks for
+    # Margins found (seed 0): movement in distraction shared 0.12 mm vs robot 6.4 mm (x54),
+    # SD 0.027 vs 1.83 mm (x69); impulse shared 26 vs human 368 N*s (x14). The test asks for
     # factors 2, 2 and 1.5, so it fails if the attention model stops doing its job.
     assert mean["shared"]["distraction_displacement_m"] * 2 < \
         mean["robot"]["distraction_displacement_m"]
