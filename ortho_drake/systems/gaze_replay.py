@@ -23,6 +23,7 @@ increase (both rows), a valid row whose quaternion or direction has no length.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 from pathlib import Path
 
@@ -33,6 +34,7 @@ from ortho_drake.systems.gaze_sample import (
     GAZE_SAMPLE_SIZE,
     direction_from_quaternion,
     placeholder_sample,
+    sample_period,
 )
 
 HEAD = ("timestamp", "valid", "head_px", "head_py", "head_pz", "head_qw", "head_qx", "head_qy",
@@ -80,15 +82,27 @@ def _row(row: dict, number: int, ray: tuple[str, ...]) -> list[float]:
 def load_gaze_csv(path: str | Path) -> np.ndarray:
     """The rows of a gaze CSV as gaze samples (N x 15, the layout of
     ``systems/gaze_sample.py``); raises GazeCsvError naming the file, row and column of the
-    first problem. The shipped ``example_gaze.csv`` is found by that name from any folder."""
+    first problem. The shipped ``example_gaze.csv`` is found by that name from any folder.
+    A file is parsed once per version (path, modification time, size): validating a scenario,
+    warning about its length and building the station read the same recording."""
     from ortho_drake.resources import MissingFileError, find_file
 
     try:
         path = find_file(path, "gaze recording")
+        stat = path.stat()
+    except (MissingFileError, OSError) as e:
+        raise GazeCsvError(str(e)) from None
+    return _parse_gaze_csv(str(path), stat.st_mtime_ns, stat.st_size).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _parse_gaze_csv(path: str, mtime_ns: int, size: int) -> np.ndarray:
+    """The checked samples of the file at ``path`` (the version is part of the cache key)."""
+    try:
         with open(path, newline="") as f:
             rows = list(csv.DictReader(f))
             columns = list(rows[0].keys()) if rows else []
-    except (MissingFileError, OSError, UnicodeDecodeError, csv.Error) as e:
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
         raise GazeCsvError(str(e)) from None
     try:
         missing = [c for c in HEAD if c not in columns]
@@ -118,9 +132,9 @@ def load_gaze_csv(path: str | Path) -> np.ndarray:
 def coverage_warning(samples: np.ndarray, duration: float, rate: float) -> str | None:
     """A warning if a recording ends before a run of ``duration`` s does (None otherwise):
     after its last sample the replay holds it, no new gaze arrives, and attention and w keep
-    the values they had."""
+    the values they had. ``rate`` is the headset's (``EyeTrackerConfig.rate``)."""
     end = float(samples[-1, 0])
-    if end + 1.0 / rate >= duration:
+    if end + sample_period(rate) >= duration:
         return None
     return (f"the gaze recording ends at {end:.3g} s, before the run's {duration:.3g} s: after "
             "its last sample no new gaze arrives, so attention and w keep their last values")
