@@ -201,6 +201,16 @@ def times(J: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def limit_force(f_cmd: np.ndarray, max_force: float):
+    """The SDK's force ceiling: the command scaled down to ``max_force`` if its norm is above
+    it (direction kept), and whether it was."""
+    norm = np.sqrt(f_cmd[0] ** 2 + f_cmd[1] ** 2 + f_cmd[2] ** 2)
+    if norm > max_force:
+        return f_cmd * (max_force / norm), True
+    return f_cmd.copy(), False
+
+
+@njit(cache=True)
 def step(theta: np.ndarray, thetadot: np.ndarray, f_cmd: np.ndarray, f_ext: np.ndarray,
          q: np.ndarray):
     """One semi-implicit Euler step of eq. 5 with the SDK's command path (see
@@ -210,9 +220,7 @@ def step(theta: np.ndarray, thetadot: np.ndarray, f_cmd: np.ndarray, f_ext: np.n
     a, e = q[A], q[E]
     p = forward(theta, a, q[B], e)
     J, R_inv, c = kinematics(theta, p, a, e)
-    norm = np.sqrt(f_cmd[0] ** 2 + f_cmd[1] ** 2 + f_cmd[2] ** 2)
-    saturated = norm > q[MAX_FORCE]
-    f_dev = f_cmd * (q[MAX_FORCE] / norm) if saturated else f_cmd
+    f_dev, saturated = limit_force(f_cmd, q[MAX_FORCE])
     xdot = times(J, thetadot)
     g = gravity_torque(theta, J, q[MASS], q[GRAVITY], q[ARM_MOMENT])
     tau = transpose_times(J, f_dev)

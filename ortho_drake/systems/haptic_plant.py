@@ -23,7 +23,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from ortho_drake.scenario import DeviceConfig
-from ortho_drake.systems.delta_kinematics import DeltaMechanism, step
+from ortho_drake.systems.delta_kinematics import DeltaMechanism, limit_force, step
 
 
 class HapticPlant(LeafSystem):
@@ -75,12 +75,9 @@ class HapticPlant(LeafSystem):
                 f"{math.degrees(self.config.joint_upper):.1f}] deg")
 
     def limited_command(self, f_cmd: np.ndarray) -> tuple[np.ndarray, bool]:
-        """The command after the device's force ceiling (direction kept) and whether it bit
-        (the rule ``step`` applies)."""
-        norm = math.sqrt(float(f_cmd[0]) ** 2 + float(f_cmd[1]) ** 2 + float(f_cmd[2]) ** 2)
-        if norm > self.config.max_force:
-            return f_cmd * (self.config.max_force / norm), True
-        return f_cmd, False
+        """The command after the device's force ceiling (direction kept) and whether it bit:
+        ``delta_kinematics.limit_force``, the rule each step applies."""
+        return limit_force(np.asarray(f_cmd, dtype=float), self.config.max_force)
 
     def _step(self, context, discrete_state):
         xd = context.get_discrete_state()
