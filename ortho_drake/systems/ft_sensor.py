@@ -66,9 +66,8 @@ class FtTransducer(LeafSystem):
 
     def wrench(self, bone_W: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The noiseless wrench of the tool on the sensor (6, in S), module docstring."""
-        return _measure(np.asarray(q, float), np.asarray(bone_W, float), np.zeros(6),
-                        self._scale, np.full(6, np.inf), self._weight_W, self._r_tip,
-                        self._r_cm)[:6]
+        return _static_wrench(np.asarray(q, float), np.asarray(bone_W, float), self._weight_W,
+                              self._r_tip, self._r_cm)
 
     def _calc_measured(self, context, value):
         value.set_value(_measure(self._q.Eval(context), self._bone.Eval(context),
@@ -77,16 +76,23 @@ class FtTransducer(LeafSystem):
 
 
 @njit(cache=True)
-def _measure(q, bone_W, noise, scale, limit, weight_W, r_tip, r_cm) -> np.ndarray:
-    """[wrench_S (6), saturated]: the static model plus noise, clipped to the ranges (a NaN
-    passes through the clip unchanged and is not counted as saturation)."""
+def _static_wrench(q, bone_W, weight_W, r_tip, r_cm) -> np.ndarray:
+    """The tool's static equilibrium on the sensor (6, in S): the module docstring's f_S, tau_S."""
     R_SW = sensor_rotation(q).T
     f_bone = R_SW @ bone_W[:3]
     weight = R_SW @ weight_W
-    torque = R_SW @ bone_W[3:] + np.cross(r_tip, f_bone) + np.cross(r_cm, weight)
-    out = np.empty(7)
+    out = np.empty(6)
     out[:3] = f_bone + weight
-    out[3:6] = torque
+    out[3:] = R_SW @ bone_W[3:] + np.cross(r_tip, f_bone) + np.cross(r_cm, weight)
+    return out
+
+
+@njit(cache=True)
+def _measure(q, bone_W, noise, scale, limit, weight_W, r_tip, r_cm) -> np.ndarray:
+    """[wrench_S (6), saturated]: the static model plus noise, clipped to the ranges (a NaN
+    passes through the clip unchanged and is not counted as saturation)."""
+    out = np.empty(7)
+    out[:6] = _static_wrench(q, bone_W, weight_W, r_tip, r_cm)
     saturated = 0.0
     for i in range(6):
         raw = out[i] + scale[i] * noise[i]

@@ -16,7 +16,6 @@ from pydrake.systems.framework import LeafSystem
 from ortho_drake.scene import NONE, GazeScene
 from ortho_drake.systems.gaze_sample import GAZE_SAMPLE_SIZE, sample_ray
 
-GAZE_SIZE = 9
 _IDLE = np.r_[-np.inf, 0.0, NONE, np.full(6, np.nan)]
 
 
