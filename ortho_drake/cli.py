@@ -11,6 +11,7 @@ import json
 import logging
 import sys
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 
 from ortho_drake.scenario import Scenario, ScenarioError, load_scenario, validate
@@ -153,6 +154,27 @@ def _writable_file(path: Path, what: str) -> None:
     _writable_dir(path.parent, what, path)
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Everything the run will write is writable: ``--graphviz``, ``--record`` (where the
+    command has it) and, unless only the wiring is written, ``--out``."""
+    if args.graphviz is not None:
+        _writable_file(args.graphviz, "--graphviz")
+    if getattr(args, "record", None) is not None:
+        _writable_file(args.record, "--record")
+    if args.graphviz is None or args.run:
+        _writable_dir(args.out, "--out")
+
+
+def _write_wiring(args: argparse.Namespace, dot: Callable[[], str]) -> bool:
+    """With ``--graphviz``, writes the wiring ``dot()`` gives there; True if the command stops
+    there (no ``--run``)."""
+    if args.graphviz is None:
+        return False
+    args.graphviz.write_text(dot())
+    print(f"wiring: {args.graphviz}")
+    return not args.run
+
+
 def _check_gaze_use(scenario: Scenario, interactive: bool) -> None:
     """A recording given to a run that does not read the gaze is refused; one shorter than the
     run is warned about."""
@@ -187,17 +209,9 @@ def _simulate(args: argparse.Namespace) -> int:
 
     scenario = _scenario(args)
     _check_gaze_use(scenario, args.meshcat)
-    if args.graphviz is not None:
-        _writable_file(args.graphviz, "--graphviz")
-    if args.record is not None:
-        _writable_file(args.record, "--record")
-    if args.graphviz is None or args.run:
-        _writable_dir(args.out, "--out")
-    if args.graphviz is not None:
-        args.graphviz.write_text(build_trial(scenario).diagram.GetGraphvizString(max_depth=2))
-        print(f"wiring: {args.graphviz}")
-        if not args.run:
-            return 0
+    _check_outputs(args)
+    if _write_wiring(args, lambda: build_trial(scenario).diagram.GetGraphvizString(max_depth=2)):
+        return 0
     with bar(scenario.protocol.duration, "simulated", "s",
              wanted(args.quiet) and not args.meshcat) as shown:
         def progress(t: float) -> None:
@@ -259,15 +273,9 @@ def _haptic_demo(args: argparse.Namespace) -> int:
     if scenario.gaze_replay:
         raise UsageError(f"gaze_replay = {scenario.gaze_replay!r}: the haptic demo has no "
                          "gaze (w follows the setting's schedule); drop gaze_replay")
-    if args.graphviz is not None:
-        _writable_file(args.graphviz, "--graphviz")
-    if args.graphviz is None or args.run:
-        _writable_dir(args.out, "--out")
-    if args.graphviz is not None:
-        args.graphviz.write_text(build_haptic_demo(scenario).diagram.GetGraphvizString())
-        print(f"wiring: {args.graphviz}")
-        if not args.run:
-            return 0
+    _check_outputs(args)
+    if _write_wiring(args, lambda: build_haptic_demo(scenario).diagram.GetGraphvizString()):
+        return 0
     summary = run_haptic_demo(scenario, args.out)
     _print_summary(f"haptic demo, setting = {scenario.setting}, seed = {scenario.seed}", summary)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
