@@ -1,11 +1,13 @@
 """Simulating a built Diagram the way every run of the project does.
 
 One function so that a trial, the haptic demo and the gaze-only run start alike: Drake's
-Simulator configured by the scenario's ``SimulatorConfig`` (``ApplySimulatorConfig``), the
-random elements sampled from the scenario's seed (``Diagram.SetRandomContext``), an optional
-monitor, then ``AdvanceTo``. With ``progress`` the run advances in ``interval``-second chunks
-and reports the simulated time after each (every state is discrete and the chunk ends are on
-the 1 ms grid, so the chunks change no simulated value; tests/test_station.py checks it).
+Simulator configured by the scenario's ``SimulatorConfig`` (``ApplySimulatorConfig``), any
+Drake random element sampled from the scenario's seed (``Diagram.SetRandomContext``; the
+project's own noise is drawn from the seed when the Diagram is built, ``systems/noise.py``),
+an optional monitor, then ``AdvanceTo``. With ``progress`` the run advances in
+``interval``-second chunks and reports the simulated time after each (every state is discrete
+and the chunk ends are on the 1 ms grid, so the chunks change no simulated value;
+tests/test_cli.py checks it).
 """
 
 from __future__ import annotations
