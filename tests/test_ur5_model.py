@@ -104,3 +104,26 @@ def test_rotation_error_is_the_axis_angle_between():
     R_d = RollPitchYaw(0.0, 0.05, 0.0).ToRotationMatrix() @ R
     e = rotation_error(R_d, R)
     np.testing.assert_allclose(e, [0.0, 0.05, 0.0], atol=1e-12)
+
+
+def test_compiled_dh_kinematics_equal_the_parsed_model():
+    from ortho_drake.ur5_fk import sensor_rotation, tip_state
+
+    plant = kinematic_ur5()
+    ctx = plant.CreateDefaultContext()
+    names = ur5_model()
+    sensor, tip = plant.GetFrameByName(names.sensor_frame), plant.GetFrameByName(names.tip_frame)
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        q, v = rng.uniform(-np.pi, np.pi, 6), rng.normal(size=6)
+        plant.SetPositions(ctx, q)
+        X_WTip = plant.CalcRelativeTransform(ctx, plant.world_frame(), tip)
+        J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, tip,
+                                                    np.zeros(3), plant.world_frame(),
+                                                    plant.world_frame())
+        p, velocity, axis = tip_state(q, v)
+        np.testing.assert_allclose(p, X_WTip.translation(), atol=1e-12)
+        np.testing.assert_allclose(velocity, J @ v, atol=1e-12)
+        np.testing.assert_allclose(axis, X_WTip.rotation().col(2), atol=1e-12)
+        np.testing.assert_allclose(sensor_rotation(q), plant.CalcRelativeRotationMatrix(
+            ctx, plant.world_frame(), sensor).matrix(), atol=1e-12)
