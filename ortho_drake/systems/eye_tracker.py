@@ -14,7 +14,7 @@ frame (origin at the eye, which is the head position here), with the tracker's t
 
 A closed eye (blink) gives an invalid sample. The random parts are drawn from the scenario's
 seed: the bias field once, the precision noise of sample k from a generator seeded with
-(seed, k), so a sample's noise depends on nothing but its index. The output is a function of
+(seed, stream, k), so a sample's noise depends on nothing but its index. The output is a function of
 the input alone, so the sample appears at the instant the eye state does.
 """
 
