@@ -133,7 +133,7 @@ def test_work_equals_kinetic_energy_without_losses():
     x0 = plant.GetOutputPort("x_T").Eval(ctx).copy()
     sim.AdvanceTo(0.05)
     theta = plant.GetOutputPort("theta").Eval(ctx)
-    thetadot = ctx.get_discrete_state(1).value()  # state group 1: joint rates
+    thetadot = plant.GetOutputPort("thetadot").Eval(ctx)
     M = np.array(plant.mech.mass_matrix(plant.mech.jacobian(theta)))
     kinetic = 0.5 * thetadot @ M @ thetadot
     work = F @ (plant.GetOutputPort("x_T").Eval(ctx) - x0)
