@@ -38,7 +38,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Demultiplexer, Saturation
 
 from ortho_drake.geometry import TaskGeometry, task_geometry
-from ortho_drake.models.ur5 import EFFORT_LIMITS, TOOL_TIP_OFFSET, add_ur5, kinematic_ur5, ur5_model
+from ortho_drake.models.ur5 import EFFORT_LIMITS, add_ur5, kinematic_ur5
 from ortho_drake.scenario import Scenario
 from ortho_drake.systems.drill_bone import DrillBoneForce
 from ortho_drake.systems.eye_tracker import EyeTracker
@@ -114,7 +114,6 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None) -> St
     ``geometry`` defaults to ``task_geometry(scenario)``."""
     geometry = geometry or task_geometry(scenario)
     builder = DiagramBuilder()
-    names = ur5_model()
 
     # omega: the haptic device, force command in, handle state out.
     omega = builder.AddNamedSystem("omega", HapticPlant(scenario.device))
@@ -131,14 +130,11 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None) -> St
     builder.ExportOutput(ur5.v_port, "ur5.v_measured")
 
     # The bone: the drill-bone interaction on the tool (the world, so its state is truth).
-    drill = plant.GetBodyByName(names.tool_body, instance)
     bone = builder.AddNamedSystem("drill_bone", DrillBoneForce(
-        scenario.patient, geometry.X_WT, drill.index(), np.array([0.0, 0.0, TOOL_TIP_OFFSET]),
-        scenario.robot.time_step))
-    builder.Connect(ur5.q_port, bone.GetInputPort("q"))
-    builder.Connect(ur5.v_port, bone.GetInputPort("v"))
-    builder.Connect(bone.GetOutputPort("applied_spatial_force"),
-                    plant.get_applied_spatial_force_input_port())
+        scenario.patient, geometry.X_WT, scenario.robot.time_step))
+    builder.Connect(plant.get_state_output_port(instance), bone.GetInputPort("x"))
+    builder.Connect(bone.GetOutputPort("generalized_force"),
+                    plant.get_applied_generalized_force_input_port())
     for name in TRUTH_PORTS:
         builder.ExportOutput(bone.GetOutputPort(name), f"truth.{name}")
     builder.ExportOutput(plant.get_body_poses_output_port(), "truth.body_poses")

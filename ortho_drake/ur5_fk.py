@@ -1,11 +1,12 @@
 """Compiled forward kinematics of the UR5 + Mini40 + drill from the published DH table.
 
 The 1 kHz systems that need the tool's pose from the joint angles (the controller's F/T
-transform, the world's drill-bone contact) call these instead of evaluating a
-MultibodyPlant from Python. Standard DH, T_{i-1,i} = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i), with
-the table of ``models/ur5.py`` (the shipped URDF is generated from it, and
-tests/test_ur5_model.py checks the two agree); the sensor frame S is the flange moved
-``SENSOR_LENGTH`` along its z, the drill tip ``TOOL_TIP_OFFSET`` further. Compiled with numba.
+transform; the world's drill-bone contact, which also maps its wrench to joint torques) call
+these instead of evaluating a MultibodyPlant from Python. Standard DH,
+T_{i-1,i} = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i), with the table of ``models/ur5.py`` (the
+shipped URDF is generated from it, and tests/test_ur5_model.py checks the two agree); the
+sensor frame S is the flange moved ``SENSOR_LENGTH`` along its z, the drill tip
+``TOOL_TIP_OFFSET`` further. Compiled with numba.
 """
 
 from __future__ import annotations
@@ -60,3 +61,20 @@ def tip_state(q: np.ndarray, v: np.ndarray):
         velocity[1] += (z[2] * rx - z[0] * rz) * v[i]
         velocity[2] += (z[0] * ry - z[1] * rx) * v[i]
     return tip, velocity, R[:, 2].copy()
+
+
+@njit(cache=True)
+def tip_generalized_force(q: np.ndarray, force_W: np.ndarray, torque_W: np.ndarray) -> np.ndarray:
+    """J_tip(q)^T [torque_W; force_W]: the joint torques (N*m) that a wrench applied at the drill
+    tip exerts, with the geometric Jacobian of the DH chain (column i: [z_i; z_i x (tip - o_i)]),
+    i.e. tau_i = z_i . (torque_W + (tip - o_i) x force_W)."""
+    origins, axes, R = _frames(q)
+    tip = origins[6] + R[:, 2] * (SENSOR_LENGTH + TOOL_TIP_OFFSET)
+    tau = np.empty(6)
+    for i in range(6):
+        rx, ry, rz = tip[0] - origins[i, 0], tip[1] - origins[i, 1], tip[2] - origins[i, 2]
+        mx = torque_W[0] + ry * force_W[2] - rz * force_W[1]
+        my = torque_W[1] + rz * force_W[0] - rx * force_W[2]
+        mz = torque_W[2] + rx * force_W[1] - ry * force_W[0]
+        tau[i] = axes[i, 0] * mx + axes[i, 1] * my + axes[i, 2] * mz
+    return tau

@@ -125,8 +125,8 @@ CONTROLLER_SYSTEMS = {"HapticToRobotMap", "Ur5CartesianServo", "FtToTaskForce",
                       "SharedImpedanceController", "AttentionPipeline", "GazeRayCaster",
                       "FixationSegmenter", "AttentionEstimator", "AllocationWeight",
                       "MeshcatSetting"}
-WORLD_SYSTEMS = {"MultibodyPlant", "SceneGraph", "HapticPlant", "DrillBoneForce", "FtSensor",
-                 "FtTransducer", "EyeTracker", "GazeReplaySource", "JointController",
+WORLD_SYSTEMS = {"MultibodyPlant", "SceneGraph", "HapticPlant", "DeltaDynamics", "DrillBoneForce",
+                 "FtSensor", "FtTransducer", "EyeTracker", "GazeReplaySource", "JointController",
                  "SpeedjIntegrator", "SurgeonGaze", "SurgeonHand", "DistractionSchedule",
                  "MeshcatDistraction", "MeshcatPush"}
 

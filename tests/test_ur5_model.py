@@ -127,3 +127,21 @@ def test_compiled_dh_kinematics_equal_the_parsed_model():
         np.testing.assert_allclose(axis, X_WTip.rotation().col(2), atol=1e-12)
         np.testing.assert_allclose(sensor_rotation(q), plant.CalcRelativeRotationMatrix(
             ctx, plant.world_frame(), sensor).matrix(), atol=1e-12)
+
+
+def test_compiled_tip_generalized_force_is_drakes_jacobian_transpose():
+    """The drill-bone wrench reaches the plant as J_tip^T F: Drake's spatial Jacobian of the
+    tip frame (rows [omega; v]) transposed, applied to [torque; force]."""
+    from ortho_drake.ur5_fk import tip_generalized_force
+
+    plant = kinematic_ur5()
+    ctx = plant.CreateDefaultContext()
+    tip = plant.GetFrameByName(ur5_model().tip_frame)
+    rng = np.random.default_rng(6)
+    for _ in range(30):
+        q, force, torque = rng.uniform(-np.pi, np.pi, 6), rng.normal(size=3), rng.normal(size=3)
+        plant.SetPositions(ctx, q)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, tip, np.zeros(3),
+                                              plant.world_frame(), plant.world_frame())
+        np.testing.assert_allclose(tip_generalized_force(q, force, torque),
+                                   J.T @ np.r_[torque, force], atol=1e-12)
