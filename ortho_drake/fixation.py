@@ -192,10 +192,13 @@ class AttentionLevel:
         return self.alpha, self.alpha_bar
 
 
-def allocation_weight(alpha_bar: float, alpha0: float, alpha1: float) -> float:
-    """Paper eq. 2: 0 below alpha0, 1 above alpha1, linear between."""
-    if alpha_bar < alpha0:
-        return 0.0
-    if alpha_bar > alpha1:
-        return 1.0
-    return (alpha_bar - alpha0) / (alpha1 - alpha0)
+def _select(condition, if_true, if_false):
+    return if_true if condition else if_false
+
+
+def allocation_weight(alpha_bar, alpha0: float, alpha1: float, select=_select):
+    """Paper eq. 2: 0 below alpha0, 1 above alpha1, linear between (NaN stays NaN). ``alpha_bar``
+    is a float, or a symbolic expression with ``select`` = ``pydrake.symbolic.if_then_else``
+    (systems/weight.py builds the C++ system from this)."""
+    return select(alpha_bar < alpha0, 0.0, select(
+        alpha_bar > alpha1, 1.0, (alpha_bar - alpha0) / (alpha1 - alpha0)))

@@ -104,6 +104,8 @@ def test_weight_is_eq_2_exactly():
         w = system.get_output_port().Eval(ctx)[0]
         expected = 0.0 if a < 0.1 else 1.0 if a > 0.9 else (a - 0.1) / 0.8
         assert w == expected == allocation_weight(a, 0.1, 0.9)
+    system.get_input_port().FixValue(ctx, [np.nan])  # passed on: the haptic law faults on it
+    assert np.isnan(system.get_output_port().Eval(ctx)[0])
 
 
 def test_all_invalid_gaze_drives_alpha_and_w_to_zero_without_error():
