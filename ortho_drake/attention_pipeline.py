@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from ortho_drake.logs import add_loggers
+from ortho_drake.logs import add_loggers, read_logs
 from ortho_drake.scenario import Scenario
 from ortho_drake.scene import GazeScene
 from ortho_drake.systems.attention import AttentionEstimator, FixationSegmenter
@@ -88,12 +88,12 @@ def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None 
     ports["sample"] = sample_port
     for name in ("gaze", "classified", "alpha", "alpha_raw", "w"):
         ports[name] = pipeline.GetOutputPort(name)
-    sinks = add_loggers(builder, ports, period)
+    loggers = add_loggers(builder, ports, period)
     simulator = simulate(builder.Build(), scenario, duration)
     logs = {}
-    for name, sink in sinks.items():
-        log = sink.FindLog(simulator.get_context())
-        data, t = log.data().T, log.sample_times()
+    logged = read_logs(loggers, simulator.get_context())
+    for name in ports:
+        data, t = logged[name], logged["t"]
         if name in ("truth", "gaze", "classified", "sample"):
             _, first = np.unique(data[:, 0], return_index=True)
             keep = first[data[first, 0] >= 0.0]  # drop the placeholders (stamped < 0)

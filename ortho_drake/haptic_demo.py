@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
-from ortho_drake.logs import add_loggers, read_logs, write_npz
+from ortho_drake.logs import Loggers, add_loggers, read_logs, write_npz
 from ortho_drake.metrics import hand_impulse
 from ortho_drake.participant import make_participant
 from ortho_drake.scenario import Scenario, ScenarioError
@@ -69,10 +69,10 @@ LOGGED = {"x_T": ("omega", "x_T"), "xdot_T": ("omega", "xdot_T"),
 
 @dataclass
 class DemoRun:
-    """A built demo: the Diagram, its loggers by signal name."""
+    """A built demo: the Diagram and its loggers."""
 
     diagram: Diagram
-    loggers: dict
+    loggers: Loggers
 
 
 def build_haptic_demo(scenario: Scenario) -> DemoRun:

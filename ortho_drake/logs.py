@@ -5,30 +5,49 @@ from __future__ import annotations
 
 import io
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import Context, DiagramBuilder
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.primitives import Multiplexer, VectorLogSink
 
 
-def add_loggers(builder: DiagramBuilder, ports: dict, period: float) -> dict:
-    """A VectorLogSink (named ``log_<name>``) on each output port; returns them by name."""
-    sinks = {}
-    for name, port in ports.items():
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
-        builder.Connect(port, sink.get_input_port())
-        sinks[name] = sink
-    return sinks
+@dataclass
+class Loggers:
+    """One VectorLogSink behind a C++ Multiplexer of the logged ports, and which columns of it
+    belong to which name (one publish event per log period, however many signals)."""
+
+    sink: VectorLogSink
+    columns: dict[str, slice]
 
 
-def read_logs(sinks: dict, root_context: Context) -> dict[str, np.ndarray]:
-    """Each sink's samples as an (N x size) array by name, and their common times as ``t``."""
-    logs: dict[str, np.ndarray] = {}
-    for name, sink in sinks.items():
-        log = sink.FindLog(root_context)
-        logs["t"] = log.sample_times().copy()
-        logs[name] = log.data().T.copy()
+def add_loggers(builder: DiagramBuilder, ports: dict, period: float,
+                name: str = "log") -> Loggers:
+    """Logs each output port of ``ports`` (by name) every ``period`` s, through one Multiplexer
+    and one VectorLogSink named ``name``."""
+    sizes = [port.size() for port in ports.values()]
+    mux = builder.AddNamedSystem(f"{name}_signals", Multiplexer(sizes))
+    sink = builder.AddNamedSystem(name, VectorLogSink(sum(sizes), period))
+    builder.Connect(mux.get_output_port(), sink.get_input_port())
+    columns, start = {}, 0
+    for i, (key, port) in enumerate(ports.items()):
+        builder.Connect(port, mux.get_input_port(i))
+        columns[key] = slice(start, start + port.size())
+        start += port.size()
+    return Loggers(sink, columns)
+
+
+def read_logs(loggers: Loggers | None, root_context: Context) -> dict[str, np.ndarray]:
+    """Each logged signal's samples as an (N x size) array by name, and their times as ``t``
+    (nothing if ``loggers`` is None)."""
+    if loggers is None:
+        return {}
+    log = loggers.sink.FindLog(root_context)
+    data = log.data()
+    logs = {"t": log.sample_times().copy()}
+    for key, columns in loggers.columns.items():
+        logs[key] = data[columns].T.copy()
     return logs
 
 

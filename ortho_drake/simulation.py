@@ -4,10 +4,14 @@ One function so that a trial, the haptic demo and the gaze-only run start alike:
 Simulator configured by the scenario's ``SimulatorConfig`` (``ApplySimulatorConfig``), any
 Drake random element sampled from the scenario's seed (``Diagram.SetRandomContext``; the
 project's own noise is drawn from the seed when the Diagram is built, ``systems/noise.py``),
-an optional monitor, then ``AdvanceTo``. With ``progress`` the run advances in
-``interval``-second chunks and reports the simulated time after each (every state is discrete
-and the chunk ends are on the 1 ms grid, so the chunks change no simulated value;
-tests/test_cli.py checks it).
+then ``AdvanceTo``.
+
+A run that must watch itself (a trial ends when its hole is finished; a browser's Stop button)
+gives a ``check``: the run advances in chunks of ``check_every`` s and calls it after each, in
+place of a Python monitor called at every simulator step. A run that reports ``progress``
+advances in chunks too and reports every ``progress_every`` s. Every state is discrete and the
+chunk ends lie on the 1 ms event grid (computed as whole multiples of it, as Drake computes the
+event times), so the chunks change no simulated value (tests/test_cli.py checks it).
 """
 
 from __future__ import annotations
@@ -15,34 +19,39 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from pydrake.common import RandomGenerator
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
-from pydrake.systems.framework import Context, Diagram, EventStatus
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import Context, Diagram
 
 from ortho_drake.scenario import Scenario
 
+GRID = 0.001  # s: every periodic event of the project is on this grid (docs/architecture.md)
+
 
 def simulate(diagram: Diagram, scenario: Scenario, duration: float,
-             monitor: Callable[[Context], EventStatus] | None = None,
+             check: Callable[[Context], bool] | None = None,
              progress: Callable[[float], None] | None = None,
-             interval: float = 1.0) -> Simulator:
-    """Simulates ``diagram`` from the scenario's seed until ``duration`` (s) or until
-    ``monitor`` returns a termination, calling ``progress(t)`` every ``interval`` s of
-    simulated time if given; returns the Simulator (its context holds the logs)."""
+             check_every: float = 0.01, progress_every: float = 1.0) -> Simulator:
+    """Simulates ``diagram`` from the scenario's seed until ``duration`` (s), or until
+    ``check(context)`` (called every ``check_every`` s) returns True, calling ``progress(t)``
+    every ``progress_every`` s and at the end if given; returns the Simulator (its context
+    holds the logs)."""
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
-    if monitor is not None:
-        simulator.set_monitor(monitor)
     simulator.Initialize()
-    if progress is None:
+    if check is None and progress is None:
         simulator.AdvanceTo(duration)
         return simulator
-    t = 0.0
-    while t < duration:
-        t = min(t + interval, duration)
-        status = simulator.AdvanceTo(t)
-        progress(simulator.get_context().get_time())
-        if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+    ticks = max(round((check_every if check is not None else progress_every) / GRID), 1)
+    report = max(round(progress_every / GRID), 1)
+    end = round(duration / GRID)
+    k = 0
+    while k < end:
+        k = min(k + ticks, end)
+        simulator.AdvanceTo(duration if k == end else k * GRID)
+        if progress is not None and (k % report == 0 or k == end):
+            progress(context.get_time())
+        if check is not None and check(context):
             break
     return simulator

@@ -11,16 +11,16 @@ ports), logs the signals in ``LOGGED`` and, with a Meshcat, draws the scene.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat
-from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from ortho_drake.controller import Controller, make_controller
 from ortho_drake.geometry import task_geometry
-from ortho_drake.logs import add_loggers, read_logs, write_npz
+from ortho_drake.logs import Loggers, add_loggers, read_logs, write_npz
 from ortho_drake.metrics import trial_summary
 from ortho_drake.participant import make_participant
 from ortho_drake.scenario import Scenario
@@ -55,7 +55,7 @@ class Trial:
     station: Station
     controller: Controller
     participant: Diagram
-    loggers: dict = field(default_factory=dict)
+    loggers: Loggers | None = None
 
     def subsystem(self, name: str) -> Diagram:
         """The ``station``, ``controller`` or ``participant`` Diagram inside the trial."""
@@ -119,7 +119,7 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     if not controller.diagram.HasOutputPort("gaze"):  # no attention: the eyes are not logged
         ports = {name: port for name, port in ports.items() if name not in ATTENTION_LOGS}
     # Gaze-rate signals are logged at the scenario's log period too (10 ms < 1/90 s).
-    loggers = add_loggers(builder, ports, scenario.log_period) if log else {}
+    loggers = add_loggers(builder, ports, scenario.log_period) if log else None
     if meshcat is not None:
         from ortho_drake.visualization import add_meshcat
 
@@ -144,20 +144,19 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
     done_at: list[float] = []
     contexts = []  # the station's context, looked up once (the Simulator keeps one context)
 
-    def monitor(ctx):
+    def finished(ctx) -> bool:
+        """Checked every 10 ms (``simulate``): the completion time is known to 10 ms."""
         if not contexts:
             contexts.append(st.GetMyContextFromRoot(ctx))
         if stop is not None and stop():
-            return EventStatus.ReachedTermination(st, "stopped by the user")
+            return True
         if not done_at and depth_port.Eval(contexts[0])[0] >= target:
             done_at.append(ctx.get_time())
-        if done_at and ctx.get_time() >= done_at[0] + SETTLE:
-            return EventStatus.ReachedTermination(st, "hole finished")
-        return EventStatus.Succeeded()
+        return bool(done_at) and ctx.get_time() >= done_at[0] + SETTLE - 1e-9
 
     simulator = simulate(trial.diagram, scenario,
-                         scenario.protocol.duration if duration is None else duration, monitor,
-                         progress)
+                         scenario.protocol.duration if duration is None else duration,
+                         finished, progress)
     logs = read_logs(trial.loggers, simulator.get_context())
     logs["completion_time"] = np.array([done_at[0] if done_at else np.nan])
     return logs
