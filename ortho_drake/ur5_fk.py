@@ -78,3 +78,20 @@ def tip_generalized_force(q: np.ndarray, force_W: np.ndarray, torque_W: np.ndarr
         mz = torque_W[2] + rx * force_W[1] - ry * force_W[0]
         tau[i] = axes[i, 0] * mx + axes[i, 1] * my + axes[i, 2] * mz
     return tau
+
+
+@njit(cache=True)
+def tip_pose_jacobian(q: np.ndarray):
+    """The drill tip's rotation R_WTip (3x3, the flange's), position p_WTip (3) and spatial
+    Jacobian in W (6x6, rows [omega; v], column i: [z_i; z_i x (tip - o_i)]) at q."""
+    origins, axes, R = _frames(q)
+    tip = origins[6] + R[:, 2] * (SENSOR_LENGTH + TOOL_TIP_OFFSET)
+    J = np.empty((6, 6))
+    for i in range(6):
+        z = axes[i]
+        rx, ry, rz = tip[0] - origins[i, 0], tip[1] - origins[i, 1], tip[2] - origins[i, 2]
+        J[0, i], J[1, i], J[2, i] = z[0], z[1], z[2]
+        J[3, i] = z[1] * rz - z[2] * ry
+        J[4, i] = z[2] * rx - z[0] * rz
+        J[5, i] = z[0] * ry - z[1] * rx
+    return R, tip, J

@@ -71,12 +71,14 @@ def _servo_rig(scenario, X_target):
     return builder.Build(), servo, state_log, cmd_log
 
 
-def _tip_poses(servo, q_log):
-    plant, ctx = servo.plant, servo.plant_context
+def _tip_poses(q_log):
+    """The tip's poses on the parsed model (the servo uses its compiled DH chain)."""
+    plant = kinematic_ur5()
+    ctx, tip = plant.CreateDefaultContext(), plant.GetFrameByName(ur5_model().tip_frame)
     out = []
     for q in q_log:
         plant.SetPositions(ctx, q)
-        out.append(plant.CalcRelativeTransform(ctx, plant.world_frame(), servo.tip))
+        out.append(plant.CalcRelativeTransform(ctx, plant.world_frame(), tip))
     return out
 
 
@@ -92,7 +94,7 @@ def test_servo_tracks_a_5_mm_step_along_the_axis_as_its_gain_predicts():
     ctx = sim.get_context()
     log = state_log.FindLog(ctx)
     t, x = log.sample_times(), log.data().T
-    poses = _tip_poses(servo, x[:, :6])
+    poses = _tip_poses(x[:, :6])
     offset = np.array([X.translation() - X_WT.translation() for X in poses])
     along = offset @ axis
     lateral = np.linalg.norm(offset - np.outer(along, axis), axis=1)
@@ -252,14 +254,12 @@ def test_ft_model_equals_the_plants_weld_reaction_and_saturates_at_its_range():
     config = FtSensorConfig()
     ctx = transducer.CreateDefaultContext()
     noise = np.array([1.0, -1.0, 0.5, 0.0, 2.0, -2.0])
-    transducer.GetInputPort("noise").FixValue(ctx, noise)
-    transducer.GetInputPort("q").FixValue(ctx, q)
     scale = np.r_[np.full(3, config.force_noise), np.full(3, config.torque_noise)]
 
     def read(bone):
-        transducer.GetInputPort("bone_wrench_W").FixValue(ctx, np.asarray(bone, float))
-        return (transducer.GetOutputPort("wrench_S").Eval(ctx).copy(),
-                transducer.GetOutputPort("saturated").Eval(ctx)[0])
+        transducer.get_input_port().FixValue(ctx, np.r_[bone, q, noise])
+        measured = transducer.get_output_port().Eval(ctx)
+        return measured[:6].copy(), measured[6]
 
     wrench, saturated = read(bone_W)
     np.testing.assert_allclose(wrench, transducer.wrench(bone_W, q) + scale * noise)

@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from pydrake.math import RollPitchYaw
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from ortho_drake.geometry import task_frame
@@ -145,3 +146,55 @@ def test_compiled_tip_generalized_force_is_drakes_jacobian_transpose():
                                               plant.world_frame(), plant.world_frame())
         np.testing.assert_allclose(tip_generalized_force(q, force, torque),
                                    J.T @ np.r_[torque, force], atol=1e-12)
+
+
+def test_compiled_rotation_error_is_drakes_angle_axis_at_any_angle():
+    rng = np.random.default_rng(7)
+    angles = [0.0, 1e-9, 1e-4, 0.3, 2.0, np.pi - 1e-4, np.pi - 1e-8, np.pi]
+    for angle in angles:
+        for _ in range(5):
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            R = RollPitchYaw(*rng.uniform(-np.pi, np.pi, 3)).ToRotationMatrix()
+            R_d = RotationMatrix(AngleAxis(angle, axis)) @ R
+            e = rotation_error(R_d, R)
+            assert np.linalg.norm(e) == pytest.approx(angle, abs=1e-7)
+            if angle > 1e-6:
+                # At pi the axis and its opposite are the same rotation.
+                sign = np.sign(e @ axis) if angle > np.pi - 1e-6 else 1.0
+                np.testing.assert_allclose(sign * e / angle, axis, atol=1e-6)
+
+
+def test_servo_command_equals_eq_4_on_drakes_kinematics():
+    """The compiled command against eq. 4 written with the parsed model's pose and Jacobian,
+    Drake's angle-axis and numpy's SVD, at random states and targets."""
+    from pydrake.math import RigidTransform
+
+    from ortho_drake.systems.ur5_servo import Ur5CartesianServo
+
+    config = load_scenario().robot
+    servo = Ur5CartesianServo(config)
+    plant = kinematic_ur5()
+    ctx = plant.CreateDefaultContext()
+    tip = plant.GetFrameByName(ur5_model().tip_frame)
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        q = np.array([0.4, -1.2, -1.9, -1.0, 1.4, 0.3]) + rng.normal(scale=0.3, size=6)
+        plant.SetPositions(ctx, q)
+        X = plant.CalcRelativeTransform(ctx, plant.world_frame(), tip)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, tip, np.zeros(3),
+                                              plant.world_frame(), plant.world_frame())
+        target = RigidTransform(RollPitchYaw(*rng.normal(scale=0.05, size=3)).ToRotationMatrix()
+                                @ X.rotation(), X.translation() + rng.normal(scale=0.01, size=3))
+        aa = (target.rotation() @ X.rotation().inverse()).ToAngleAxis()
+        twist = np.r_[config.kp_orientation * aa.axis() * aa.angle(),
+                      config.kp_position * (target.translation() - X.translation())]
+        s_min = np.linalg.svd(J, compute_uv=False)[-1]
+        eps, lam = config.singular_threshold, config.max_damping
+        lam2 = 0.0 if s_min >= eps else (1 - (s_min / eps) ** 2) * lam**2
+        u = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), twist)
+        peak = np.max(np.abs(u))
+        expected = u * min(1.0, config.joint_velocity_limit / peak)
+        command, limited = servo.command(q, target)
+        np.testing.assert_allclose(command, expected, rtol=1e-8, atol=1e-12)
+        assert limited == (peak > config.joint_velocity_limit)

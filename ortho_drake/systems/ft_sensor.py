@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from ortho_drake.models.ur5 import TOOL_TIP_OFFSET, ur5_model
 from ortho_drake.scenario import FtSensorConfig
@@ -36,10 +36,11 @@ from ortho_drake.ur5_fk import sensor_rotation
 
 
 class FtTransducer(LeafSystem):
-    """Bone wrench + arm state + unit noise -> measured wrench_S (6) and saturated (1).
+    """Bone wrench + arm state + unit noise -> the measured wrench and the saturation flag.
 
-    Inputs ``bone_wrench_W`` (6: force (N) and torque (N*m) of the bone on the bit, at the
-    tip, in W), ``q`` (6, rad), ``noise`` (6, unit Gaussian)."""
+    Input ``u`` (18): [bone_wrench_W (6: force (N) and torque (N*m) of the bone on the bit,
+    at the tip, in W), q (6, rad), noise (6, unit Gaussian)], one packed port (FtSensor's C++
+    Multiplexer fills it). Output ``measured`` (7): [wrench_S (6), saturated (1)]."""
 
     def __init__(self, config: FtSensorConfig, gravity: float = 9.81):
         super().__init__()
@@ -48,31 +49,21 @@ class FtTransducer(LeafSystem):
         self._weight_W = np.array([0.0, 0.0, -gravity * names.tool_mass])
         self._r_tip = np.array([0.0, 0.0, TOOL_TIP_OFFSET])
         self._r_cm = np.asarray(names.p_SScm, dtype=float)
-        self._bone = self.DeclareVectorInputPort("bone_wrench_W", 6)
-        self._q = self.DeclareVectorInputPort("q", 6)
-        self._noise = self.DeclareVectorInputPort("noise", 6)
+        self._u = self.DeclareVectorInputPort("u", 18)
         # Per channel (fx, fy, fz, tx, ty, tz): noise scale and calibration range.
         self._scale = np.array([config.force_noise] * 3 + [config.torque_noise] * 3)
         self._limit = np.array([float(r) for r in config.force_range] + [config.torque_range] * 3)
-        # Both outputs come from one computation, cached per context.
-        self._measured = self.DeclareCacheEntry(
-            "measured", ValueProducer(allocate=AbstractValue.Make(np.zeros(7)).Clone,
-                                      calc=self._calc_measured),
-            {self._bone.ticket(), self._q.ticket(), self._noise.ticket()})
-        self.DeclareVectorOutputPort("wrench_S", 6, lambda c, o: o.SetFromVector(
-            self._measured.Eval(c)[:6]), {self._measured.ticket()})
-        self.DeclareVectorOutputPort("saturated", 1, lambda c, o: o.SetAtIndex(
-            0, self._measured.Eval(c)[6]), {self._measured.ticket()})
+        self.DeclareVectorOutputPort("measured", 7, self._calc_measured, {self._u.ticket()})
 
     def wrench(self, bone_W: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The noiseless wrench of the tool on the sensor (6, in S), module docstring."""
         return _static_wrench(np.asarray(q, float), np.asarray(bone_W, float), self._weight_W,
                               self._r_tip, self._r_cm)
 
-    def _calc_measured(self, context, value):
-        value.set_value(_measure(self._q.Eval(context), self._bone.Eval(context),
-                                 self._noise.Eval(context), self._scale, self._limit,
-                                 self._weight_W, self._r_tip, self._r_cm))
+    def _calc_measured(self, context, output):
+        u = self._u.Eval(context)
+        output.SetFromVector(_measure(u[6:12], u[:6], u[12:], self._scale, self._limit,
+                                      self._weight_W, self._r_tip, self._r_cm))
 
 
 @njit(cache=True)
@@ -111,39 +102,59 @@ class FtSensor(Diagram):
     def __init__(self, config: FtSensorConfig, seed: int, duration: float):
         super().__init__()
         builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([6, 6, 6]))
         transducer = builder.AddNamedSystem("transducer", FtTransducer(config))
+        outputs = builder.AddNamedSystem("outputs", Demultiplexer([6, 1]))
         noise = builder.AddNamedSystem("noise", held(
             gaussian(seed, FT_NOISE, 6, config.period, duration), config.period))
-        builder.Connect(noise.get_output_port(), transducer.GetInputPort("noise"))
-        builder.ExportInput(transducer.GetInputPort("bone_wrench_W"), "bone_wrench_W")
-        builder.ExportInput(transducer.GetInputPort("q"), "q")
-        builder.ExportOutput(transducer.GetOutputPort("wrench_S"), "wrench_S")
-        builder.ExportOutput(transducer.GetOutputPort("saturated"), "saturated")
+        builder.Connect(noise.get_output_port(), inputs.get_input_port(2))
+        builder.Connect(inputs.get_output_port(), transducer.get_input_port())
+        builder.Connect(transducer.get_output_port(), outputs.get_input_port())
+        builder.ExportInput(inputs.get_input_port(0), "bone_wrench_W")
+        builder.ExportInput(inputs.get_input_port(1), "q")
+        builder.ExportOutput(outputs.get_output_port(0), "wrench_S")
+        builder.ExportOutput(outputs.get_output_port(1), "saturated")
         builder.BuildInto(self)
 
 
-class FtToTaskForce(LeafSystem):
+class TaskForceLaw(LeafSystem):
+    """The computation of :class:`FtToTaskForce`: input ``u`` = [wrench_S (6), q (6)],
+    output ``f_sensor_T`` (3)."""
+
+    def __init__(self, R_TW: np.ndarray, weight_W: np.ndarray):
+        super().__init__()
+        self._R_TW, self._weight_W = R_TW, weight_W
+        self._u = self.DeclareVectorInputPort("u", 12)
+        self.DeclareVectorOutputPort("f_sensor_T", 3, self._calc, {self._u.ticket()})
+
+    def _calc(self, context, output):
+        u = self._u.Eval(context)
+        output.SetFromVector(_task_force(self._R_TW, u[:6], u[6:], self._weight_W))
+
+
+class FtToTaskForce(Diagram):
     """Input ports ``wrench_S`` (6), ``q`` (6). Output ``f_sensor_T`` (3, N): the bone's force on
     the drill in the robot task frame T (``X_WT``), gravity-compensated; R_WS from the
     controller's own compiled kinematics of the arm at the measured q (``ortho_drake/ur5_fk.py``,
-    the DH table)."""
+    the DH table). The two inputs reach the Python computation as one packed port."""
 
     def __init__(self, X_WT: RigidTransform, gravity: float = 9.81):
         super().__init__()
         self.R_TW = X_WT.rotation().inverse().matrix()
         self.weight_W = np.array([0.0, 0.0, -gravity * ur5_model().tool_mass])
-        self._wrench = self.DeclareVectorInputPort("wrench_S", 6)
-        self._q = self.DeclareVectorInputPort("q", 6)
-        self.DeclareVectorOutputPort("f_sensor_T", 3, self._calc,
-                                     {self._wrench.ticket(), self._q.ticket()})
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([6, 6]))
+        law = builder.AddNamedSystem("law", TaskForceLaw(self.R_TW, self.weight_W))
+        builder.Connect(inputs.get_output_port(), law.get_input_port())
+        builder.ExportInput(inputs.get_input_port(0), "wrench_S")
+        builder.ExportInput(inputs.get_input_port(1), "q")
+        builder.ExportOutput(law.get_output_port(), "f_sensor_T")
+        builder.BuildInto(self)
 
     def force(self, wrench_S: np.ndarray, q: np.ndarray) -> np.ndarray:
         """f_T = R_TW (R_WS f_S - m_tool g_W)."""
         return _task_force(self.R_TW, np.asarray(wrench_S, float), np.asarray(q, float),
                            self.weight_W)
-
-    def _calc(self, context, output):
-        output.SetFromVector(self.force(self._wrench.Eval(context), self._q.Eval(context)))
 
 
 @njit(cache=True)

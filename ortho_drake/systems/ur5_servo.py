@@ -18,6 +18,10 @@ vector is scaled down so the largest is at the limit (the Cartesian direction is
 ``velocity_limited`` output is 1 for that period. The servo runs at ``servo_period`` (8 ms, the
 CB3's 125 Hz speedj stream) and holds its command between samples.
 
+The tip pose and the Jacobian come from the controller's compiled kinematics of the arm
+(``ortho_drake/ur5_fk.py``, the DH table the shipped model is built from; tests compare them
+with Drake's on the parsed model), and the whole command is one compiled call (numba).
+
 Note the paper writes x_ur - x_d,ur in eq. 4; with u a joint velocity that would drive away
 from the target, so the sign here is the converging one, p_d - p.
 """
@@ -25,27 +29,69 @@ from the target, so the sign here is the converging one, p_d - p.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
 from ortho_drake.scenario import RobotConfig
+from ortho_drake.ur5_fk import tip_pose_jacobian
+
+
+@njit(cache=True)
+def _rotation_error(R_d: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Axis-angle vector of M = R_d R^T: the angle atan2(sin, cos) from M's skew part and
+    trace (accurate at every angle), the axis from the skew part (from the symmetric part near
+    pi, where the skew part vanishes)."""
+    M = R_d @ R.T
+    skew = 0.5 * np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
+    cosine = min(max(0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0), -1.0), 1.0)
+    sine = np.sqrt(skew[0] ** 2 + skew[1] ** 2 + skew[2] ** 2)  # sin(angle) >= 0
+    angle = np.arctan2(sine, cosine)
+    if sine > 1e-6 or cosine > 0.0:
+        # angle / sin(angle) -> 1 as the angle -> 0.
+        return skew * (angle / sine if sine > 0.0 else 1.0)
+    # Near pi: the symmetric part of M is cos(angle) I + (1 - cos(angle)) a a^T; the column of
+    # the largest diagonal is the best-conditioned multiple of a.
+    k = np.argmax(np.array([M[0, 0], M[1, 1], M[2, 2]]))
+    axis = 0.5 * (M[:, k] + M[k, :])
+    axis[k] -= cosine
+    axis /= np.sqrt(axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2)
+    if axis @ skew < 0.0:
+        axis = -axis
+    return axis * angle
 
 
 def rotation_error(R_d: RotationMatrix, R: RotationMatrix) -> np.ndarray:
     """Axis-angle vector (world frame) of the rotation that takes R to R_d."""
-    aa = (R_d @ R.inverse()).ToAngleAxis()
-    return aa.axis() * aa.angle()
+    return _rotation_error(R_d.matrix(), R.matrix())
 
 
+@njit(cache=True)
 def damped_pseudoinverse(J: np.ndarray, threshold: float, max_damping: float) -> np.ndarray:
     """J^+ with singular-value-based damping (see the module docstring)."""
-    sigma_min = np.linalg.svd(J, compute_uv=False)[-1]
+    sigma_min = np.linalg.svd(J)[1][-1]
     lam2 = 0.0 if sigma_min >= threshold else (1.0 - (sigma_min / threshold) ** 2) * \
         max_damping**2
     return J.T @ np.linalg.inv(J @ J.T + lam2 * np.eye(J.shape[0]))
+
+
+@njit(cache=True)
+def _command(q, R_d, p_d, gains):
+    """[u (6), limited]: eq. 4 at q for the target (R_d, p_d); ``gains`` = (kp_orientation,
+    kp_position, singular_threshold, max_damping, joint_velocity_limit)."""
+    R, p, J = tip_pose_jacobian(q)
+    twist = np.empty(6)
+    twist[:3] = gains[0] * _rotation_error(R_d, R)
+    twist[3:] = gains[1] * (p_d - p)
+    u = damped_pseudoinverse(J, gains[2], gains[3]) @ twist
+    out = np.zeros(7)
+    peak = np.max(np.abs(u))
+    if peak > gains[4]:
+        out[:6], out[6] = u * (gains[4] / peak), 1.0
+    else:
+        out[:6] = u
+    return out
 
 
 class Ur5CartesianServo(LeafSystem):
@@ -54,15 +100,16 @@ class Ur5CartesianServo(LeafSystem):
     ``velocity_limited`` (1), both held between servo samples.
 
     The Jacobian and the tip pose come from the controller's own kinematic model of the arm
-    (``kinematic_ur5``) evaluated at the measured q, never from the simulated plant.
+    (the compiled DH chain, ``ortho_drake/ur5_fk.py``) evaluated at the measured q, never from
+    the simulated plant.
     """
 
     def __init__(self, config: RobotConfig):
         super().__init__()
         self.config = config
-        self.plant = kinematic_ur5()
-        self.plant_context = self.plant.CreateDefaultContext()
-        self.tip = self.plant.GetFrameByName(ur5_model().tip_frame)
+        self._gains = np.array([config.kp_orientation, config.kp_position,
+                                config.singular_threshold, config.max_damping,
+                                config.joint_velocity_limit])
         self._q = self.DeclareVectorInputPort("q", 6)
         self._X_des = self.DeclareAbstractInputPort(
             "X_WD_des", AbstractValue.Make(RigidTransform()))
@@ -75,27 +122,16 @@ class Ur5CartesianServo(LeafSystem):
 
     def command(self, q: np.ndarray, X_WD_des: RigidTransform) -> tuple[np.ndarray, bool]:
         """The limited joint-velocity command for measured q and the target."""
-        cfg = self.config
-        self.plant.SetPositions(self.plant_context, q)
-        X = self.plant.CalcRelativeTransform(self.plant_context, self.plant.world_frame(),
-                                             self.tip)
-        J = self.plant.CalcJacobianSpatialVelocity(
-            self.plant_context, JacobianWrtVariable.kV, self.tip, np.zeros(3),
-            self.plant.world_frame(), self.plant.world_frame())
-        twist = np.concatenate([
-            cfg.kp_orientation * rotation_error(X_WD_des.rotation(), X.rotation()),
-            cfg.kp_position * (X_WD_des.translation() - X.translation())])
-        u = damped_pseudoinverse(J, cfg.singular_threshold, cfg.max_damping) @ twist
-        peak = float(np.max(np.abs(u)))
-        if peak > cfg.joint_velocity_limit:
-            return u * (cfg.joint_velocity_limit / peak), True
-        return u, False
+        out = self._packed_command(np.asarray(q, float), X_WD_des.GetAsMatrix34())
+        return out[:6], bool(out[6])
+
+    def _packed_command(self, q: np.ndarray, X34: np.ndarray) -> np.ndarray:
+        return _command(q, np.ascontiguousarray(X34[:, :3]), X34[:, 3].copy(), self._gains)
 
     def _update(self, context, discrete_state):
         q = self._q.Eval(context)
-        X_des = self._X_des.Eval(context)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(X_des.GetAsMatrix34()))):
+        X34 = self._X_des.Eval(context).GetAsMatrix34()
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(X34))):
             raise ValueError(f"Ur5CartesianServo: non-finite input q = {q} or target "
-                             f"{X_des.translation()} at t = {context.get_time()}")
-        u, limited = self.command(q, X_des)
-        discrete_state.set_value(self._state, np.append(u, float(limited)))
+                             f"{X34[:, 3]} at t = {context.get_time()}")
+        discrete_state.get_mutable_vector().SetFromVector(self._packed_command(q, X34))
