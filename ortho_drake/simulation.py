@@ -24,7 +24,7 @@ from pydrake.systems.framework import Context, Diagram
 
 from ortho_drake.scenario import Scenario
 
-GRID = 0.001  # s: every periodic event of the project is on this grid (docs/architecture.md)
+GRID = 0.001  # s: every periodic event of the project is on it (docs/architecture.md, Timing)
 
 
 def simulate(diagram: Diagram, scenario: Scenario, duration: float,
