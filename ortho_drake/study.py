@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.stats import wilcoxon
+from threadpoolctl import threadpool_limits
 
 from ortho_drake.logs import write_npz
 from ortho_drake.metrics import METRICS, trial_metrics
@@ -96,12 +97,19 @@ def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: in
                 shown.update(1)
         else:
             context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
-                                     mp_context=context) as ex:
+            with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context,
+                                     initializer=_one_blas_thread) as ex:
                 for future in as_completed([ex.submit(_run_one, job) for job in jobs]):
                     rows.append(future.result())
                     shown.update(1)
     return sorted(rows, key=lambda r: (r["participant"], SETTINGS.index(r["setting"])))
+
+
+def _one_blas_thread() -> None:
+    """A trial's linear algebra is on 3x3 to 6x6 matrices, which BLAS threads never speed up;
+    their spinning takes the cores the other workers need (on 2 cores, 2 workers ran 1.37x one
+    worker with them and 1.69x without)."""
+    threadpool_limits(1)
 
 
 def summarize(rows: list[dict]) -> dict:
