@@ -404,6 +404,57 @@ class DemoConfig:
     duration: float = _num(60.0, "s", lo=0.0, lo_open=True)
 
 
+@dc.dataclass
+class Ur5DriverConfig:
+    """How the station reaches the UR5: ``"sim"`` (the simulated arm and world) or ``"lcm"``
+    (drake-ur-driver's messages, ``lcmt_ur_status`` in and ``lcmt_ur_command`` out)."""
+
+    driver: str = "sim"
+    # LCM URL; the default multicast group with ttl=0 never leaves the machine.
+    lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"
+    status_channel: str = "UR_ROBOT_STATUS"
+    command_channel: str = "UR_ROBOT_COMMAND"
+    # Period of the velocity (speedj) commands, s: the CB3 takes 125 Hz.
+    command_period: float = _num(0.008, "s", lo=0.0, lo_open=True)
+    # A status older than this is stale, s (the ur5.status_age port says how old it is).
+    status_timeout: float = _num(0.05, "s", lo=0.0, lo_open=True)
+    # Wall time to wait for the first status when a run starts, s (0: do not wait).
+    startup_timeout: float = _num(5.0, "s", lo=0.0)
+
+
+@dc.dataclass
+class FtDriverConfig:
+    """How the station reaches the Mini40: ``"sim"`` or ``"netft"`` (an ATI Net F/T box's RDT
+    stream over UDP)."""
+
+    driver: str = "sim"
+    # The Net F/T box's address and RDT port.
+    address: str = "192.168.1.1"
+    port: int = 49152
+    # The box's calibration: counts per N and per N*m (its web page / calibration file).
+    counts_per_force: float = _num(1.0e6, "counts/N", lo=0.0, lo_open=True)
+    counts_per_torque: float = _num(1.0e6, "counts/(N*m)", lo=0.0, lo_open=True)
+    # Send the box's software-bias command before streaming (it then reports the change from
+    # the load at start, the tool's weight included: the controller's gravity compensation
+    # assumes an unbiased sensor, so leave this off unless that is accounted for).
+    bias_at_start: bool = False
+    # A reading older than this is stale, s (the ft.age port says how old it is).
+    timeout: float = _num(0.01, "s", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
+class HardwareConfig:
+    """Which devices are real. ``ur5`` real means the world is real too (the arm drills a real
+    bone), so the F/T sensor must then be real as well."""
+
+    ur5: Ur5DriverConfig = dc.field(default_factory=Ur5DriverConfig)
+    ft: FtDriverConfig = dc.field(default_factory=FtDriverConfig)
+
+
+UR5_DRIVERS = ("sim", "lcm")
+FT_DRIVERS = ("sim", "netft")
+
+
 SETTINGS = ("robot", "human", "shared", "schedule")
 
 
@@ -444,6 +495,7 @@ class Scenario:
     protocol: ProtocolConfig = dc.field(default_factory=ProtocolConfig)
     population: PopulationConfig = dc.field(default_factory=PopulationConfig)
     demo: DemoConfig = dc.field(default_factory=DemoConfig)
+    hardware: HardwareConfig = dc.field(default_factory=HardwareConfig)
     simulator: SimulatorConfig = dc.field(default_factory=_default_simulator)
 
 
@@ -486,6 +538,17 @@ def validate(s: Scenario) -> Scenario:
     _validate_fields(s, "")
     if s.setting not in SETTINGS:
         raise ScenarioError(f"setting = {s.setting!r}: must be one of {SETTINGS}")
+    h = s.hardware
+    if h.ur5.driver not in UR5_DRIVERS:
+        raise ScenarioError(f"hardware.ur5.driver = {h.ur5.driver!r}: must be one of "
+                            f"{UR5_DRIVERS}")
+    if h.ft.driver not in FT_DRIVERS:
+        raise ScenarioError(f"hardware.ft.driver = {h.ft.driver!r}: must be one of {FT_DRIVERS}")
+    if h.ur5.driver != "sim" and h.ft.driver == "sim":
+        raise ScenarioError("hardware.ur5.driver = 'lcm' with hardware.ft.driver = 'sim': a "
+                            "real arm drills a real bone, which only a real sensor can measure")
+    if not 0 < h.ft.port < 65536:
+        raise ScenarioError(f"hardware.ft.port = {h.ft.port!r}: must be in 1..65535")
     a = s.attention
     if a.alpha0 >= a.alpha1:
         raise ScenarioError(

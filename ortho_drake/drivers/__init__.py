@@ -1,0 +1,1 @@
+"""Drivers: the station's device ports backed by real devices (LCM, UDP) instead of models."""

@@ -1,0 +1,238 @@
+"""The UR5 over LCM, wire-compatible with drake-ur-driver, and the simulated arm behind the
+same messages (the emulator's side).
+
+The driver side (the station's ``ur5`` device with ``hardware.ur5.driver: lcm``):
+
+- ``Ur5StatusReceiver`` reads ``lcmt_ur_status`` (subscribed as raw bytes, ``raw_lcm.py``) every
+  ``period``: joint positions and velocities of the last good status, and ``status`` = [age (s
+  since the last good status arrived, simulated/real-time clock), robot_mode, good messages,
+  bad messages]. A message that does not decode as ``lcmt_ur_status`` (another type's
+  fingerprint, truncated) or carries a non-finite joint value is counted as bad and dropped;
+  before the first good status q and v are NaN (the controller's servo then refuses to run).
+- ``Ur5CommandSender`` turns ``v_cmd`` into ``lcmt_ur_command`` in velocity mode
+  (``control_mode_expected = kVelocity``, the joint velocities for speedj, utime the run's
+  clock in µs), published every ``command_period``. A non-finite command is sent as zero
+  velocity (the robot stops) and counted.
+
+The emulator side (``add_ur5_lcm_emulator``): the simulated arm of the station
+(``station.add_ur5_hardware``) taking ``lcmt_ur_command`` and publishing ``lcmt_ur_status``,
+with the control box's own rule that a velocity command older than ``command_timeout`` is
+replaced by zero (speedj's time argument on the real controller).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem, OutputPort
+from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
+
+from ortho_drake.drivers.raw_lcm import RawLcmMessage
+from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
+from ortho_drake.scenario import Scenario, Ur5DriverConfig
+
+ROBOT_MODE_RUNNING = lcmt_ur_status.kRunning
+_DECODE_ERRORS = (ValueError, struct.error, IndexError, TypeError)
+
+
+def _utime(t: float) -> int:
+    return int(round(t * 1e6))
+
+
+class Ur5StatusReceiver(LeafSystem):
+    """Input ``status_message`` (RawLcmMessage of ``lcmt_ur_status``). State outputs
+    ``q_measured`` (6, rad), ``v_measured`` (6, rad/s) and ``status`` (4: age s, robot_mode,
+    good messages, bad messages). Polled every ``period`` and at initialization."""
+
+    def __init__(self, period: float):
+        super().__init__()
+        self._message = self.DeclareAbstractInputPort("status_message",
+                                                      AbstractValue.Make(RawLcmMessage()))
+        self._q = self.DeclareDiscreteState(np.full(6, np.nan))
+        self._v = self.DeclareDiscreteState(np.full(6, np.nan))
+        self._status = self.DeclareDiscreteState(np.array([math.inf, -1.0, 0.0, 0.0]))
+        # [serial of the last message seen, time the last good status arrived]
+        self._seen = self.DeclareDiscreteState(np.array([0.0, -math.inf]))
+        self.DeclareInitializationDiscreteUpdateEvent(self._poll)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
+        for name, group in (("q_measured", self._q), ("v_measured", self._v),
+                            ("status", self._status)):
+            self.DeclareStateOutputPort(name, group)
+
+    def _poll(self, context, discrete_state):
+        message = self._message.Eval(context)
+        serial, arrived = context.get_discrete_state(self._seen).value()
+        _, mode, good, bad = context.get_discrete_state(self._status).value()
+        t = context.get_time()
+        if message.serial != serial:
+            serial = message.serial
+            status = _decode_status(message.data)
+            if status is None:
+                bad += 1
+            else:
+                q, v, mode = status
+                good += 1
+                arrived = t
+                discrete_state.set_value(self._q, q)
+                discrete_state.set_value(self._v, v)
+        discrete_state.set_value(self._seen, [serial, arrived])
+        discrete_state.set_value(self._status, [t - arrived, mode, good, bad])
+
+
+def _decode_status(data: bytes) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(q, v, robot_mode) of an ``lcmt_ur_status``, or None if it does not decode or is not
+    finite."""
+    try:
+        status = lcmt_ur_status.decode(data)
+    except _DECODE_ERRORS:
+        return None
+    q, v = np.array(status.joint_position, float), np.array(status.joint_velocity, float)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        return None
+    return q, v, float(status.robot_mode)
+
+
+class Ur5CommandSender(LeafSystem):
+    """Input ``v_cmd`` (6, rad/s). Output ``command_message`` (``lcmt_ur_command``, velocity
+    mode). A non-finite v_cmd is sent as zero velocity."""
+
+    def __init__(self):
+        super().__init__()
+        self._v = self.DeclareVectorInputPort("v_cmd", 6)
+        self.DeclareAbstractOutputPort("command_message",
+                                       lambda: AbstractValue.Make(lcmt_ur_command()), self._calc)
+
+    @staticmethod
+    def command(t: float, v_cmd: np.ndarray) -> lcmt_ur_command:
+        """The message for v_cmd at time t."""
+        message = lcmt_ur_command()
+        message.utime = _utime(t)
+        v = np.asarray(v_cmd, float)
+        message.joint_velocity = (v if np.all(np.isfinite(v)) else np.zeros(6)).tolist()
+        message.control_mode_expected = lcmt_ur_command.kVelocity
+        return message
+
+    def _calc(self, context, output):
+        output.set_value(self.command(context.get_time(), self._v.Eval(context)))
+
+
+@dataclass
+class Ur5LcmDriver:
+    """The driver's ports inside a builder."""
+
+    v_cmd: InputPort
+    q_measured: OutputPort
+    v_measured: OutputPort
+    status: OutputPort
+
+
+def add_ur5_lcm_driver(builder: DiagramBuilder, config: Ur5DriverConfig, lcm,
+                       period: float) -> Ur5LcmDriver:
+    """The UR5 behind drake-ur-driver's messages on ``lcm`` (a DrakeLcm the builder's Diagram
+    pumps with an LcmInterfaceSystem). Status polled every ``period``; the first status is
+    waited for up to ``config.startup_timeout`` s (wall time) when the run initializes."""
+    subscriber = builder.AddNamedSystem("ur5_status_subscriber", LcmSubscriberSystem.Make(
+        config.status_channel, RawLcmMessage, lcm,
+        wait_for_message_on_initialization_timeout=config.startup_timeout))
+    receiver = builder.AddNamedSystem("ur5_status", Ur5StatusReceiver(period))
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    sender = builder.AddNamedSystem("ur5_command", Ur5CommandSender())
+    publisher = builder.AddNamedSystem("ur5_command_publisher", LcmPublisherSystem.Make(
+        config.command_channel, lcmt_ur_command, lcm, publish_period=config.command_period))
+    builder.Connect(sender.get_output_port(), publisher.get_input_port())
+    return Ur5LcmDriver(sender.get_input_port(), receiver.GetOutputPort("q_measured"),
+                        receiver.GetOutputPort("v_measured"), receiver.GetOutputPort("status"))
+
+
+# ----------------------------------------------------------------------------------------------
+# The emulator's side: the simulated arm behind the same messages.
+
+
+class Ur5CommandReceiver(LeafSystem):
+    """Input ``command_message`` (RawLcmMessage of ``lcmt_ur_command``). State outputs ``v_cmd``
+    (6, rad/s: the last velocity-mode command, zero once it is older than ``timeout``) and
+    ``counts`` (2: good, bad messages). Polled every ``period``."""
+
+    def __init__(self, period: float, timeout: float):
+        super().__init__()
+        self.timeout = timeout
+        self._message = self.DeclareAbstractInputPort("command_message",
+                                                      AbstractValue.Make(RawLcmMessage()))
+        self._v = self.DeclareDiscreteState(np.zeros(6))
+        self._counts = self.DeclareDiscreteState(np.zeros(2))
+        self._seen = self.DeclareDiscreteState(np.array([0.0, -math.inf]))  # serial, arrived
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
+        self.DeclareStateOutputPort("v_cmd", self._v)
+        self.DeclareStateOutputPort("counts", self._counts)
+
+    def _poll(self, context, discrete_state):
+        message = self._message.Eval(context)
+        serial, arrived = context.get_discrete_state(self._seen).value()
+        good, bad = context.get_discrete_state(self._counts).value()
+        t = context.get_time()
+        if message.serial != serial:
+            serial = message.serial
+            try:
+                command = lcmt_ur_command.decode(message.data)
+                v = np.array(command.joint_velocity, float)
+                ok = (command.control_mode_expected == lcmt_ur_command.kVelocity
+                      and np.all(np.isfinite(v)))
+            except _DECODE_ERRORS:
+                ok = False
+            if ok:
+                good, arrived = good + 1, t
+                discrete_state.set_value(self._v, v)
+            else:
+                bad += 1
+        if t - arrived > self.timeout:
+            discrete_state.set_value(self._v, np.zeros(6))
+        discrete_state.set_value(self._seen, [serial, arrived])
+        discrete_state.set_value(self._counts, [good, bad])
+
+
+class Ur5StatusSender(LeafSystem):
+    """Input ``state`` (12: q, v of the arm). Output ``status_message`` (``lcmt_ur_status``,
+    robot_mode running)."""
+
+    def __init__(self):
+        super().__init__()
+        self._x = self.DeclareVectorInputPort("state", 12)
+        self.DeclareAbstractOutputPort("status_message",
+                                       lambda: AbstractValue.Make(lcmt_ur_status()), self._calc)
+
+    def _calc(self, context, output):
+        x = self._x.Eval(context)
+        status = lcmt_ur_status()
+        status.utime = status.robot_utime = _utime(context.get_time())
+        status.joint_position = x[:6].tolist()
+        status.joint_velocity = x[6:].tolist()
+        status.robot_mode = ROBOT_MODE_RUNNING
+        output.set_value(status)
+
+
+def add_ur5_lcm_emulator(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray, lcm,
+                         status_period: float = 0.002, command_timeout: float = 0.1):
+    """The simulated UR5 (``station.add_ur5_hardware``) speaking drake-ur-driver's messages on
+    ``lcm``: commands in on ``hardware.ur5.command_channel``, status out every
+    ``status_period`` on ``status_channel``. Returns the ``Ur5Hardware`` and the command
+    receiver."""
+    from ortho_drake.station import add_ur5_hardware
+
+    config = scenario.hardware.ur5
+    ur5 = add_ur5_hardware(builder, scenario, q0)
+    subscriber = builder.AddNamedSystem("emulator_command_subscriber", LcmSubscriberSystem.Make(
+        config.command_channel, RawLcmMessage, lcm))
+    receiver = builder.AddNamedSystem("emulator_command", Ur5CommandReceiver(
+        scenario.robot.time_step, command_timeout))
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    builder.Connect(receiver.GetOutputPort("v_cmd"), ur5.speedj.GetInputPort("v_cmd"))
+    sender = builder.AddNamedSystem("emulator_status", Ur5StatusSender())
+    builder.Connect(ur5.plant.get_state_output_port(ur5.instance), sender.get_input_port())
+    publisher = builder.AddNamedSystem("emulator_status_publisher", LcmPublisherSystem.Make(
+        config.status_channel, lcmt_ur_status, lcm, publish_period=status_period))
+    builder.Connect(sender.get_output_port(), publisher.get_input_port())
+    return ur5, receiver

@@ -1,0 +1,185 @@
+"""Hardware drivers: the LCM types, the UR5 over LCM (in-process memq), the Net F/T RDT stream
+(a server in the test, on 127.0.0.1)."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.lcm import LcmInterfaceSystem
+from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+
+import ortho_drake.lcmtypes as lcmtypes
+from ortho_drake.drivers.ur5_lcm import (
+    Ur5CommandSender,
+    add_ur5_lcm_driver,
+    add_ur5_lcm_emulator,
+)
+from ortho_drake.geometry import task_geometry
+from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
+from ortho_drake.scenario import load_scenario
+
+LCM_DIR = Path(lcmtypes.__file__).parent
+
+
+def test_shipped_lcm_python_is_lcm_gens_output(tmp_path):
+    # The PyPI lcm package installs lcm-gen next to the interpreter.
+    lcm_gen = Path(sys.executable).parent / "lcm-gen"
+    lcm_gen = str(lcm_gen) if lcm_gen.exists() else shutil.which("lcm-gen")
+    sources = sorted(str(p) for p in LCM_DIR.glob("*.lcm"))
+    subprocess.run([lcm_gen, "-p", "--ppath", str(tmp_path), *sources], check=True)
+    for generated in (tmp_path / "drake_ur_driver").glob("*.py"):
+        assert generated.read_text() == (LCM_DIR / "drake_ur_driver" / generated.name
+                                         ).read_text(), generated.name
+
+
+def test_ur_types_have_drake_ur_drivers_fingerprints_and_layout():
+    # The base hashes lcm-gen computes from drake-ur-driver's own .lcm files (field names,
+    # types and array sizes written as DOF / nTCP); the fingerprint is the hash rotated by 1.
+    def fingerprint(base):
+        return ((base << 1) & (2**64 - 1)) | (base >> 63)
+
+    assert lcmt_ur_command._get_hash_recursive([]) == fingerprint(0x2E82B6EB6DAAD9C2)
+    assert lcmt_ur_status._get_hash_recursive([]) == fingerprint(0xB95DB4552C9ED92B)
+    command = lcmt_ur_command()
+    assert len(command.encode()) == 8 + 8 + 4 * 6 * 8 + 1  # fingerprint, utime, 4 x 6, mode
+    status = lcmt_ur_status()
+    assert len(status.encode()) == 8 + 8 + 12 * 6 * 8 + 4 + 8
+    assert (command.kStatusOnly, command.kVelocity, command.kPosition, command.kTCPPose,
+            command.kTCPVelocity) == (0, 1, 2, 3, 4)
+    assert status.kRunning == 7
+
+
+def _driver_and_emulator(v_cmd):
+    """The driver and the emulated arm in one Diagram, connected only through memq LCM."""
+    s = load_scenario(scenario_text="{hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
+                                    "ft: {driver: netft}}}")
+    q0 = task_geometry(s).q0
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm))
+    driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001)
+    ur5, receiver = add_ur5_lcm_emulator(builder, s, q0, lcm)
+    source = builder.AddSystem(ConstantVectorSource(np.asarray(v_cmd, float)))
+    builder.Connect(source.get_output_port(), driver.v_cmd)
+    logs = {}
+    for name, port in (("q", driver.q_measured), ("v", driver.v_measured),
+                       ("status", driver.status),
+                       ("x", ur5.plant.get_state_output_port(ur5.instance)),
+                       ("counts", receiver.GetOutputPort("counts"))):
+        logs[name] = builder.AddSystem(VectorLogSink(port.size(), 0.001))
+        builder.Connect(port, logs[name].get_input_port())
+    return builder.Build(), lcm, logs, q0
+
+
+def test_ur5_over_lcm_moves_the_emulated_arm_and_reads_it_back():
+    v = np.array([0.02, -0.01, 0.0, 0.0, 0.0, 0.01])
+    diagram, lcm, logs, q0 = _driver_and_emulator(v)
+    commands = []
+    lcm.Subscribe("UR_ROBOT_COMMAND", lambda data: commands.append(lcmt_ur_command.decode(data)))
+    sim = Simulator(diagram)
+    sim.AdvanceTo(1.0)
+    ctx = sim.get_context()
+
+    def log(name):
+        return logs[name].FindLog(ctx).data().T
+
+    # What the driver sends is velocity mode with v, at the command period (8 ms).
+    assert len(commands) == pytest.approx(1.0 / 0.008, abs=2)
+    assert all(c.control_mode_expected == lcmt_ur_command.kVelocity for c in commands)
+    np.testing.assert_array_equal(commands[-1].joint_velocity, v)
+    assert np.diff([c.utime for c in commands]).tolist() == [8000] * (len(commands) - 1)
+    # The emulated arm follows it (speedj ramp, then the commanded speed) ...
+    x = log("x")
+    np.testing.assert_allclose(x[-1, 6:], v, atol=2e-4)
+    # ... and the driver reads the arm back from the status stream: within one status period
+    # (2 ms) of motion of the emulated arm's own state.
+    q = log("q")
+    assert np.isnan(q[0]).all() or np.allclose(q[0], q0)
+    lag = np.max(np.abs(q[-1] - x[-1, :6]))
+    assert lag <= 0.002 * np.max(np.abs(v)) + 1e-6
+    status = log("status")[-1]
+    assert status[0] <= 0.002 + 1e-9 and status[1] == 7  # fresh, running
+    assert status[2] == pytest.approx(1.0 / 0.002, abs=2) and status[3] == 0
+    assert log("counts")[-1].tolist()[1] == 0
+
+
+def test_bad_status_messages_are_counted_and_dropped():
+    s = load_scenario(scenario_text="{hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
+                                    "ft: {driver: netft}}}")
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm))
+    driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001)
+    source = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
+    builder.Connect(source.get_output_port(), driver.v_cmd)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_context()
+
+    def read():
+        return (driver.q_measured.Eval(diagram.GetSubsystemContext(
+            driver.q_measured.get_system(), ctx)).copy(),
+            driver.status.Eval(diagram.GetSubsystemContext(driver.status.get_system(), ctx)))
+
+    q, status = read()
+    assert np.isnan(q).all() and status[2:].tolist() == [0, 0]  # nothing yet: q unknown
+    good = lcmt_ur_status()
+    good.joint_position = [0.1, -1.0, 1.2, 0.0, 0.3, 0.0]
+    good.robot_mode = 7
+    lcm.Publish("UR_ROBOT_STATUS", good.encode())
+    sim.AdvanceTo(0.002)
+    q, status = read()
+    np.testing.assert_array_equal(q, good.joint_position)
+    # A command on the status channel (wrong fingerprint), a truncated status, garbage, and a
+    # status with a NaN joint: each counted bad, none reaches q, the loop goes on.
+    nan_status = lcmt_ur_status()
+    nan_status.joint_position = [np.nan] * 6
+    for data in (lcmt_ur_command().encode(), good.encode()[:40], b"\x00junk",
+                 nan_status.encode()):
+        lcm.Publish("UR_ROBOT_STATUS", data)
+        sim.AdvanceTo(ctx.get_time() + 0.002)
+    q, status = read()
+    np.testing.assert_array_equal(q, good.joint_position)
+    assert status[2:].tolist() == [1, 4]
+    # The status ages while no good one comes.
+    assert status[0] == pytest.approx(ctx.get_time() - 0.001, abs=1e-9)
+
+
+def test_non_finite_velocity_is_sent_as_zero():
+    message = Ur5CommandSender.command(1.5, [0.1, np.nan, 0, 0, 0, 0])
+    assert message.joint_velocity == [0.0] * 6 and message.utime == 1_500_000
+
+
+def test_emulated_control_box_stops_on_stale_or_bad_commands():
+    from pydrake.systems.lcm import LcmSubscriberSystem
+
+    from ortho_drake.drivers.raw_lcm import RawLcmMessage
+    from ortho_drake.drivers.ur5_lcm import Ur5CommandReceiver
+
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm))
+    subscriber = builder.AddSystem(LcmSubscriberSystem.Make("UR_ROBOT_COMMAND", RawLcmMessage,
+                                                            lcm))
+    receiver = builder.AddSystem(Ur5CommandReceiver(0.001, timeout=0.1))
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    rctx = receiver.GetMyContextFromRoot(sim.get_mutable_context())
+    lcm.Publish("UR_ROBOT_COMMAND", Ur5CommandSender.command(0.0, np.full(6, 0.05)).encode())
+    sim.AdvanceTo(0.05)
+    np.testing.assert_array_equal(receiver.GetOutputPort("v_cmd").Eval(rctx), np.full(6, 0.05))
+    sim.AdvanceTo(0.2)  # no command for longer than the timeout: the arm is stopped
+    np.testing.assert_array_equal(receiver.GetOutputPort("v_cmd").Eval(rctx), np.zeros(6))
+    position_mode = Ur5CommandSender.command(0.2, np.full(6, 0.05))
+    position_mode.control_mode_expected = lcmt_ur_command.kPosition
+    lcm.Publish("UR_ROBOT_COMMAND", position_mode.encode())  # not velocity mode: refused
+    sim.AdvanceTo(0.21)
+    np.testing.assert_array_equal(receiver.GetOutputPort("v_cmd").Eval(rctx), np.zeros(6))
+    assert receiver.GetOutputPort("counts").Eval(rctx).tolist() == [1, 1]
