@@ -2,8 +2,10 @@
 (a server in the test, on 127.0.0.1)."""
 
 import shutil
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,7 @@ from pydrake.systems.lcm import LcmInterfaceSystem
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 import ortho_drake.lcmtypes as lcmtypes
+from ortho_drake.drivers.netft_rdt import RECORD, REQUEST, STATUS_FIELDS, NetFtReceiver
 from ortho_drake.drivers.ur5_lcm import (
     Ur5CommandSender,
     add_ur5_lcm_driver,
@@ -183,3 +186,70 @@ def test_emulated_control_box_stops_on_stale_or_bad_commands():
     sim.AdvanceTo(0.21)
     np.testing.assert_array_equal(receiver.GetOutputPort("v_cmd").Eval(rctx), np.zeros(6))
     assert receiver.GetOutputPort("counts").Eval(rctx).tolist() == [1, 1]
+
+
+class _RdtServer:
+    """A Net F/T box's RDT side on 127.0.0.1, for the test: records the requests it gets and
+    sends the datagrams it is told to the requester."""
+
+    def __init__(self):
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.bind(("127.0.0.1", 0))
+        self.socket.settimeout(2.0)
+        self.port = self.socket.getsockname()[1]
+        self.requests, self.client = [], None
+
+    def receive_requests(self, n):
+        for _ in range(n):
+            data, self.client = self.socket.recvfrom(64)
+            self.requests.append(REQUEST.unpack(data))
+
+    def send(self, *datagrams):
+        for data in datagrams:
+            self.socket.sendto(data, self.client)
+        time.sleep(0.05)  # on loopback, delivered long before this
+
+
+def _record(sequence, counts, status=0):
+    return RECORD.pack(sequence, sequence + 100, status, *counts)
+
+
+def test_net_ft_driver_reads_rdt_counts_as_newtons_and_counts_what_goes_wrong():
+    server = _RdtServer()
+    config = load_scenario(scenario_text=(
+        f"{{hardware: {{ft: {{driver: netft, address: 127.0.0.1, port: {server.port}, "
+        "counts_per_force: 1000000, counts_per_torque: 2000000, bias_at_start: true}}}")
+    ).hardware.ft
+    receiver = NetFtReceiver(config, period=0.001)
+    sim = Simulator(receiver)
+    ctx = sim.get_mutable_context()
+    try:
+        sim.Initialize()
+        server.receive_requests(2)
+        assert server.requests == [(0x1234, 0x0042, 0), (0x1234, 0x0002, 0)]  # bias, stream
+        assert np.isnan(receiver.GetOutputPort("wrench_S").Eval(ctx)).all()
+        counts = [1_500_000, -2_000_000, 5_000_000, 100_000, -200_000, 400_000]
+        server.send(_record(1, counts))
+        sim.AdvanceTo(0.002)
+        np.testing.assert_allclose(receiver.GetOutputPort("wrench_S").Eval(ctx),
+                                   [1.5, -2.0, 5.0, 0.05, -0.1, 0.2])
+        # 2 arrives, 3 is lost, 5 overtakes 4 (4 is late and dropped), then a short datagram
+        # and a long one; and the box flags an error in 5's status word.
+        server.send(_record(2, counts), _record(5, [0, 0, 240_000_000, 0, 0, 0], status=0x80),
+                    _record(4, counts), b"\x12\x34", b"x" * 37)
+        sim.AdvanceTo(0.004)
+        np.testing.assert_allclose(receiver.GetOutputPort("wrench_S").Eval(ctx),
+                                   [0, 0, 240.0, 0, 0, 0])
+        assert receiver.GetOutputPort("saturated").Eval(ctx)[0] == 1.0
+        status = dict(zip(STATUS_FIELDS, receiver.GetOutputPort("status").Eval(ctx),
+                          strict=True))
+        assert (status["records"], status["bad"], status["gaps"], status["late"]) == (3, 2, 2, 1)
+        assert status["status_word"] == 0x80
+        sim.AdvanceTo(0.050)  # no record for 46 ms: the reading is that old
+        assert receiver.GetOutputPort("status").Eval(ctx)[0] == pytest.approx(0.047, abs=1e-9)
+        receiver.stop()
+        server.receive_requests(1)
+        assert server.requests[-1] == (0x1234, 0x0000, 0)
+    finally:
+        receiver.socket.close()
+        server.socket.close()

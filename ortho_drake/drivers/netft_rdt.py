@@ -1,0 +1,114 @@
+"""The Mini40 through an ATI Net F/T box, over its RDT (Raw Data Transfer) UDP protocol.
+
+Protocol (ATI's Net F/T manual, "RDT"): the client sends 8-byte requests to UDP port 49152 of
+the box — big-endian uint16 header 0x1234, uint16 command (0x0002 start high-speed streaming,
+0x0000 stop, 0x0042 set software bias), uint32 sample count (0 = stream until stopped) — and
+the box answers each sample with a 36-byte big-endian record: uint32 rdt_sequence, uint32
+ft_sequence, uint32 status, int32 Fx Fy Fz Tx Ty Tz in counts. Forces are counts /
+counts_per_force (N), torques counts / counts_per_torque (N*m), both from the box's
+calibration; the wrench is the load on the transducer in its frame S, the convention of the
+simulated sensor (``systems/ft_sensor.py``).
+
+``NetFtReceiver`` owns a UDP socket. At initialization it asks the box to stream (after a
+software-bias request if ``bias_at_start``); every ``period`` it reads every datagram that has
+arrived, without blocking, and keeps the newest record:
+
+- a datagram that is not 36 bytes is counted ``bad`` and dropped;
+- a record older than the newest one (reordered on the way) is counted ``late`` and dropped;
+- missing rdt_sequence numbers are counted as ``gaps``;
+- ``saturated`` is 1 while the box's status word is not 0 (a saturated gauge or another
+  error: the box sets status bits for both);
+- ``status`` = [age (s since the newest record arrived), status word, records, bad, gaps, late].
+Before the first record the wrench is NaN (the controller's haptic law then goes passive).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from ortho_drake.scenario import FtDriverConfig
+
+HEADER = 0x1234
+STOP, START_STREAMING, SET_SOFTWARE_BIAS = 0x0000, 0x0002, 0x0042
+REQUEST = struct.Struct(">HHI")
+RECORD = struct.Struct(">III6i")  # 36 bytes
+STATUS_FIELDS = ("age", "status_word", "records", "bad", "gaps", "late")
+
+
+def request(command: int, count: int = 0) -> bytes:
+    """The 8-byte RDT request for ``command`` (``count`` samples, 0 = until stopped)."""
+    return REQUEST.pack(HEADER, command, count)
+
+
+def parse_record(data: bytes) -> tuple[int, int, int, np.ndarray]:
+    """(rdt_sequence, ft_sequence, status, counts (6)) of a 36-byte RDT record; ValueError if
+    the datagram is not one."""
+    if len(data) != RECORD.size:
+        raise ValueError(f"RDT record: {len(data)} bytes, expected {RECORD.size}")
+    rdt, ft, status, *counts = RECORD.unpack(data)
+    return rdt, ft, status, np.array(counts, dtype=float)
+
+
+class NetFtReceiver(LeafSystem):
+    """The ``ft`` device from a Net F/T box. State outputs ``wrench_S`` (6: N, N*m),
+    ``saturated`` (1) and ``status`` (6, ``STATUS_FIELDS``); see the module docstring."""
+
+    def __init__(self, config: FtDriverConfig, period: float):
+        super().__init__()
+        self.config = config
+        self.address = (config.address, config.port)
+        self._scale = np.r_[np.full(3, 1.0 / config.counts_per_force),
+                            np.full(3, 1.0 / config.counts_per_torque)]
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.setblocking(False)
+        self._wrench = self.DeclareDiscreteState(np.full(6, np.nan))
+        self._saturated = self.DeclareDiscreteState(np.zeros(1))
+        self._status = self.DeclareDiscreteState(np.r_[math.inf, np.zeros(5)])
+        self._newest = self.DeclareDiscreteState(np.array([-1.0, -math.inf]))  # seq, arrived
+        self.DeclareInitializationDiscreteUpdateEvent(self._start)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
+        self.DeclareStateOutputPort("wrench_S", self._wrench)
+        self.DeclareStateOutputPort("saturated", self._saturated)
+        self.DeclareStateOutputPort("status", self._status)
+
+    def _start(self, context, discrete_state):
+        if self.config.bias_at_start:
+            self.socket.sendto(request(SET_SOFTWARE_BIAS), self.address)
+        self.socket.sendto(request(START_STREAMING), self.address)
+
+    def stop(self) -> None:
+        """Asks the box to stop streaming."""
+        self.socket.sendto(request(STOP), self.address)
+
+    def _poll(self, context, discrete_state):
+        newest, arrived = context.get_discrete_state(self._newest).value()
+        _, word, records, bad, gaps, late = context.get_discrete_state(self._status).value()
+        t = context.get_time()
+        record = None
+        while True:
+            try:
+                data = self.socket.recv(64)
+            except (BlockingIOError, InterruptedError):
+                break
+            try:
+                sequence, _, status, counts = parse_record(data)
+            except ValueError:
+                bad += 1
+                continue
+            if newest >= 0 and sequence <= newest:
+                late += 1
+                continue
+            if newest >= 0:
+                gaps += sequence - newest - 1
+            newest, record, records, arrived = sequence, (status, counts), records + 1, t
+        if record is not None:
+            word = float(record[0])
+            discrete_state.set_value(self._wrench, record[1] * self._scale)
+            discrete_state.set_value(self._saturated, [1.0 if record[0] != 0 else 0.0])
+        discrete_state.set_value(self._newest, [newest, arrived])
+        discrete_state.set_value(self._status, [t - arrived, word, records, bad, gaps, late])
