@@ -16,7 +16,8 @@ Inputs (each the station output of the same name): ``omega.x_T``, ``omega.xdot_T
 ``ur5.q_measured``, ``ft.wrench_S`` and, when w comes from attention, ``gaze.sample``.
 Device commands (each the station input of the same name): ``omega.f_cmd_T``, ``ur5.v_cmd``.
 Status, for logs and displays: ``f_add_T`` (3, N, the additional drilling force inside the
-command), ``fault`` (1), ``velocity_limited`` (1), ``p_WD_des`` (3, m), ``f_sensor_T`` (3, N),
+command), ``fault`` (1, the haptic law's), ``velocity_limited`` (1), ``servo_fault`` (1, the
+servo's inputs not finite: the arm held), ``p_WD_des`` (3, m), ``f_sensor_T`` (3, N),
 ``w`` (1) and, with attention, ``alpha``, ``alpha_raw`` (1), ``gaze`` (9), ``classified`` (4);
 in an interactive run ``setting`` (1, the index of the chosen w source).
 """
@@ -94,6 +95,7 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     for name in ("f_add_T", "fault"):
         builder.ExportOutput(impedance.GetOutputPort(name), name)
     builder.ExportOutput(servo.GetOutputPort("velocity_limited"), "velocity_limited")
+    builder.ExportOutput(servo.GetOutputPort("input_fault"), "servo_fault")
     builder.ExportOutput(amap.GetOutputPort("p_WD_des"), "p_WD_des")
     builder.ExportOutput(to_task.GetOutputPort("f_sensor_T"), "f_sensor_T")
     builder.ExportOutput(source.w, "w")

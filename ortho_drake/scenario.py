@@ -444,8 +444,9 @@ class FtDriverConfig:
 
 @dc.dataclass
 class HardwareConfig:
-    """Which devices are real. ``ur5`` real means the world is real too (the arm drills a real
-    bone), so the F/T sensor must then be real as well."""
+    """Which devices are real. The arm, the bone and the F/T sensor are one world: ``ur5`` and
+    ``ft`` are both simulated or both real. (The omega.3 and the headset are simulated or
+    replayed for now.)"""
 
     ur5: Ur5DriverConfig = dc.field(default_factory=Ur5DriverConfig)
     ft: FtDriverConfig = dc.field(default_factory=FtDriverConfig)
@@ -544,9 +545,11 @@ def validate(s: Scenario) -> Scenario:
                             f"{UR5_DRIVERS}")
     if h.ft.driver not in FT_DRIVERS:
         raise ScenarioError(f"hardware.ft.driver = {h.ft.driver!r}: must be one of {FT_DRIVERS}")
-    if h.ur5.driver != "sim" and h.ft.driver == "sim":
-        raise ScenarioError("hardware.ur5.driver = 'lcm' with hardware.ft.driver = 'sim': a "
-                            "real arm drills a real bone, which only a real sensor can measure")
+    if (h.ur5.driver == "sim") != (h.ft.driver == "sim"):
+        raise ScenarioError(
+            f"hardware.ur5.driver = {h.ur5.driver!r} with hardware.ft.driver = {h.ft.driver!r}: "
+            "the arm, the bone and the sensor are one world, simulated or real, so both are "
+            "'sim' or neither")
     if not 0 < h.ft.port < 65536:
         raise ScenarioError(f"hardware.ft.port = {h.ft.port!r}: must be in 1..65535")
     a = s.attention

@@ -16,6 +16,12 @@ Device ports (a hardware driver provides exactly these):
              Net F/T box streams it), ``ft.saturated`` (1, the box's range status bit)
   ``gaze``   out ``gaze.sample`` (15, the headset's sample, systems/gaze_sample.py)
 
+With ``hardware.ur5.driver: lcm`` and ``hardware.ft.driver: netft`` the arm and the sensor are
+real (drake-ur-driver's LCM messages, ``drivers/ur5_lcm.py``; a Net F/T box's RDT stream,
+``drivers/netft_rdt.py``) behind the same ports, plus ``ur5.status`` (4: status age s,
+robot_mode, good and bad messages) and ``ft.status`` (6: reading age s, the box's status word,
+records, bad, gaps, late); the world is then real, so there are no ``truth.*`` ports.
+
 Simulation only:
   in  ``participant.f_hand_T`` (3, N, the participant's hand on the handle, haptic task frame);
       ``participant.eye`` (12, the participant's true eye state, which the simulated headset
@@ -33,10 +39,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, SceneGraph
+from pydrake.lcm import DrakeLcm
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.lcm import LcmInterfaceSystem
 from pydrake.systems.primitives import Demultiplexer, Saturation
 
+from ortho_drake.drivers.netft_rdt import NetFtReceiver
+from ortho_drake.drivers.ur5_lcm import add_ur5_lcm_driver
 from ortho_drake.geometry import TaskGeometry, task_geometry
 from ortho_drake.models.ur5 import EFFORT_LIMITS, add_ur5, kinematic_ur5
 from ortho_drake.scenario import Scenario
@@ -56,8 +66,8 @@ class Station:
     """The built station Diagram and the parts a caller may need to reach into."""
 
     diagram: Diagram
-    plant: MultibodyPlant
-    scene_graph: SceneGraph
+    plant: MultibodyPlant | None  # None when the world is real (hardware.ur5)
+    scene_graph: SceneGraph | None
     geometry: TaskGeometry
 
 
@@ -109,9 +119,12 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
                        state_split.get_output_port(1))
 
 
-def make_station(scenario: Scenario, geometry: TaskGeometry | None = None) -> Station:
-    """Builds the simulated station for ``scenario`` (one step per device, top to bottom);
-    ``geometry`` defaults to ``task_geometry(scenario)``."""
+def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
+                 lcm: DrakeLcm | None = None) -> Station:
+    """Builds the station for ``scenario`` (one step per device, top to bottom): simulated, or
+    with the drivers the ``hardware`` section names. ``geometry`` defaults to
+    ``task_geometry(scenario)``; ``lcm`` (for a real arm) to a DrakeLcm on
+    ``hardware.ur5.lcm_url``."""
     geometry = geometry or task_geometry(scenario)
     builder = DiagramBuilder()
 
@@ -122,6 +135,31 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None) -> St
     for name in ("x_T", "xdot_T", "theta", "force_saturated"):
         builder.ExportOutput(omega.GetOutputPort(name), f"omega.{name}")
 
+    if scenario.hardware.ur5.driver == "sim":
+        plant, scene_graph = _add_simulated_world(builder, scenario, geometry)
+    else:
+        _add_real_world(builder, scenario, lcm)
+        plant = scene_graph = None
+
+    # gaze: the headset measuring the participant's eyes, or a recording played back.
+    if scenario.gaze_replay:
+        tracker = builder.AddNamedSystem("gaze", GazeReplaySource(
+            load_gaze_csv(scenario.gaze_replay)))
+        builder.ExportOutput(tracker.GetOutputPort("gaze_sample"), "gaze.sample")
+    else:
+        tracker = builder.AddNamedSystem("gaze", EyeTracker(scenario.eye_tracker,
+                                                            scenario.seed))
+        builder.ExportInput(tracker.GetInputPort("eye"), "participant.eye")
+        builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
+
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return Station(diagram, plant, scene_graph, geometry)
+
+
+def _add_simulated_world(builder: DiagramBuilder, scenario: Scenario,
+                         geometry: TaskGeometry) -> tuple[MultibodyPlant, SceneGraph]:
+    """The simulated arm, bone and Mini40, with their device and truth ports exported."""
     # ur5: the arm at the entry pose, its joints tracking speedj like the CB3 control box.
     ur5 = add_ur5_hardware(builder, scenario, geometry.q0)
     plant, instance = ur5.plant, ur5.instance
@@ -147,18 +185,19 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None) -> St
     builder.Connect(ur5.q_port, ft.GetInputPort("q"))
     builder.ExportOutput(ft.GetOutputPort("wrench_S"), "ft.wrench_S")
     builder.ExportOutput(ft.GetOutputPort("saturated"), "ft.saturated")
+    return plant, ur5.scene_graph
 
-    # gaze: the headset measuring the participant's eyes, or a recording played back.
-    if scenario.gaze_replay:
-        tracker = builder.AddNamedSystem("gaze", GazeReplaySource(
-            load_gaze_csv(scenario.gaze_replay)))
-        builder.ExportOutput(tracker.GetOutputPort("gaze_sample"), "gaze.sample")
-    else:
-        tracker = builder.AddNamedSystem("gaze", EyeTracker(scenario.eye_tracker,
-                                                            scenario.seed))
-        builder.ExportInput(tracker.GetInputPort("eye"), "participant.eye")
-        builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
 
-    diagram = builder.Build()
-    diagram.set_name("station")
-    return Station(diagram, plant, ur5.scene_graph, geometry)
+def _add_real_world(builder: DiagramBuilder, scenario: Scenario, lcm: DrakeLcm | None) -> None:
+    """The UR5 over LCM and the Mini40 through its Net F/T box, behind the same device ports."""
+    hardware = scenario.hardware
+    lcm = lcm or DrakeLcm(hardware.ur5.lcm_url)
+    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+    ur5 = add_ur5_lcm_driver(builder, hardware.ur5, lcm, scenario.robot.time_step)
+    builder.ExportInput(ur5.v_cmd, "ur5.v_cmd")
+    builder.ExportOutput(ur5.q_measured, "ur5.q_measured")
+    builder.ExportOutput(ur5.v_measured, "ur5.v_measured")
+    builder.ExportOutput(ur5.status, "ur5.status")
+    ft = builder.AddNamedSystem("ft", NetFtReceiver(hardware.ft, scenario.robot.time_step))
+    for name in ("wrench_S", "saturated", "status"):
+        builder.ExportOutput(ft.GetOutputPort(name), f"ft.{name}")

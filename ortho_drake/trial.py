@@ -23,7 +23,7 @@ from ortho_drake.geometry import task_geometry
 from ortho_drake.logs import Loggers, add_loggers, read_logs, write_npz
 from ortho_drake.metrics import trial_summary
 from ortho_drake.participant import make_participant
-from ortho_drake.scenario import Scenario
+from ortho_drake.scenario import Scenario, ScenarioError
 from ortho_drake.scene import GazeScene
 from ortho_drake.simulation import simulate
 from ortho_drake.station import Station, make_station
@@ -86,6 +86,12 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     if interactive and meshcat is None:
         raise ValueError("build_trial: interactive = True needs a meshcat (the browser's "
                          "controls drive the trial)")
+    if scenario.hardware.ur5.driver != "sim":
+        raise ScenarioError(
+            f"hardware.ur5.driver = {scenario.hardware.ur5.driver!r}: a trial simulates the "
+            "participant, whose depth cue is the simulated world's; with a real arm build the "
+            "station and the controller (make_station, make_controller) and connect them by "
+            "port name (the hardware runner is not part of this version)")
     controls = meshcat if interactive else None
     geometry = task_geometry(scenario)
     scene = GazeScene(scenario.scene, geometry)

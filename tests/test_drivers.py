@@ -217,7 +217,8 @@ def _record(sequence, counts, status=0):
 def test_net_ft_driver_reads_rdt_counts_as_newtons_and_counts_what_goes_wrong():
     server = _RdtServer()
     config = load_scenario(scenario_text=(
-        f"{{hardware: {{ft: {{driver: netft, address: 127.0.0.1, port: {server.port}, "
+        f"{{hardware: {{ur5: {{driver: lcm}}, ft: {{driver: netft, address: 127.0.0.1, "
+        f"port: {server.port}, "
         "counts_per_force: 1000000, counts_per_torque: 2000000, bias_at_start: true}}}")
     ).hardware.ft
     receiver = NetFtReceiver(config, period=0.001)
@@ -253,3 +254,68 @@ def test_net_ft_driver_reads_rdt_counts_as_newtons_and_counts_what_goes_wrong():
     finally:
         receiver.socket.close()
         server.socket.close()
+
+
+def test_the_controller_drives_a_real_world_station_by_port_name():
+    """The hardware station (UR5 over LCM, Mini40 over RDT) under the unchanged controller at
+    w = 1: the emulated arm (memq LCM, in the same Diagram) follows the affine map's target,
+    and the controller reads the device ports the drivers fill."""
+    from ortho_drake.controller import make_controller
+    from ortho_drake.station import make_station
+    from ortho_drake.systems.ft_sensor import FtTransducer
+    from ortho_drake.systems.gaze_sample import EYE_STATE_SIZE
+    from ortho_drake.trial import connect_by_name
+
+    server = _RdtServer()
+    s = load_scenario(scenario_text=(
+        "{setting: robot, hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
+        f"ft: {{driver: netft, address: 127.0.0.1, port: {server.port}}}}}}}"))
+    geometry = task_geometry(s)
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", make_station(s, geometry, lcm=lcm).diagram)
+    controller = builder.AddNamedSystem("controller", make_controller(s, geometry).diagram)
+    connect_by_name(builder, station, controller)
+    connect_by_name(builder, controller, station)
+    ur5, _ = add_ur5_lcm_emulator(builder, s, geometry.q0, lcm)
+    arm = builder.AddSystem(VectorLogSink(12, 0.01))
+    builder.Connect(ur5.plant.get_state_output_port(ur5.instance), arm.get_input_port())
+    target = builder.AddSystem(VectorLogSink(3, 0.01))
+    builder.Connect(controller.GetOutputPort("p_WD_des"), target.get_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    sctx = station.GetMyContextFromRoot(ctx)
+    station.GetInputPort("participant.f_hand_T").FixValue(sctx, np.zeros(3))
+    eye = np.zeros(EYE_STATE_SIZE)
+    eye[0], eye[5], eye[11] = -1.0, 1.0, 1.0  # no sample yet: the headset's placeholder
+    station.GetInputPort("participant.eye").FixValue(sctx, eye)
+    # The arm's driver is up before the controller starts (as drake-ur-driver is): its first
+    # status is there when the run initializes.
+    first = lcmt_ur_status()
+    first.joint_position, first.robot_mode = geometry.q0.tolist(), 7
+    lcm.Publish("UR_ROBOT_STATUS", first.encode())
+    try:
+        sim.Initialize()
+        server.receive_requests(1)
+        # The box streams what the sensor sees of the tool at rest (no bone: nothing else).
+        wrench = FtTransducer(s.ft_sensor).wrench(np.zeros(6), geometry.q0)
+        server.send(_record(1, np.round(wrench * 1e6).astype(int).tolist()))
+        sim.AdvanceTo(2.0)
+    finally:
+        server.socket.close()
+        station.GetSubsystemByName("ft").socket.close()
+    f_sensor = controller.GetOutputPort("f_sensor_T").Eval(controller.GetMyContextFromRoot(ctx))
+    np.testing.assert_allclose(f_sensor, 0.0, atol=1e-5)  # the weight compensated, no bone
+    from ortho_drake.ur5_fk import tip_state
+
+    x = arm.FindLog(ctx).data().T
+    p_des = target.FindLog(ctx).data().T
+    tips = np.array([tip_state(q, np.zeros(6))[0] for q in x[:, :6]])
+    moved = tips[-1] - tips[0]
+    axis = geometry.X_WT.rotation().col(2)
+    # At w = 1 the handle goes down the drilling axis and the arm with it (no bone to stop
+    # it here), tracking the target to within a millimetre, along the plan.
+    assert moved @ axis > 1e-4
+    assert np.linalg.norm(moved - (moved @ axis) * axis) < 1e-5
+    assert np.max(np.linalg.norm(tips[50:] - p_des[50:], axis=1)) < 1e-3

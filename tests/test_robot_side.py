@@ -293,3 +293,23 @@ def test_speedj_ramp_in_cpp_equals_its_python_reference():
         np.testing.assert_allclose(speedj.GetOutputPort("a_des").Eval(ctx), expected[12:],
                                    rtol=1e-9, atol=1e-9)
         assert np.max(np.abs(expected[12:])) <= acceleration * (1 + 1e-12)
+
+
+def test_servo_holds_the_arm_while_its_inputs_are_not_finite():
+    """No status from a real arm yet (q NaN) or a broken target: zero joint velocity, flagged,
+    and the servo runs on once the inputs are good again."""
+    from pydrake.common.value import AbstractValue
+
+    s = load_scenario()
+    geometry = task_geometry(s)
+    servo = Ur5CartesianServo(s.robot)
+    sim = Simulator(servo)
+    ctx = sim.get_mutable_context()
+    target = RigidTransform(geometry.R_WD0, geometry.X_WT.translation() + [0.0, 0.0, 0.01])
+    servo.GetInputPort("X_WD_des").FixValue(ctx, AbstractValue.Make(target))
+    for k, (q, fault) in enumerate(((np.full(6, np.nan), 1.0), (geometry.q0, 0.0))):
+        servo.GetInputPort("q").FixValue(ctx, q)
+        sim.AdvanceTo((k + 0.5) * s.robot.servo_period)  # one servo sample
+        v = servo.GetOutputPort("v_cmd").Eval(ctx)
+        assert servo.GetOutputPort("input_fault").Eval(ctx)[0] == fault
+        assert (np.all(v == 0.0)) == (fault == 1.0)

@@ -15,7 +15,9 @@ exact pseudoinverse away from singularities, bounded joint speeds near them.
 
 Joint-velocity limit (a safety rule): if any |u_i| exceeds ``joint_velocity_limit`` the whole
 vector is scaled down so the largest is at the limit (the Cartesian direction is kept) and the
-``velocity_limited`` output is 1 for that period. The servo runs at ``servo_period`` (8 ms, the
+``velocity_limited`` output is 1 for that period. A measured q or a target that is not finite
+(no status from a real arm yet, or a bad one) gives zero joint velocity, the arm held, and the
+``input_fault`` output is 1 for that period. The servo runs at ``servo_period`` (8 ms, the
 CB3's 125 Hz speedj stream) and holds its command between samples.
 
 The tip pose and the Jacobian come from the controller's compiled kinematics of the arm
@@ -96,8 +98,8 @@ def _command(q, R_d, p_d, gains):
 
 class Ur5CartesianServo(LeafSystem):
     """Input ports: ``q`` (6, measured joint positions, rad), ``X_WD_des`` (RigidTransform of
-    the drill tip target). Output ports: ``v_cmd`` (6, rad/s, the speedj command) and
-    ``velocity_limited`` (1), both held between servo samples.
+    the drill tip target). Output ports: ``v_cmd`` (6, rad/s, the speedj command),
+    ``velocity_limited`` (1) and ``input_fault`` (1), held between servo samples.
 
     The Jacobian and the tip pose come from the controller's own kinematic model of the arm
     (the compiled DH chain, ``ortho_drake/ur5_fk.py``) evaluated at the measured q, never from
@@ -113,12 +115,14 @@ class Ur5CartesianServo(LeafSystem):
         self._q = self.DeclareVectorInputPort("q", 6)
         self._X_des = self.DeclareAbstractInputPort(
             "X_WD_des", AbstractValue.Make(RigidTransform()))
-        self._state = self.DeclareDiscreteState(7)  # v_cmd (6), limited (1)
+        self._state = self.DeclareDiscreteState(8)  # v_cmd (6), limited (1), input fault (1)
         self.DeclarePeriodicDiscreteUpdateEvent(config.servo_period, 0.0, self._update)
         self.DeclareVectorOutputPort("v_cmd", 6, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._state).value()[:6]), {self.xd_ticket()})
         self.DeclareVectorOutputPort("velocity_limited", 1, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._state).value()[6:]), {self.xd_ticket()})
+            c.get_discrete_state(self._state).value()[6:7]), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("input_fault", 1, lambda c, o: o.SetFromVector(
+            c.get_discrete_state(self._state).value()[7:]), {self.xd_ticket()})
 
     def command(self, q: np.ndarray, X_WD_des: RigidTransform) -> tuple[np.ndarray, bool]:
         """The limited joint-velocity command for measured q and the target."""
@@ -132,6 +136,7 @@ class Ur5CartesianServo(LeafSystem):
         q = self._q.Eval(context)
         X34 = self._X_des.Eval(context).GetAsMatrix34()
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(X34))):
-            raise ValueError(f"Ur5CartesianServo: non-finite input q = {q} or target "
-                             f"{X34[:, 3]} at t = {context.get_time()}")
-        discrete_state.get_mutable_vector().SetFromVector(self._packed_command(q, X34))
+            discrete_state.get_mutable_vector().SetFromVector(np.r_[np.zeros(7), 1.0])
+            return
+        discrete_state.get_mutable_vector().SetFromVector(
+            np.r_[self._packed_command(q, X34), 0.0])
