@@ -28,6 +28,7 @@ EXAMPLES = """examples:
   ortho-drake simulate --setting shared --record replay.html
   ortho-drake study -n 12 --scenario_text "{attention: {alpha0: 0.2, T: 3.0}}"
   ortho-drake haptic-demo --scenario_file diagrams/scenarios.yaml --scenario_name haptic_schedule
+  ortho-drake emulate --scenario_file diagrams/scenarios.yaml --scenario_name emulated_hardware
 
 Mistakes (a scenario value, a file, an option) end with exit code 2 and a message naming the
 field or file and the rule; add --debug for the Python traceback."""
@@ -115,6 +116,16 @@ def _parser() -> argparse.ArgumentParser:
     study.add_argument("--replay", metavar="P:SETTING", default=None,
                        help="also write a Meshcat replay of one trial, e.g. 0:shared "
                             "(OUT/replay_p0_shared.html)")
+    emulate = sub.add_parser(
+        "emulate", parents=[_common("out")], formatter_class=formatter,
+        help="the simulated arm, bone and F/T sensor behind the real devices' messages",
+        description="Runs the simulated world in real time as the hardware would appear: the "
+                    "UR5 as drake-ur-driver over LCM, the Mini40 as a Net F/T box's RDT "
+                    "stream, where the scenario's hardware section says (its drivers must be "
+                    "lcm and netft). Another process then runs `ortho-drake simulate` with the "
+                    "same scenario against it.")
+    emulate.add_argument("--duration", type=float, default=None,
+                         help="stop after this many seconds (default: until interrupted)")
     return parser
 
 
@@ -304,7 +315,43 @@ def _study(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study}
+def _emulate(args: argparse.Namespace) -> int:
+    import math
+
+    from pydrake.systems.analysis import Simulator
+
+    from ortho_drake.emulator import build_emulator
+
+    scenario = _scenario(args)
+    hardware = scenario.hardware
+    if hardware.ur5.driver == "sim":
+        raise UsageError("emulate: the scenario's hardware.ur5.driver is 'sim'; the emulator "
+                         "speaks the real devices' messages, so set hardware.ur5.driver: lcm "
+                         "and hardware.ft.driver: netft (the hardware process uses the same)")
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f"--duration = {args.duration}: must be > 0")
+    try:
+        diagram = build_emulator(scenario)
+    except OSError as e:
+        raise UsageError(f"emulate: cannot serve RDT on {hardware.ft.address}:"
+                         f"{hardware.ft.port}: {e}") from None
+    print(f"emulating: UR5 on {hardware.ur5.lcm_url} ({hardware.ur5.status_channel} out, "
+          f"{hardware.ur5.command_channel} in), Net F/T RDT on {hardware.ft.address}:"
+          f"{hardware.ft.port}", flush=True)
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(1.0)
+    simulator.Initialize()
+    end = math.inf if args.duration is None else args.duration
+    try:
+        while simulator.get_context().get_time() < end:
+            simulator.AdvanceTo(min(simulator.get_context().get_time() + 1.0, end))
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
+            "emulate": _emulate}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,7 +17,8 @@ Inputs (each the station output of the same name): ``omega.x_T``, ``omega.xdot_T
 Device commands (each the station input of the same name): ``omega.f_cmd_T``, ``ur5.v_cmd``.
 Status, for logs and displays: ``f_add_T`` (3, N, the additional drilling force inside the
 command), ``fault`` (1, the haptic law's), ``velocity_limited`` (1), ``servo_fault`` (1, the
-servo's inputs not finite: the arm held), ``p_WD_des`` (3, m), ``f_sensor_T`` (3, N),
+servo's inputs not finite: the arm held), ``p_WD_des`` (3, m), ``depth_measured`` (1, m,
+the tip's depth along the plan from the measured joints), ``f_sensor_T`` (3, N),
 ``w`` (1) and, with attention, ``alpha``, ``alpha_raw`` (1), ``gaze`` (9), ``classified`` (4);
 in an interactive run ``setting`` (1, the index of the chosen w source).
 """
@@ -34,6 +35,7 @@ from ortho_drake.scenario import Scenario
 from ortho_drake.scene import GazeScene
 from ortho_drake.systems.affine_map import HapticToRobotMap
 from ortho_drake.systems.ft_sensor import FtToTaskForce
+from ortho_drake.systems.measured_depth import MeasuredDepth
 from ortho_drake.systems.shared_impedance import SharedImpedanceController
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
 from ortho_drake.w_source import add_w_source, uses_attention
@@ -97,6 +99,9 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     builder.ExportOutput(servo.GetOutputPort("velocity_limited"), "velocity_limited")
     builder.ExportOutput(servo.GetOutputPort("input_fault"), "servo_fault")
     builder.ExportOutput(amap.GetOutputPort("p_WD_des"), "p_WD_des")
+    depth = builder.AddNamedSystem("measured_depth", MeasuredDepth(geometry.X_WT))
+    builder.ConnectInput("ur5.q_measured", depth.get_input_port())
+    builder.ExportOutput(depth.get_output_port(), "depth_measured")
     builder.ExportOutput(to_task.GetOutputPort("f_sensor_T"), "f_sensor_T")
     builder.ExportOutput(source.w, "w")
     if source.pipeline is not None:

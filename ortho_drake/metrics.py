@@ -13,6 +13,8 @@ Per trial, from the logs of ``trial.simulate_trial`` (``trial_metrics``):
 
 ``trial_summary`` is what ``ortho-drake simulate`` prints: these metrics and
 ``depth_reached_m`` (the deepest cut), ``simulated_s`` and ``peak_handle_force_command_N``.
+With a real world (hardware) there is no ground truth: the tip's metrics are NaN and the depth
+reached is the measured one (``depth_measured``).
 
 Plots smooth force and velocity with a Savitzky-Golay filter of 1 s window (scipy), as the
 paper did.
@@ -43,17 +45,19 @@ def hand_impulse(t: np.ndarray, f_hand: np.ndarray, until: float = np.inf) -> fl
 def trial_metrics(logs: dict[str, np.ndarray]) -> dict[str, float]:
     """The study's metrics of one trial (module docstring)."""
     t = logs["t"]
-    p = logs["p_tip_T"]
     phase = distraction_window(logs)
     done = float(logs["completion_time"][0])
     out = {name: float("nan") for name in METRICS}
+    out["impulse_Ns"] = hand_impulse(t, logs["f_hand_T"], done if np.isfinite(done) else np.inf)
+    out["completion_time_s"] = done
+    if "p_tip_T" not in logs:  # a real world: no ground truth
+        return out
+    p = logs["p_tip_T"]
     if phase.any():
         q = p[phase]
         out["distraction_displacement_m"] = float(np.linalg.norm(q[-1] - q[0]))
         out["distraction_path_m"] = float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1)))
         out["distraction_std_m"] = float(np.sqrt(np.sum(np.var(q, axis=0))))
-    out["impulse_Ns"] = hand_impulse(t, logs["f_hand_T"], done if np.isfinite(done) else np.inf)
-    out["completion_time_s"] = done
     out["max_lateral_m"] = float(np.max(logs["lateral_offset"]))
     out["peak_thrust_N"] = float(np.max(logs["thrust"]))
     return out
@@ -61,7 +65,8 @@ def trial_metrics(logs: dict[str, np.ndarray]) -> dict[str, float]:
 
 def trial_summary(logs: dict[str, np.ndarray]) -> dict[str, float]:
     """The metrics with the depth reached, the simulated time and the peak force command."""
-    return {"depth_reached_m": float(np.max(logs["front"])),
+    depth = logs["front"] if "front" in logs else logs["depth_measured"]
+    return {"depth_reached_m": float(np.max(depth)),
             **trial_metrics(logs),
             "simulated_s": float(logs["t"][-1]),
             "peak_handle_force_command_N": float(np.max(np.linalg.norm(logs["f_cmd_T"],

@@ -4,7 +4,7 @@ One function so that a trial, the haptic demo and the gaze-only run start alike:
 Simulator configured by the scenario's ``SimulatorConfig`` (``ApplySimulatorConfig``), any
 Drake random element sampled from the scenario's seed (``Diagram.SetRandomContext``; the
 project's own noise is drawn from the seed when the Diagram is built, ``systems/noise.py``),
-then ``AdvanceTo``.
+then ``AdvanceTo``. With real devices (``hardware``) the run is paced at real time.
 
 A run that must watch itself (a trial ends when its hole is finished; a browser's Stop button)
 gives a ``check``: the run advances in chunks of ``check_every`` s and calls it after each, in
@@ -37,6 +37,8 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
     holds the logs)."""
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
+    if scenario.hardware.ur5.driver != "sim":
+        simulator.set_target_realtime_rate(1.0)  # real devices: the loop runs at their time
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
     simulator.Initialize()

@@ -136,7 +136,9 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
         builder.ExportOutput(omega.GetOutputPort(name), f"omega.{name}")
 
     if scenario.hardware.ur5.driver == "sim":
-        plant, scene_graph = _add_simulated_world(builder, scenario, geometry)
+        world = add_simulated_world(builder, scenario, geometry)
+        _export_simulated_world(builder, world)
+        plant, scene_graph = world.ur5.plant, world.ur5.scene_graph
     else:
         _add_real_world(builder, scenario, lcm)
         plant = scene_graph = None
@@ -157,35 +159,46 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
     return Station(diagram, plant, scene_graph, geometry)
 
 
-def _add_simulated_world(builder: DiagramBuilder, scenario: Scenario,
-                         geometry: TaskGeometry) -> tuple[MultibodyPlant, SceneGraph]:
-    """The simulated arm, bone and Mini40, with their device and truth ports exported."""
-    # ur5: the arm at the entry pose, its joints tracking speedj like the CB3 control box.
+@dataclass
+class SimulatedWorld:
+    """The simulated arm, bone and Mini40 inside a builder, by port."""
+
+    ur5: Ur5Hardware
+    ft_wrench: OutputPort  # ft.wrench_S
+    ft_saturated: OutputPort  # ft.saturated
+    truth: dict  # name (without "truth.") -> OutputPort
+
+
+def add_simulated_world(builder: DiagramBuilder, scenario: Scenario,
+                        geometry: TaskGeometry) -> SimulatedWorld:
+    """The simulated arm (at the entry pose, tracking speedj like the CB3 control box), the
+    drill-bone interaction on its tool and the Mini40 between flange and drill."""
     ur5 = add_ur5_hardware(builder, scenario, geometry.q0)
     plant, instance = ur5.plant, ur5.instance
-    builder.ExportInput(ur5.speedj.GetInputPort("v_cmd"), "ur5.v_cmd")
-    builder.ExportOutput(ur5.q_port, "ur5.q_measured")
-    builder.ExportOutput(ur5.v_port, "ur5.v_measured")
-
     # The bone: the drill-bone interaction on the tool (the world, so its state is truth).
     bone = builder.AddNamedSystem("drill_bone", DrillBoneForce(
         scenario.patient, geometry.X_WT, scenario.robot.time_step))
     builder.Connect(plant.get_state_output_port(instance), bone.GetInputPort("x"))
     builder.Connect(bone.GetOutputPort("generalized_force"),
                     plant.get_applied_generalized_force_input_port())
-    for name in TRUTH_PORTS:
-        builder.ExportOutput(bone.GetOutputPort(name), f"truth.{name}")
-    builder.ExportOutput(plant.get_body_poses_output_port(), "truth.body_poses")
-    builder.ExportOutput(ur5.scene_graph.get_query_output_port(), "truth.query_object")
-
-    # ft: the Mini40 between the flange and the drill.
+    truth = {name: bone.GetOutputPort(name) for name in TRUTH_PORTS}
+    truth["body_poses"] = plant.get_body_poses_output_port()
+    truth["query_object"] = ur5.scene_graph.get_query_output_port()
     ft = builder.AddNamedSystem("ft", FtSensor(scenario.ft_sensor, scenario.seed,
                                                scenario.protocol.duration))
     builder.Connect(bone.GetOutputPort("wrench_W"), ft.GetInputPort("bone_wrench_W"))
     builder.Connect(ur5.q_port, ft.GetInputPort("q"))
-    builder.ExportOutput(ft.GetOutputPort("wrench_S"), "ft.wrench_S")
-    builder.ExportOutput(ft.GetOutputPort("saturated"), "ft.saturated")
-    return plant, ur5.scene_graph
+    return SimulatedWorld(ur5, ft.GetOutputPort("wrench_S"), ft.GetOutputPort("saturated"), truth)
+
+
+def _export_simulated_world(builder: DiagramBuilder, world: SimulatedWorld) -> None:
+    builder.ExportInput(world.ur5.speedj.GetInputPort("v_cmd"), "ur5.v_cmd")
+    builder.ExportOutput(world.ur5.q_port, "ur5.q_measured")
+    builder.ExportOutput(world.ur5.v_port, "ur5.v_measured")
+    builder.ExportOutput(world.ft_wrench, "ft.wrench_S")
+    builder.ExportOutput(world.ft_saturated, "ft.saturated")
+    for name, port in world.truth.items():
+        builder.ExportOutput(port, f"truth.{name}")
 
 
 def _add_real_world(builder: DiagramBuilder, scenario: Scenario, lcm: DrakeLcm | None) -> None:

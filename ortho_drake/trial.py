@@ -35,14 +35,15 @@ SETTLE = 2.0  # s simulated after the hole is finished
 # (``omega.x_T`` -> ``x_T``), except those in ``LOG_NAMES``.
 LOGGED = {
     "station": ("omega.x_T", "omega.xdot_T", "omega.force_saturated", "ur5.q_measured",
-                "ur5.v_measured", "ft.wrench_S", "ft.saturated", "truth.thrust", "truth.depth",
+                "ur5.v_measured", "ur5.status", "ft.wrench_S", "ft.saturated", "ft.status",
+                "truth.thrust", "truth.depth",
                 "truth.front", "truth.layer", "truth.lateral_offset", "truth.p_tip_T"),
     "controller": ("omega.f_cmd_T", "ur5.v_cmd", "f_add_T", "fault", "velocity_limited",
-                   "p_WD_des", "f_sensor_T", "w", "alpha", "alpha_raw", "gaze", "classified",
-                   "setting"),
+                   "servo_fault", "p_WD_des", "depth_measured", "f_sensor_T", "w", "alpha",
+                   "alpha_raw", "gaze", "classified", "setting"),
     "participant": ("participant.f_hand_T", "hand_push", "attending", "gaze_truth"),
 }
-LOG_NAMES = {"ft.saturated": "ft_saturated"}
+LOG_NAMES = {"ft.saturated": "ft_saturated", "ur5.status": "ur5_status", "ft.status": "ft_status"}
 # Logged only when the controller uses attention (a shared or interactive run).
 ATTENTION_LOGS = ("alpha", "alpha_raw", "gaze", "classified", "gaze_truth")
 
@@ -86,12 +87,11 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     if interactive and meshcat is None:
         raise ValueError("build_trial: interactive = True needs a meshcat (the browser's "
                          "controls drive the trial)")
-    if scenario.hardware.ur5.driver != "sim":
+    real_world = scenario.hardware.ur5.driver != "sim"
+    if real_world and meshcat is not None:
         raise ScenarioError(
-            f"hardware.ur5.driver = {scenario.hardware.ur5.driver!r}: a trial simulates the "
-            "participant, whose depth cue is the simulated world's; with a real arm build the "
-            "station and the controller (make_station, make_controller) and connect them by "
-            "port name (the hardware runner is not part of this version)")
+            f"hardware.ur5.driver = {scenario.hardware.ur5.driver!r}: Meshcat draws the "
+            "simulated world, and this trial's world is real")
     controls = meshcat if interactive else None
     geometry = task_geometry(scenario)
     scene = GazeScene(scenario.scene, geometry)
@@ -106,6 +106,11 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     connect_by_name(builder, controller.diagram, station.diagram)
     connect_by_name(builder, station.diagram, participant)
     connect_by_name(builder, participant, station.diagram)
+    if real_world:
+        # No simulated world to tell the depth: the participant sees the measured one, as the
+        # AR display would show it.
+        builder.Connect(controller.diagram.GetOutputPort("depth_measured"),
+                        participant.GetInputPort("truth.depth"))
 
     if interactive:
         from ortho_drake.meshcat_controls import MeshcatPush
@@ -144,8 +149,12 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
     ``stop()`` returning True (a Meshcat Stop button) ends it early; ``progress(t)`` is told
     the simulated time every second. Returns the logs, with ``completion_time`` (NaN if the
     hole was not finished)."""
+    # The hole is done by the world's depth, or by the measured one when the world is real.
     st = trial.subsystem("station")
-    depth_port = st.GetOutputPort("truth.depth")
+    if not st.HasOutputPort("truth.depth"):
+        st = trial.subsystem("controller")
+    depth_port = st.GetOutputPort("truth.depth" if st.HasOutputPort("truth.depth")
+                                  else "depth_measured")
     target = scenario.protocol.target_depth - scenario.protocol.completion_tolerance
     done_at: list[float] = []
     contexts = []  # the station's context, looked up once (the Simulator keeps one context)

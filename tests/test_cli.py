@@ -86,6 +86,11 @@ def _cases(tmp_path):
         "haptic demo with gaze": (["haptic-demo", "--scenario_text",
                                    "{gaze_replay: example_gaze.csv}"],
                                   "the haptic demo has no gaze"),
+        "one world, half real": (["simulate", "--scenario_text",
+                                  "{hardware: {ur5: {driver: lcm}}}"],
+                                 "hardware.ur5.driver = 'lcm' with hardware.ft.driver = 'sim'"),
+        "emulate a simulated world": (["emulate"], "emulate: the scenario's hardware.ur5.driver "
+                                                   "is 'sim'"),
     }
 
 
@@ -94,7 +99,8 @@ CASES = ("yaml syntax", "unknown key", "out of range", "missing scenario file",
          "missing gaze csv", "nan timestamp", "valid not 0 or 1", "nan eye position",
          "timestamps not increasing", "replay unused by setting", "unwritable --out",
          "unwritable --record", "--graphviz a folder", "bad setting", "study participants",
-         "study replay", "haptic demo with gaze")
+         "study replay", "haptic demo with gaze", "one world, half real",
+         "emulate a simulated world")
 
 
 @pytest.mark.parametrize("case", CASES)

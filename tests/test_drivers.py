@@ -26,6 +26,7 @@ from ortho_drake.drivers.ur5_lcm import (
 from ortho_drake.geometry import task_geometry
 from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
 from ortho_drake.scenario import load_scenario
+from ortho_drake.station import add_ur5_hardware
 
 LCM_DIR = Path(lcmtypes.__file__).parent
 
@@ -67,7 +68,8 @@ def _driver_and_emulator(v_cmd):
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
     driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001)
-    ur5, receiver = add_ur5_lcm_emulator(builder, s, q0, lcm)
+    ur5 = add_ur5_hardware(builder, s, q0)
+    receiver = add_ur5_lcm_emulator(builder, s.hardware.ur5, ur5, lcm, s.robot.time_step)
     source = builder.AddSystem(ConstantVectorSource(np.asarray(v_cmd, float)))
     builder.Connect(source.get_output_port(), driver.v_cmd)
     logs = {}
@@ -277,7 +279,8 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     controller = builder.AddNamedSystem("controller", make_controller(s, geometry).diagram)
     connect_by_name(builder, station, controller)
     connect_by_name(builder, controller, station)
-    ur5, _ = add_ur5_lcm_emulator(builder, s, geometry.q0, lcm)
+    ur5 = add_ur5_hardware(builder, s, geometry.q0)
+    add_ur5_lcm_emulator(builder, s.hardware.ur5, ur5, lcm, s.robot.time_step)
     arm = builder.AddSystem(VectorLogSink(12, 0.01))
     builder.Connect(ur5.plant.get_state_output_port(ur5.instance), arm.get_input_port())
     target = builder.AddSystem(VectorLogSink(3, 0.01))

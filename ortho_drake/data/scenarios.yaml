@@ -32,3 +32,13 @@ human_lumbar:
       - {name: cortical, thickness: 0.0012, density: 1.8}
       - {name: cancellous, thickness: 0.036, density: 0.3}
       - {name: far_cortical, thickness: 0.0012, density: 1.8}
+
+# Full robot control on "hardware" that stays on this machine: the UR5 over LCM (multicast,
+# ttl=0) and the Mini40 as a Net F/T box on 127.0.0.1:49152. Run `ortho-drake emulate` with
+# this scenario in one terminal and `ortho-drake simulate` with it in another (README, "On
+# hardware"). For the real kit change the LCM URL and the box's address and calibration.
+emulated_hardware:
+  setting: robot
+  hardware:
+    ur5: {driver: lcm, lcm_url: "udpm://239.255.76.67:7667?ttl=0"}
+    ft: {driver: netft, address: 127.0.0.1, port: 49152}

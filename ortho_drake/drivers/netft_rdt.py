@@ -112,3 +112,57 @@ class NetFtReceiver(LeafSystem):
             discrete_state.set_value(self._saturated, [1.0 if record[0] != 0 else 0.0])
         discrete_state.set_value(self._newest, [newest, arrived])
         discrete_state.set_value(self._status, [t - arrived, word, records, bad, gaps, late])
+
+
+class NetFtServer(LeafSystem):
+    """The Net F/T box's side of RDT, for the emulator: input ``wrench_S`` (6, N and N*m) and
+    ``saturated`` (1). Bound to ``config.address``:``config.port``; every ``period`` it answers
+    the requests that have arrived (start streaming, stop, software bias) and, while streaming,
+    sends the requester one record of the input in counts (status 0, or 0x00010000 while
+    saturated), with a software bias subtracted if one was asked for."""
+
+    SATURATED = 0x00010000
+
+    def __init__(self, config: FtDriverConfig, period: float):
+        super().__init__()
+        self._scale = np.r_[np.full(3, config.counts_per_force),
+                            np.full(3, config.counts_per_torque)]
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.bind((config.address, config.port))
+        self.socket.setblocking(False)
+        self.client = None
+        self.sequence = 0
+        self.bias = np.zeros(6)
+        self._wrench = self.DeclareVectorInputPort("wrench_S", 6)
+        self._saturated = self.DeclareVectorInputPort("saturated", 1)
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._serve)
+
+    def _serve(self, context):
+        wrench = self._wrench.Eval(context)
+        while True:
+            try:
+                data, sender = self.socket.recvfrom(64)
+            except (BlockingIOError, InterruptedError):
+                break
+            if len(data) != REQUEST.size:
+                continue
+            header, command, _ = REQUEST.unpack(data)
+            if header != HEADER:
+                continue
+            if command == START_STREAMING:
+                self.client = sender
+            elif command == STOP:
+                self.client = None
+            elif command == SET_SOFTWARE_BIAS:
+                self.bias = np.asarray(wrench, float).copy()
+        if self.client is None:
+            return
+        self.sequence += 1
+        status = self.SATURATED if self._saturated.Eval(context)[0] > 0.5 else 0
+        counts = np.round((wrench - self.bias) * self._scale).astype(np.int64)
+        counts = np.clip(counts, -2**31, 2**31 - 1)
+        try:
+            self.socket.sendto(RECORD.pack(self.sequence, self.sequence, status, *counts.tolist()),
+                               self.client)
+        except OSError:
+            pass  # the client went away; it asks again when it comes back

@@ -15,7 +15,8 @@ The driver side (the station's ``ur5`` device with ``hardware.ur5.driver: lcm``)
   velocity (the robot stops) and counted.
 
 The emulator side (``add_ur5_lcm_emulator``): the simulated arm of the station
-(``station.add_ur5_hardware``) taking ``lcmt_ur_command`` and publishing ``lcmt_ur_status``,
+(``station.add_ur5_hardware``) taking ``lcmt_ur_command`` and publishing ``lcmt_ur_status``
+(``ortho_drake/emulator.py`` runs it with the rest of the simulated world),
 with the control box's own rule that a velocity command older than ``command_timeout`` is
 replaced by zero (speedj's time argument on the real controller).
 """
@@ -33,7 +34,7 @@ from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 
 from ortho_drake.drivers.raw_lcm import RawLcmMessage
 from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
-from ortho_drake.scenario import Scenario, Ur5DriverConfig
+from ortho_drake.scenario import Ur5DriverConfig
 
 ROBOT_MODE_RUNNING = lcmt_ur_status.kRunning
 _DECODE_ERRORS = (ValueError, struct.error, IndexError, TypeError)
@@ -214,20 +215,17 @@ class Ur5StatusSender(LeafSystem):
         output.set_value(status)
 
 
-def add_ur5_lcm_emulator(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray, lcm,
-                         status_period: float = 0.002, command_timeout: float = 0.1):
-    """The simulated UR5 (``station.add_ur5_hardware``) speaking drake-ur-driver's messages on
-    ``lcm``: commands in on ``hardware.ur5.command_channel``, status out every
-    ``status_period`` on ``status_channel``. Returns the ``Ur5Hardware`` and the command
+def add_ur5_lcm_emulator(builder: DiagramBuilder, config: Ur5DriverConfig, ur5, lcm,
+                         period: float, status_period: float = 0.002,
+                         command_timeout: float = 0.1) -> Ur5CommandReceiver:
+    """Puts the simulated arm ``ur5`` (a ``station.Ur5Hardware``) behind drake-ur-driver's
+    messages on ``lcm``: commands in on ``config.command_channel`` (polled every ``period``),
+    status out every ``status_period`` on ``config.status_channel``. Returns the command
     receiver."""
-    from ortho_drake.station import add_ur5_hardware
-
-    config = scenario.hardware.ur5
-    ur5 = add_ur5_hardware(builder, scenario, q0)
     subscriber = builder.AddNamedSystem("emulator_command_subscriber", LcmSubscriberSystem.Make(
         config.command_channel, RawLcmMessage, lcm))
     receiver = builder.AddNamedSystem("emulator_command", Ur5CommandReceiver(
-        scenario.robot.time_step, command_timeout))
+        period, command_timeout))
     builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
     builder.Connect(receiver.GetOutputPort("v_cmd"), ur5.speedj.GetInputPort("v_cmd"))
     sender = builder.AddNamedSystem("emulator_status", Ur5StatusSender())
@@ -235,4 +233,4 @@ def add_ur5_lcm_emulator(builder: DiagramBuilder, scenario: Scenario, q0: np.nda
     publisher = builder.AddNamedSystem("emulator_status_publisher", LcmPublisherSystem.Make(
         config.status_channel, lcmt_ur_status, lcm, publish_period=status_period))
     builder.Connect(sender.get_output_port(), publisher.get_input_port())
-    return ur5, receiver
+    return receiver
