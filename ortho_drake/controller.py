@@ -20,7 +20,10 @@ command), ``fault`` (1, the haptic law's), ``velocity_limited`` (1), ``servo_fau
 servo's inputs not finite: the arm held), ``p_WD_des`` (3, m), ``depth_measured`` (1, m,
 the tip's depth along the plan from the measured joints), ``f_sensor_T`` (3, N),
 ``w`` (1) and, with attention, ``alpha``, ``alpha_raw`` (1), ``gaze`` (9), ``classified`` (4);
-in an interactive run ``setting`` (1, the index of the chosen w source).
+in an interactive run ``setting`` (1, the index of the chosen w source). With real devices
+(the scenario's ``hardware``) it also reads ``ur5.status`` and ``ft.status`` and outputs
+``safe`` (1) and ``safety_reasons`` (3): the stream watchdog's safe state, which gates w and the
+joint velocity command (systems/stream_watchdog.py).
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from pydrake.geometry import Meshcat
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
 from ortho_drake.geometry import TaskGeometry, task_geometry
 from ortho_drake.scenario import Scenario
@@ -37,6 +41,7 @@ from ortho_drake.systems.affine_map import HapticToRobotMap
 from ortho_drake.systems.ft_sensor import FtToTaskForce
 from ortho_drake.systems.measured_depth import MeasuredDepth
 from ortho_drake.systems.shared_impedance import SharedImpedanceController
+from ortho_drake.systems.stream_watchdog import StreamWatchdog, safe_gate
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
 from ortho_drake.w_source import add_w_source, uses_attention
 
@@ -86,14 +91,17 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     if attention and scene is None:
         scene = GazeScene(scenario.scene, geometry)
     source = add_w_source(builder, scenario, scene if attention else None, meshcat)
-    builder.Connect(source.w, impedance.GetInputPort("w"))
+    w, v_cmd = source.w, servo.GetOutputPort("v_cmd")
+    if scenario.hardware.ur5.driver != "sim":
+        w, v_cmd = _add_watchdog(builder, scenario, w, v_cmd)
+    builder.Connect(w, impedance.GetInputPort("w"))
     if source.pipeline is not None:
         builder.ExportInput(source.pipeline.GetInputPort("gaze_sample"), "gaze.sample")
         builder.ConnectInput("omega.x_T", source.pipeline.GetInputPort("x_T"))
 
     # Device commands out, then status.
     builder.ExportOutput(impedance.GetOutputPort("f_cmd_T"), "omega.f_cmd_T")
-    builder.ExportOutput(servo.GetOutputPort("v_cmd"), "ur5.v_cmd")
+    builder.ExportOutput(v_cmd, "ur5.v_cmd")
     for name in ("f_add_T", "fault"):
         builder.ExportOutput(impedance.GetOutputPort(name), name)
     builder.ExportOutput(servo.GetOutputPort("velocity_limited"), "velocity_limited")
@@ -103,7 +111,7 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     builder.ConnectInput("ur5.q_measured", depth.get_input_port())
     builder.ExportOutput(depth.get_output_port(), "depth_measured")
     builder.ExportOutput(to_task.GetOutputPort("f_sensor_T"), "f_sensor_T")
-    builder.ExportOutput(source.w, "w")
+    builder.ExportOutput(w, "w")
     if source.pipeline is not None:
         for name in ("alpha", "alpha_raw", "gaze", "classified"):
             builder.ExportOutput(source.pipeline.GetOutputPort(name), name)
@@ -112,3 +120,28 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     diagram = builder.Build()
     diagram.set_name("controller")
     return Controller(diagram, geometry, source.names)
+
+
+def _add_watchdog(builder: DiagramBuilder, scenario: Scenario, w: OutputPort,
+                  v_cmd: OutputPort) -> tuple[OutputPort, OutputPort]:
+    """Real devices: the stream watchdog (systems/stream_watchdog.py) reads the drivers' status
+    ports and, while it holds the safe state, w is 0 and the joint velocity command zero.
+    Returns the gated (w, v_cmd). Its latch is reset only by a new run for now (its ``reset``
+    input is held at 0)."""
+    watchdog = builder.AddNamedSystem("watchdog", StreamWatchdog(
+        scenario.hardware, scenario.robot.time_step))
+    builder.ExportInput(watchdog.GetInputPort("ur5.status"), "ur5.status")
+    builder.ExportInput(watchdog.GetInputPort("ft.status"), "ft.status")
+    no_reset = builder.AddNamedSystem("watchdog_reset", ConstantVectorSource([0.0]))
+    builder.Connect(no_reset.get_output_port(), watchdog.GetInputPort("reset"))
+    gated = []
+    for name, port in (("w", w), ("v_cmd", v_cmd)):
+        mux = builder.AddNamedSystem(f"{name}_and_safe", Multiplexer([port.size(), 1]))
+        gate = builder.AddNamedSystem(f"{name}_gate", safe_gate(port.size()))
+        builder.Connect(port, mux.get_input_port(0))
+        builder.Connect(watchdog.GetOutputPort("safe"), mux.get_input_port(1))
+        builder.Connect(mux.get_output_port(), gate.get_input_port())
+        gated.append(gate.get_output_port())
+    builder.ExportOutput(watchdog.GetOutputPort("safe"), "safe")
+    builder.ExportOutput(watchdog.GetOutputPort("reasons"), "safety_reasons")
+    return gated[0], gated[1]

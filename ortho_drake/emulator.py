@@ -23,10 +23,11 @@ from ortho_drake.station import add_simulated_world
 
 
 def build_emulator(scenario: Scenario, geometry: TaskGeometry | None = None,
-                   lcm: DrakeLcm | None = None, status_period: float = 0.002) -> Diagram:
+                   lcm: DrakeLcm | None = None, status_period: float | None = None) -> Diagram:
     """The emulator Diagram for ``scenario`` (its ``hardware`` section says where to speak);
     ``lcm`` defaults to a DrakeLcm on ``hardware.ur5.lcm_url``; the arm's status goes out
-    every ``status_period`` s (500 Hz, an e-series rate)."""
+    every ``status_period`` s (default the command period: a CB3 runs both at 125 Hz)."""
+    status_period = status_period or scenario.hardware.ur5.command_period
     geometry = geometry or task_geometry(scenario)
     hardware = scenario.hardware
     lcm = lcm or DrakeLcm(hardware.ur5.lcm_url)

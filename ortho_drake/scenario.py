@@ -438,8 +438,9 @@ class FtDriverConfig:
     # the load at start, the tool's weight included: the controller's gravity compensation
     # assumes an unbiased sensor, so leave this off unless that is accounted for).
     bias_at_start: bool = False
-    # A reading older than this is stale, s (the ft.age port says how old it is).
-    timeout: float = _num(0.01, "s", lo=0.0, lo_open=True)
+    # A reading older than this is stale, s (ft.status says how old it is): 50 records at
+    # 1 kHz, long enough for a loaded PC's hiccups, short against the drill's ~0.3 mm/s feed.
+    timeout: float = _num(0.05, "s", lo=0.0, lo_open=True)
 
 
 @dc.dataclass

@@ -40,7 +40,7 @@ LOGGED = {
                 "truth.front", "truth.layer", "truth.lateral_offset", "truth.p_tip_T"),
     "controller": ("omega.f_cmd_T", "ur5.v_cmd", "f_add_T", "fault", "velocity_limited",
                    "servo_fault", "p_WD_des", "depth_measured", "f_sensor_T", "w", "alpha",
-                   "alpha_raw", "gaze", "classified", "setting"),
+                   "alpha_raw", "gaze", "classified", "setting", "safe", "safety_reasons"),
     "participant": ("participant.f_hand_T", "hand_push", "attending", "gaze_truth"),
 }
 LOG_NAMES = {"ft.saturated": "ft_saturated", "ur5.status": "ur5_status", "ft.status": "ft_status"}

@@ -271,7 +271,8 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     server = _RdtServer()
     s = load_scenario(scenario_text=(
         "{setting: robot, hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
-        f"ft: {{driver: netft, address: 127.0.0.1, port: {server.port}}}}}}}"))
+        # One record is sent below: the reading must stay fresh for the whole run.
+        f"ft: {{driver: netft, address: 127.0.0.1, port: {server.port}, timeout: 10.0}}}}}}"))
     geometry = task_geometry(s)
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
@@ -322,3 +323,40 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     assert moved @ axis > 1e-4
     assert np.linalg.norm(moved - (moved @ axis) * axis) < 1e-5
     assert np.max(np.linalg.norm(tips[50:] - p_des[50:], axis=1)) < 1e-3
+
+
+def test_watchdog_latches_each_stale_stream_until_reset():
+    from ortho_drake.systems.stream_watchdog import REASONS, StreamWatchdog
+
+    hardware = load_scenario(scenario_text="{hardware: {ft: {timeout: 0.01}}}").hardware
+    watchdog = StreamWatchdog(hardware, 0.001)
+    sim = Simulator(watchdog)
+    ctx = sim.get_mutable_context()
+
+    def step(ur5_age, ft_age, mode=7.0, reset=0.0, ur5_good=1.0, ft_records=1.0):
+        watchdog.GetInputPort("ur5.status").FixValue(ctx, [ur5_age, mode, ur5_good, 0.0])
+        watchdog.GetInputPort("ft.status").FixValue(ctx, [ft_age, 0.0, ft_records, 0, 0, 0])
+        watchdog.GetInputPort("reset").FixValue(ctx, [reset])
+        sim.AdvanceTo(ctx.get_time() + 0.002)
+        flags = watchdog.GetOutputPort("reasons").Eval(ctx)
+        return watchdog.GetOutputPort("safe").Eval(ctx)[0], dict(zip(REASONS, flags,
+                                                                      strict=True))
+
+    assert step(0.008, 0.001) == (0.0, dict.fromkeys(REASONS, 0.0))
+    assert step(0.049, 0.0099)[0] == 0.0  # just inside both limits
+    safe, flags = step(0.051, 0.001)
+    assert safe == 1.0 and flags["ur5_stale"] == 1.0 and flags["ft_stale"] == 0.0
+    safe, flags = step(0.001, 0.001)  # fresh again: still latched
+    assert safe == 1.0 and flags["ur5_stale"] == 1.0
+    assert step(0.001, 0.001, reset=1.0)[0] == 0.0  # reset with the rule clear
+    safe, flags = step(0.001, 0.02, reset=1.0)  # a reset does not clear a rule that holds
+    assert safe == 1.0 and flags["ft_stale"] == 1.0
+    assert step(0.001, 0.001, reset=1.0)[0] == 0.0
+    safe, flags = step(0.001, 0.001, mode=5.0)  # robot idle (protective stop, e-stop)
+    assert safe == 1.0 and flags["ur5_not_running"] == 1.0
+    assert step(0.001, 0.001, reset=1.0)[0] == 0.0
+    # No stream at all: tolerated until the startup timeout (5 s), then stale.
+    assert step(np.inf, np.inf, ur5_good=0.0, ft_records=0.0)[0] == 0.0
+    sim.AdvanceTo(5.0)
+    safe, flags = step(np.inf, np.inf, ur5_good=0.0, ft_records=0.0)
+    assert safe == 1.0 and flags["ur5_stale"] == flags["ft_stale"] == 1.0

@@ -17,8 +17,10 @@ from ortho_drake.trial import run_trial
 
 # A shorter hole than the study's keeps the real-time run short; the loop is the same.
 HOLE = "protocol: {target_depth: 0.006, distraction_depth: 0.003, distraction_duration: 2.0}"
-HARDWARE = ("hardware: {ur5: {driver: lcm, lcm_url: 'udpm://239.255.76.67:7667?ttl=0'}, "
-            "ft: {driver: netft, address: 127.0.0.1, port: 49152}}")
+# Staleness limits of 0.1 s: two processes on a loaded CI machine may pause for tens of ms.
+URL = "udpm://239.255.76.67:7667?ttl=0"
+HARDWARE = (f"hardware: {{ur5: {{driver: lcm, lcm_url: '{URL}', status_timeout: 0.1}}, "
+            "ft: {driver: netft, address: 127.0.0.1, port: 49152, timeout: 0.1}}")
 
 
 def _namespace_available() -> bool:
@@ -63,3 +65,58 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
     assert hardware["impulse_Ns"] == pytest.approx(sim["impulse_Ns"], rel=0.05)
     # The hardware run saw no ground truth: its tip metrics are unknown, not made up.
     assert np.isnan(hardware["peak_thrust_N"]) and np.isnan(hardware["max_lateral_m"])
+
+
+WAIT_FOR_COMMAND = (f"import lcm; l = lcm.LCM('{URL}'); got = []; "
+                    "l.subscribe('UR_ROBOT_COMMAND', lambda c, d: got.append(1)); "
+                    "[l.handle_timeout(100) for _ in range(600) if not got]")
+
+
+@pytest.mark.skipif(not _namespace_available(),
+                    reason="needs root, unshare and ip to make a private network namespace")
+def test_killing_the_emulator_stops_the_arm_and_the_stop_stays_after_a_restart(tmp_path):
+    """The devices go silent mid-run (the emulator killed): zero joint velocity within two
+    status periods past the staleness limit, the stale streams reported; the emulator back:
+    the safe state holds (it waits for a reset)."""
+    protocol = "protocol: {duration: 12.0, distraction_duration: 2.0}"
+    text = f"{{setting: robot, {protocol}, {HARDWARE}}}"
+    python = sys.executable
+    emulate = f'{python} -m ortho_drake.cli emulate --scenario_text "{text}"'
+    script = textwrap.dedent(f"""
+        ip link set lo up
+        ip route add 224.0.0.0/4 dev lo
+        {emulate} > {tmp_path}/emulator1.log 2>&1 &
+        EMULATOR=$!
+        {python} -m ortho_drake.cli simulate --quiet --scenario_text "{text}" \
+            --out {tmp_path}/hw > {tmp_path}/hardware.log 2>&1 &
+        HARDWARE=$!
+        {python} -c "{WAIT_FOR_COMMAND}"
+        sleep 3
+        kill $EMULATOR
+        sleep 1
+        {emulate} > {tmp_path}/emulator2.log 2>&1 &
+        EMULATOR=$!
+        wait $HARDWARE
+        STATUS=$?
+        kill $EMULATOR
+        exit $STATUS
+    """)
+    result = subprocess.run(["unshare", "-n", "sh", "-c", script], capture_output=True,
+                            text=True, timeout=240)
+    logs = {p.name: p.read_text() for p in tmp_path.glob("*.log")}
+    assert result.returncode == 0, (result.stderr, logs)
+    with np.load(tmp_path / "hw" / "trial.npz") as npz:
+        t, age = npz["t"], npz["ur5_status"][:, 0]
+        safe, reasons, v_cmd = npz["safe"][:, 0], npz["safety_reasons"], npz["v_cmd"]
+    moving = np.max(np.abs(v_cmd), axis=1) > 0.0
+    assert moving[: np.argmax(safe > 0.5)].any()  # it drove before the streams went silent
+    limit, status_period = 0.1, 0.008
+    stale = np.flatnonzero(age > limit)
+    assert stale.size, "the status never went stale: was the emulator killed?"
+    t_limit = t[stale[0]]
+    after = t >= t_limit + 2 * status_period
+    assert not moving[after].any()
+    assert np.all(safe[after] == 1.0)
+    assert reasons[-1].tolist()[:2] == [1.0, 1.0]  # the arm's and the sensor's streams
+    # The emulator came back (fresh statuses again) and the arm stays stopped: latched.
+    assert age[-1] < limit and safe[-1] == 1.0 and not moving[-1]

@@ -1,0 +1,79 @@
+"""StreamWatchdog: the safe state when a real device's stream goes stale (Drake C++).
+
+With real devices the controller's inputs come over links that can stop. Every ``period`` the
+watchdog reads the drivers' status ports and latches a fault flag per rule:
+
+- ``ur5_stale``: the arm's status is older than ``hardware.ur5.status_timeout`` (or none has
+  come within ``startup_timeout`` of the start);
+- ``ft_stale``: the F/T reading is older than ``hardware.ft.timeout`` (or none within the
+  UR5's ``startup_timeout``);
+- ``ur5_not_running``: the arm reports a robot mode other than running (7).
+
+A flag, once set, stays set until the ``reset`` input is 1 (and the rule no longer holds); while
+any is set ``safe`` is 1, and the controller then sends zero joint velocity and w = 0 (the
+surgeon has the handle; the robot does not move). The law is closed form: a discrete
+``SymbolicVectorSystem`` in Drake's C++.
+"""
+
+from __future__ import annotations
+
+from pydrake import symbolic as sym
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
+
+from ortho_drake.scenario import HardwareConfig
+
+REASONS = ("ur5_stale", "ft_stale", "ur5_not_running")
+
+
+def _law(hardware: HardwareConfig, period: float) -> SymbolicVectorSystem:
+    """State: the three latched flags. Input: [ur5.status (4), ft.status (6), reset (1)].
+    Output: [safe, flags (3)]."""
+    x = sym.MakeVectorContinuousVariable(3, "x")
+    u = sym.MakeVectorContinuousVariable(11, "u")
+    t = sym.Variable("t")
+    ur5_age, mode, ur5_good = u[0], u[1], u[2]
+    ft_age, ft_records = u[4], u[6]
+    reset = u[10]
+    startup = hardware.ur5.startup_timeout
+    rules = [
+        sym.if_then_else(ur5_good > 0.5, sym.if_then_else(ur5_age > hardware.ur5.status_timeout,
+                                                          1.0, 0.0),
+                         sym.if_then_else(t > startup, 1.0, 0.0)),
+        sym.if_then_else(ft_records > 0.5, sym.if_then_else(ft_age > hardware.ft.timeout,
+                                                            1.0, 0.0),
+                         sym.if_then_else(t > startup, 1.0, 0.0)),
+        sym.if_then_else(ur5_good > 0.5, sym.if_then_else(abs(mode - 7.0) > 0.5, 1.0, 0.0),
+                         0.0),
+    ]
+    update = [sym.if_then_else(reset > 0.5, rule, sym.max(x[i], rule))
+              for i, rule in enumerate(rules)]
+    safe = sym.max(x[0], sym.max(x[1], x[2]))
+    return SymbolicVectorSystem(time=t, state=x, input=u, dynamics=update,
+                                output=[safe, *x], time_period=period)
+
+
+class StreamWatchdog(Diagram):
+    """Inputs ``ur5.status`` (4), ``ft.status`` (6) (the drivers' ports) and ``reset`` (1).
+    Outputs ``safe`` (1) and ``reasons`` (3, the latched flags of ``REASONS``)."""
+
+    def __init__(self, hardware: HardwareConfig, period: float):
+        super().__init__()
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([4, 6, 1]))
+        law = builder.AddNamedSystem("law", _law(hardware, period))
+        outputs = builder.AddNamedSystem("outputs", Demultiplexer([1, 3]))
+        builder.Connect(inputs.get_output_port(), law.get_input_port())
+        builder.Connect(law.get_output_port(), outputs.get_input_port())
+        for i, name in enumerate(("ur5.status", "ft.status", "reset")):
+            builder.ExportInput(inputs.get_input_port(i), name)
+        builder.ExportOutput(outputs.get_output_port(0), "safe")
+        builder.ExportOutput(outputs.get_output_port(1), "reasons")
+        builder.BuildInto(self)
+
+
+def safe_gate(size: int) -> SymbolicVectorSystem:
+    """Input [value (size), safe (1)]; output the value, or zeros while safe is 1 (stateless)."""
+    u = sym.MakeVectorContinuousVariable(size + 1, "u")
+    return SymbolicVectorSystem(input=u, output=[sym.if_then_else(u[size] > 0.5, 0.0, u[i])
+                                                 for i in range(size)])
