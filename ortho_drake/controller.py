@@ -21,8 +21,8 @@ servo's inputs not finite: the arm held), ``p_WD_des`` (3, m), ``depth_measured`
 the tip's depth along the plan from the measured joints), ``f_sensor_T`` (3, N),
 ``w`` (1) and, with attention, ``alpha``, ``alpha_raw`` (1), ``gaze`` (9), ``classified`` (4);
 in an interactive run ``setting`` (1, the index of the chosen w source). With real devices
-(the scenario's ``hardware``) it also reads ``ur5.status`` and ``ft.status`` and outputs
-``safe`` (1) and ``safety_reasons`` (3): the stream watchdog's safe state, which gates w and the
+(the scenario's ``hardware``) it also reads their ``*.status`` ports and outputs ``safe`` (1)
+and ``safety_reasons`` (4): the stream watchdog's safe state, which gates w and the
 joint velocity command (systems/stream_watchdog.py).
 """
 
@@ -41,7 +41,7 @@ from ortho_drake.systems.affine_map import HapticToRobotMap
 from ortho_drake.systems.ft_sensor import FtToTaskForce
 from ortho_drake.systems.measured_depth import MeasuredDepth
 from ortho_drake.systems.shared_impedance import SharedImpedanceController
-from ortho_drake.systems.stream_watchdog import StreamWatchdog, safe_gate
+from ortho_drake.systems.stream_watchdog import FRESH, StreamWatchdog, safe_gate
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
 from ortho_drake.w_source import add_w_source, uses_attention
 
@@ -92,7 +92,7 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
         scene = GazeScene(scenario.scene, geometry)
     source = add_w_source(builder, scenario, scene if attention else None, meshcat)
     w, v_cmd = source.w, servo.GetOutputPort("v_cmd")
-    if scenario.hardware.ur5.driver != "sim":
+    if scenario.hardware.any_real():
         w, v_cmd = _add_watchdog(builder, scenario, w, v_cmd)
     builder.Connect(w, impedance.GetInputPort("w"))
     if source.pipeline is not None:
@@ -124,14 +124,21 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
 
 def _add_watchdog(builder: DiagramBuilder, scenario: Scenario, w: OutputPort,
                   v_cmd: OutputPort) -> tuple[OutputPort, OutputPort]:
-    """Real devices: the stream watchdog (systems/stream_watchdog.py) reads the drivers' status
-    ports and, while it holds the safe state, w is 0 and the joint velocity command zero.
-    Returns the gated (w, v_cmd). Its latch is reset only by a new run for now (its ``reset``
-    input is held at 0)."""
+    """Real devices: the stream watchdog (systems/stream_watchdog.py) reads the real drivers'
+    status ports (the gaze's only when w comes from it) and, while it holds the safe state, w
+    is 0 and the joint velocity command zero. Returns the gated (w, v_cmd). Its latch is reset
+    only by a new run for now (its ``reset`` input is held at 0)."""
     watchdog = builder.AddNamedSystem("watchdog", StreamWatchdog(
         scenario.hardware, scenario.robot.time_step))
-    builder.ExportInput(watchdog.GetInputPort("ur5.status"), "ur5.status")
-    builder.ExportInput(watchdog.GetInputPort("ft.status"), "ft.status")
+    real = {"ur5.status": scenario.hardware.ur5.driver != "sim",
+            "ft.status": scenario.hardware.ft.driver != "sim",
+            "gaze.status": scenario.hardware.gaze.driver != "sim" and uses_attention(scenario)}
+    for name, is_real in real.items():
+        if is_real:
+            builder.ExportInput(watchdog.GetInputPort(name), name)
+        else:  # a simulated device's stream is always fresh
+            fresh = builder.AddNamedSystem(f"fresh_{name}", ConstantVectorSource(FRESH[name]))
+            builder.Connect(fresh.get_output_port(), watchdog.GetInputPort(name))
     no_reset = builder.AddNamedSystem("watchdog_reset", ConstantVectorSource([0.0]))
     builder.Connect(no_reset.get_output_port(), watchdog.GetInputPort("reset"))
     gated = []

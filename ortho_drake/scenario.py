@@ -444,17 +444,35 @@ class FtDriverConfig:
 
 
 @dc.dataclass
+class GazeDriverConfig:
+    """Where the station's gaze comes from: ``"sim"`` (the simulated headset, or a replayed
+    recording) or ``"lcm"`` (``lcmt_gaze_sample`` messages from an app on the HoloLens 2)."""
+
+    driver: str = "sim"
+    lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"
+    channel: str = "GAZE_SAMPLE"
+    # A sample older than this is stale, s (gaze.status says how old): 6 samples at 30 Hz.
+    timeout: float = _num(0.2, "s", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
 class HardwareConfig:
     """Which devices are real. The arm, the bone and the F/T sensor are one world: ``ur5`` and
-    ``ft`` are both simulated or both real. (The omega.3 and the headset are simulated or
-    replayed for now.)"""
+    ``ft`` are both simulated or both real. The headset's gaze can be real with the rest
+    simulated. (The omega.3 is simulated for now.)"""
 
     ur5: Ur5DriverConfig = dc.field(default_factory=Ur5DriverConfig)
     ft: FtDriverConfig = dc.field(default_factory=FtDriverConfig)
+    gaze: GazeDriverConfig = dc.field(default_factory=GazeDriverConfig)
+
+    def any_real(self) -> bool:
+        """Whether any device is real (then the run is paced at real time and watched)."""
+        return self.ur5.driver != "sim" or self.gaze.driver != "sim"
 
 
 UR5_DRIVERS = ("sim", "lcm")
 FT_DRIVERS = ("sim", "netft")
+GAZE_DRIVERS = ("sim", "lcm")
 
 
 SETTINGS = ("robot", "human", "shared", "schedule")
@@ -546,6 +564,12 @@ def validate(s: Scenario) -> Scenario:
                             f"{UR5_DRIVERS}")
     if h.ft.driver not in FT_DRIVERS:
         raise ScenarioError(f"hardware.ft.driver = {h.ft.driver!r}: must be one of {FT_DRIVERS}")
+    if h.gaze.driver not in GAZE_DRIVERS:
+        raise ScenarioError(f"hardware.gaze.driver = {h.gaze.driver!r}: must be one of "
+                            f"{GAZE_DRIVERS}")
+    if h.gaze.driver != "sim" and s.gaze_replay:
+        raise ScenarioError(f"hardware.gaze.driver = {h.gaze.driver!r} and gaze_replay = "
+                            f"{s.gaze_replay!r}: the gaze comes from one of them, not both")
     if (h.ur5.driver == "sim") != (h.ft.driver == "sim"):
         raise ScenarioError(
             f"hardware.ur5.driver = {h.ur5.driver!r} with hardware.ft.driver = {h.ft.driver!r}: "

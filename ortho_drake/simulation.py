@@ -37,7 +37,7 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
     holds the logs)."""
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
-    if scenario.hardware.ur5.driver != "sim":
+    if scenario.hardware.any_real():
         simulator.set_target_realtime_rate(1.0)  # real devices: the loop runs at their time
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(scenario.seed))

@@ -20,7 +20,9 @@ With ``hardware.ur5.driver: lcm`` and ``hardware.ft.driver: netft`` the arm and 
 real (drake-ur-driver's LCM messages, ``drivers/ur5_lcm.py``; a Net F/T box's RDT stream,
 ``drivers/netft_rdt.py``) behind the same ports, plus ``ur5.status`` (4: status age s,
 robot_mode, good and bad messages) and ``ft.status`` (6: reading age s, the box's status word,
-records, bad, gaps, late); the world is then real, so there are no ``truth.*`` ports.
+records, bad, gaps, late); the world is then real, so there are no ``truth.*`` ports. With
+``hardware.gaze.driver: lcm`` the gaze is the headset's over LCM (``drivers/gaze_lcm.py``), with
+``gaze.status`` (3: sample age s, good, bad) and no ``participant.eye`` input.
 
 Simulation only:
   in  ``participant.f_hand_T`` (3, N, the participant's hand on the handle, haptic task frame);
@@ -42,10 +44,12 @@ from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, SceneGraph
 from pydrake.lcm import DrakeLcm
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.lcm import LcmInterfaceSystem
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import Demultiplexer, Saturation
 
+from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver
 from ortho_drake.drivers.netft_rdt import NetFtReceiver
+from ortho_drake.drivers.raw_lcm import RawLcmMessage
 from ortho_drake.drivers.ur5_lcm import add_ur5_lcm_driver
 from ortho_drake.geometry import TaskGeometry, task_geometry
 from ortho_drake.models.ur5 import EFFORT_LIMITS, add_ur5, kinematic_ur5
@@ -135,16 +139,26 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
     for name in ("x_T", "xdot_T", "theta", "force_saturated"):
         builder.ExportOutput(omega.GetOutputPort(name), f"omega.{name}")
 
+    lcms = _Lcms(builder, lcm)
     if scenario.hardware.ur5.driver == "sim":
         world = add_simulated_world(builder, scenario, geometry)
         _export_simulated_world(builder, world)
         plant, scene_graph = world.ur5.plant, world.ur5.scene_graph
     else:
-        _add_real_world(builder, scenario, lcm)
+        _add_real_world(builder, scenario, lcms.get(scenario.hardware.ur5.lcm_url))
         plant = scene_graph = None
 
-    # gaze: the headset measuring the participant's eyes, or a recording played back.
-    if scenario.gaze_replay:
+    # gaze: the headset measuring the participant's eyes, a recording played back, or the
+    # real headset's samples over LCM.
+    gaze_config = scenario.hardware.gaze
+    if gaze_config.driver == "lcm":
+        subscriber = builder.AddNamedSystem("gaze_subscriber", LcmSubscriberSystem.Make(
+            gaze_config.channel, RawLcmMessage, lcms.get(gaze_config.lcm_url)))
+        tracker = builder.AddNamedSystem("gaze", GazeLcmReceiver(scenario.robot.time_step))
+        builder.Connect(subscriber.get_output_port(), tracker.get_input_port())
+        builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
+        builder.ExportOutput(tracker.GetOutputPort("status"), "gaze.status")
+    elif scenario.gaze_replay:
         tracker = builder.AddNamedSystem("gaze", GazeReplaySource(
             load_gaze_csv(scenario.gaze_replay)))
         builder.ExportOutput(tracker.GetOutputPort("gaze_sample"), "gaze.sample")
@@ -201,11 +215,24 @@ def _export_simulated_world(builder: DiagramBuilder, world: SimulatedWorld) -> N
         builder.ExportOutput(port, f"truth.{name}")
 
 
-def _add_real_world(builder: DiagramBuilder, scenario: Scenario, lcm: DrakeLcm | None) -> None:
+class _Lcms:
+    """One DrakeLcm per URL (or the one given for all), each pumped by an LcmInterfaceSystem."""
+
+    def __init__(self, builder: DiagramBuilder, given: DrakeLcm | None):
+        self.builder, self.given, self.by_url = builder, given, {}
+
+    def get(self, url: str) -> DrakeLcm:
+        key = "given" if self.given is not None else url
+        if key not in self.by_url:
+            lcm = self.given or DrakeLcm(url)
+            self.builder.AddNamedSystem(f"lcm_{len(self.by_url)}", LcmInterfaceSystem(lcm))
+            self.by_url[key] = lcm
+        return self.by_url[key]
+
+
+def _add_real_world(builder: DiagramBuilder, scenario: Scenario, lcm: DrakeLcm) -> None:
     """The UR5 over LCM and the Mini40 through its Net F/T box, behind the same device ports."""
     hardware = scenario.hardware
-    lcm = lcm or DrakeLcm(hardware.ur5.lcm_url)
-    builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
     ur5 = add_ur5_lcm_driver(builder, hardware.ur5, lcm, scenario.robot.time_step)
     builder.ExportInput(ur5.v_cmd, "ur5.v_cmd")
     builder.ExportOutput(ur5.q_measured, "ur5.q_measured")

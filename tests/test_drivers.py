@@ -25,7 +25,7 @@ from ortho_drake.drivers.ur5_lcm import (
 )
 from ortho_drake.geometry import task_geometry
 from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
-from ortho_drake.scenario import load_scenario
+from ortho_drake.scenario import ScenarioError, load_scenario
 from ortho_drake.station import add_ur5_hardware
 
 LCM_DIR = Path(lcmtypes.__file__).parent
@@ -37,9 +37,11 @@ def test_shipped_lcm_python_is_lcm_gens_output(tmp_path):
     lcm_gen = str(lcm_gen) if lcm_gen.exists() else shutil.which("lcm-gen")
     sources = sorted(str(p) for p in LCM_DIR.glob("*.lcm"))
     subprocess.run([lcm_gen, "-p", "--ppath", str(tmp_path), *sources], check=True)
-    for generated in (tmp_path / "drake_ur_driver").glob("*.py"):
-        assert generated.read_text() == (LCM_DIR / "drake_ur_driver" / generated.name
-                                         ).read_text(), generated.name
+    generated = sorted(tmp_path.glob("*/*.py"))
+    assert {p.parent.name for p in generated} == {"drake_ur_driver", "ortho_drake_lcm"}
+    for path in generated:
+        shipped = LCM_DIR / path.parent.name / path.name
+        assert path.read_text() == shipped.read_text(), shipped
 
 
 def test_ur_types_have_drake_ur_drivers_fingerprints_and_layout():
@@ -333,9 +335,11 @@ def test_watchdog_latches_each_stale_stream_until_reset():
     sim = Simulator(watchdog)
     ctx = sim.get_mutable_context()
 
-    def step(ur5_age, ft_age, mode=7.0, reset=0.0, ur5_good=1.0, ft_records=1.0):
+    def step(ur5_age, ft_age, mode=7.0, reset=0.0, ur5_good=1.0, ft_records=1.0,
+             gaze_age=0.0, gaze_good=1.0):
         watchdog.GetInputPort("ur5.status").FixValue(ctx, [ur5_age, mode, ur5_good, 0.0])
         watchdog.GetInputPort("ft.status").FixValue(ctx, [ft_age, 0.0, ft_records, 0, 0, 0])
+        watchdog.GetInputPort("gaze.status").FixValue(ctx, [gaze_age, gaze_good, 0.0])
         watchdog.GetInputPort("reset").FixValue(ctx, [reset])
         sim.AdvanceTo(ctx.get_time() + 0.002)
         flags = watchdog.GetOutputPort("reasons").Eval(ctx)
@@ -355,8 +359,69 @@ def test_watchdog_latches_each_stale_stream_until_reset():
     safe, flags = step(0.001, 0.001, mode=5.0)  # robot idle (protective stop, e-stop)
     assert safe == 1.0 and flags["ur5_not_running"] == 1.0
     assert step(0.001, 0.001, reset=1.0)[0] == 0.0
+    safe, flags = step(0.001, 0.001, gaze_age=0.25)  # the headset silent for 0.25 s
+    assert safe == 1.0 and flags["gaze_stale"] == 1.0
+    assert step(0.001, 0.001, reset=1.0)[0] == 0.0
     # No stream at all: tolerated until the startup timeout (5 s), then stale.
-    assert step(np.inf, np.inf, ur5_good=0.0, ft_records=0.0)[0] == 0.0
+    silent = dict(ur5_good=0.0, ft_records=0.0, gaze_age=np.inf, gaze_good=0.0)
+    assert step(np.inf, np.inf, **silent)[0] == 0.0
     sim.AdvanceTo(5.0)
-    safe, flags = step(np.inf, np.inf, ur5_good=0.0, ft_records=0.0)
-    assert safe == 1.0 and flags["ur5_stale"] == flags["ft_stale"] == 1.0
+    safe, flags = step(np.inf, np.inf, **silent)
+    assert safe == 1.0
+    assert flags["ur5_stale"] == flags["ft_stale"] == flags["gaze_stale"] == 1.0
+
+
+def test_gaze_over_lcm_reaches_the_port_and_bad_samples_are_dropped():
+    from pydrake.systems.lcm import LcmSubscriberSystem
+
+    from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver, gaze_message
+    from ortho_drake.drivers.raw_lcm import RawLcmMessage
+    from ortho_drake.systems.gaze_replay import load_gaze_csv
+
+    samples = load_gaze_csv("example_gaze.csv")  # the shipped recording
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm))
+    subscriber = builder.AddSystem(LcmSubscriberSystem.Make("GAZE_SAMPLE", RawLcmMessage, lcm))
+    receiver = builder.AddSystem(GazeLcmReceiver(0.001))
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    sim = Simulator(builder.Build())
+    ctx = receiver.GetMyContextFromRoot(sim.get_mutable_context())
+    sample, status = receiver.GetOutputPort("sample"), receiver.GetOutputPort("status")
+    assert sample.Eval(ctx)[0] == -1.0 and sample.Eval(ctx)[1] == 0.0  # the placeholder
+    for row in samples[:5]:
+        lcm.Publish("GAZE_SAMPLE", gaze_message(row).encode())
+        sim.AdvanceTo(sim.get_context().get_time() + 0.002)
+        np.testing.assert_array_equal(sample.Eval(ctx), row)  # field for field
+    # Bad: garbage, a valid sample with a zero quaternion, one with a NaN direction, an old
+    # timestamp. None reaches the port; each is counted.
+    zero_q, nan_dir, old = samples[5].copy(), samples[5].copy(), samples[0].copy()
+    zero_q[1], zero_q[5:9] = 1.0, 0.0
+    nan_dir[1], nan_dir[12] = 1.0, np.nan
+    for data in (b"junk", gaze_message(zero_q).encode(), gaze_message(nan_dir).encode(),
+                 gaze_message(old).encode()):
+        lcm.Publish("GAZE_SAMPLE", data)
+        sim.AdvanceTo(sim.get_context().get_time() + 0.002)
+    np.testing.assert_array_equal(sample.Eval(ctx), samples[4])
+    age, good, bad = status.Eval(ctx)
+    assert (good, bad) == (5, 4) and age == pytest.approx(0.008, abs=1e-9)
+
+
+def test_shared_station_with_the_headset_over_lcm_has_its_ports():
+    from ortho_drake.controller import make_controller
+    from ortho_drake.station import make_station
+
+    s = load_scenario(scenario_text="{setting: shared, hardware: {gaze: {driver: lcm}}}")
+    station = make_station(s, lcm=DrakeLcm("memq://")).diagram
+    outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
+    inputs = {station.get_input_port(i).get_name() for i in range(station.num_input_ports())}
+    assert {"gaze.sample", "gaze.status", "truth.depth"} <= outputs  # the world still simulated
+    assert "participant.eye" not in inputs
+    controller = make_controller(s).diagram
+    needs = {controller.get_input_port(i).get_name()
+             for i in range(controller.num_input_ports())}
+    assert "gaze.status" in needs and "ur5.status" not in needs  # only the real stream watched
+    assert controller.HasOutputPort("safe")
+    with pytest.raises(ScenarioError, match="gaze comes from one of them"):
+        load_scenario(scenario_text="{gaze_replay: example_gaze.csv, "
+                                    "hardware: {gaze: {driver: lcm}}}")

@@ -117,6 +117,6 @@ def test_killing_the_emulator_stops_the_arm_and_the_stop_stays_after_a_restart(t
     after = t >= t_limit + 2 * status_period
     assert not moving[after].any()
     assert np.all(safe[after] == 1.0)
-    assert reasons[-1].tolist()[:2] == [1.0, 1.0]  # the arm's and the sensor's streams
+    assert reasons[-1].tolist() == [1.0, 1.0, 0.0, 0.0]  # the arm's and the sensor's streams
     # The emulator came back (fresh statuses again) and the arm stays stopped: latched.
     assert age[-1] < limit and safe[-1] == 1.0 and not moving[-1]

@@ -7,7 +7,12 @@ watchdog reads the drivers' status ports and latches a fault flag per rule:
   come within ``startup_timeout`` of the start);
 - ``ft_stale``: the F/T reading is older than ``hardware.ft.timeout`` (or none within the
   UR5's ``startup_timeout``);
-- ``ur5_not_running``: the arm reports a robot mode other than running (7).
+- ``ur5_not_running``: the arm reports a robot mode other than running (7);
+- ``gaze_stale``: the headset's newest sample is older than ``hardware.gaze.timeout`` (or none
+  within the startup timeout).
+
+A simulated device's stream cannot go stale: the controller feeds its input a constant fresh
+status.
 
 A flag, once set, stays set until the ``reset`` input is 1 (and the rule no longer holds); while
 any is set ``safe`` is 1, and the controller then sends zero joint velocity and w = 0 (the
@@ -23,18 +28,23 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVecto
 
 from ortho_drake.scenario import HardwareConfig
 
-REASONS = ("ur5_stale", "ft_stale", "ur5_not_running")
+REASONS = ("ur5_stale", "ft_stale", "ur5_not_running", "gaze_stale")
+STATUS_SIZES = {"ur5.status": 4, "ft.status": 6, "gaze.status": 3}
+# What a simulated device reports: fresh, running, one good message.
+FRESH = {"ur5.status": [0.0, 7.0, 1.0, 0.0], "ft.status": [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+         "gaze.status": [0.0, 1.0, 0.0]}
 
 
 def _law(hardware: HardwareConfig, period: float) -> SymbolicVectorSystem:
-    """State: the three latched flags. Input: [ur5.status (4), ft.status (6), reset (1)].
-    Output: [safe, flags (3)]."""
-    x = sym.MakeVectorContinuousVariable(3, "x")
-    u = sym.MakeVectorContinuousVariable(11, "u")
+    """State: the latched flags of ``REASONS``. Input: [ur5.status (4), ft.status (6),
+    gaze.status (3), reset (1)]. Output: [safe, flags]."""
+    x = sym.MakeVectorContinuousVariable(len(REASONS), "x")
+    u = sym.MakeVectorContinuousVariable(14, "u")
     t = sym.Variable("t")
     ur5_age, mode, ur5_good = u[0], u[1], u[2]
     ft_age, ft_records = u[4], u[6]
-    reset = u[10]
+    gaze_age, gaze_good = u[10], u[11]
+    reset = u[13]
     startup = hardware.ur5.startup_timeout
     rules = [
         sym.if_then_else(ur5_good > 0.5, sym.if_then_else(ur5_age > hardware.ur5.status_timeout,
@@ -45,27 +55,31 @@ def _law(hardware: HardwareConfig, period: float) -> SymbolicVectorSystem:
                          sym.if_then_else(t > startup, 1.0, 0.0)),
         sym.if_then_else(ur5_good > 0.5, sym.if_then_else(abs(mode - 7.0) > 0.5, 1.0, 0.0),
                          0.0),
+        sym.if_then_else(gaze_good > 0.5, sym.if_then_else(gaze_age > hardware.gaze.timeout,
+                                                           1.0, 0.0),
+                         sym.if_then_else(t > startup, 1.0, 0.0)),
     ]
     update = [sym.if_then_else(reset > 0.5, rule, sym.max(x[i], rule))
               for i, rule in enumerate(rules)]
-    safe = sym.max(x[0], sym.max(x[1], x[2]))
+    safe = sym.max(sym.max(x[0], x[1]), sym.max(x[2], x[3]))
     return SymbolicVectorSystem(time=t, state=x, input=u, dynamics=update,
                                 output=[safe, *x], time_period=period)
 
 
 class StreamWatchdog(Diagram):
-    """Inputs ``ur5.status`` (4), ``ft.status`` (6) (the drivers' ports) and ``reset`` (1).
-    Outputs ``safe`` (1) and ``reasons`` (3, the latched flags of ``REASONS``)."""
+    """Inputs ``ur5.status`` (4), ``ft.status`` (6), ``gaze.status`` (3) (the drivers' ports,
+    ``STATUS_SIZES``) and ``reset`` (1). Outputs ``safe`` (1) and ``reasons`` (4, the latched
+    flags of ``REASONS``)."""
 
     def __init__(self, hardware: HardwareConfig, period: float):
         super().__init__()
         builder = DiagramBuilder()
-        inputs = builder.AddNamedSystem("inputs", Multiplexer([4, 6, 1]))
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([*STATUS_SIZES.values(), 1]))
         law = builder.AddNamedSystem("law", _law(hardware, period))
-        outputs = builder.AddNamedSystem("outputs", Demultiplexer([1, 3]))
+        outputs = builder.AddNamedSystem("outputs", Demultiplexer([1, len(REASONS)]))
         builder.Connect(inputs.get_output_port(), law.get_input_port())
         builder.Connect(law.get_output_port(), outputs.get_input_port())
-        for i, name in enumerate(("ur5.status", "ft.status", "reset")):
+        for i, name in enumerate((*STATUS_SIZES, "reset")):
             builder.ExportInput(inputs.get_input_port(i), name)
         builder.ExportOutput(outputs.get_output_port(0), "safe")
         builder.ExportOutput(outputs.get_output_port(1), "reasons")
