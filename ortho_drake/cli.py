@@ -40,13 +40,14 @@ class UsageError(ValueError):
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     """The exceptions that are the user's mistakes, not the program's."""
+    from ortho_drake.drivers.omega_sdk import HardwareUnavailableError
     from ortho_drake.resources import MissingFileError
     from ortho_drake.study import StudyError
     from ortho_drake.systems.gaze_replay import GazeCsvError
     from ortho_drake.ur5_ik import UnreachablePlanError
 
     return (ScenarioError, GazeCsvError, StudyError, UnreachablePlanError, MissingFileError,
-            UsageError)
+            UsageError, HardwareUnavailableError)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -444,6 +444,17 @@ class FtDriverConfig:
 
 
 @dc.dataclass
+class OmegaDriverConfig:
+    """How the station reaches the omega.3: ``"sim"`` (the delta model) or ``"sdk"`` (the Force
+    Dimension SDK through the ``forcedimension-core`` bindings, extra ``hardware``)."""
+
+    driver: str = "sim"
+    # The device's own frame D in the haptic base frame H (whose +z points down the drilling
+    # axis): the omega.3 reports x toward the user, z up, so D is H turned half about x.
+    rpy_HD: list[float] = _vec([math.pi, 0.0, 0.0], "rad", n=3)
+
+
+@dc.dataclass
 class GazeDriverConfig:
     """Where the station's gaze comes from: ``"sim"`` (the simulated headset, or a replayed
     recording) or ``"lcm"`` (``lcmt_gaze_sample`` messages from an app on the HoloLens 2)."""
@@ -458,21 +469,23 @@ class GazeDriverConfig:
 @dc.dataclass
 class HardwareConfig:
     """Which devices are real. The arm, the bone and the F/T sensor are one world: ``ur5`` and
-    ``ft`` are both simulated or both real. The headset's gaze can be real with the rest
-    simulated. (The omega.3 is simulated for now.)"""
+    ``ft`` are both simulated or both real. The headset and the omega.3 can each be real with
+    the rest simulated."""
 
     ur5: Ur5DriverConfig = dc.field(default_factory=Ur5DriverConfig)
     ft: FtDriverConfig = dc.field(default_factory=FtDriverConfig)
     gaze: GazeDriverConfig = dc.field(default_factory=GazeDriverConfig)
+    omega: OmegaDriverConfig = dc.field(default_factory=OmegaDriverConfig)
 
     def any_real(self) -> bool:
         """Whether any device is real (then the run is paced at real time and watched)."""
-        return self.ur5.driver != "sim" or self.gaze.driver != "sim"
+        return any(d.driver != "sim" for d in (self.ur5, self.gaze, self.omega))
 
 
 UR5_DRIVERS = ("sim", "lcm")
 FT_DRIVERS = ("sim", "netft")
 GAZE_DRIVERS = ("sim", "lcm")
+OMEGA_DRIVERS = ("sim", "sdk")
 
 
 SETTINGS = ("robot", "human", "shared", "schedule")
@@ -567,6 +580,9 @@ def validate(s: Scenario) -> Scenario:
     if h.gaze.driver not in GAZE_DRIVERS:
         raise ScenarioError(f"hardware.gaze.driver = {h.gaze.driver!r}: must be one of "
                             f"{GAZE_DRIVERS}")
+    if h.omega.driver not in OMEGA_DRIVERS:
+        raise ScenarioError(f"hardware.omega.driver = {h.omega.driver!r}: must be one of "
+                            f"{OMEGA_DRIVERS}")
     if h.gaze.driver != "sim" and s.gaze_replay:
         raise ScenarioError(f"hardware.gaze.driver = {h.gaze.driver!r} and gaze_replay = "
                             f"{s.gaze_replay!r}: the gaze comes from one of them, not both")

@@ -22,7 +22,9 @@ real (drake-ur-driver's LCM messages, ``drivers/ur5_lcm.py``; a Net F/T box's RD
 robot_mode, good and bad messages) and ``ft.status`` (6: reading age s, the box's status word,
 records, bad, gaps, late); the world is then real, so there are no ``truth.*`` ports. With
 ``hardware.gaze.driver: lcm`` the gaze is the headset's over LCM (``drivers/gaze_lcm.py``), with
-``gaze.status`` (3: sample age s, good, bad) and no ``participant.eye`` input.
+``gaze.status`` (3: sample age s, good, bad) and no ``participant.eye`` input. With
+``hardware.omega.driver: sdk`` the omega.3 is the real one (``drivers/omega_sdk.py``; its
+``omega.theta`` is NaN) and there is no ``participant.f_hand_T`` input.
 
 Simulation only:
   in  ``participant.f_hand_T`` (3, N, the participant's hand on the handle, haptic task frame);
@@ -49,6 +51,7 @@ from pydrake.systems.primitives import Demultiplexer, Saturation
 
 from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver
 from ortho_drake.drivers.netft_rdt import NetFtReceiver
+from ortho_drake.drivers.omega_sdk import ForceDimensionDevice, HapticDevice, OmegaDriver
 from ortho_drake.drivers.raw_lcm import RawLcmMessage
 from ortho_drake.drivers.ur5_lcm import add_ur5_lcm_driver
 from ortho_drake.geometry import TaskGeometry, task_geometry
@@ -124,18 +127,22 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
 
 
 def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
-                 lcm: DrakeLcm | None = None) -> Station:
+                 lcm: DrakeLcm | None = None, omega_device: HapticDevice | None = None) -> Station:
     """Builds the station for ``scenario`` (one step per device, top to bottom): simulated, or
     with the drivers the ``hardware`` section names. ``geometry`` defaults to
-    ``task_geometry(scenario)``; ``lcm`` (for a real arm) to a DrakeLcm on
-    ``hardware.ur5.lcm_url``."""
+    ``task_geometry(scenario)``; ``lcm`` (for real devices on LCM) to a DrakeLcm per URL;
+    ``omega_device`` (for ``hardware.omega.driver: sdk``) to the Force Dimension device."""
     geometry = geometry or task_geometry(scenario)
     builder = DiagramBuilder()
 
     # omega: the haptic device, force command in, handle state out.
-    omega = builder.AddNamedSystem("omega", HapticPlant(scenario.device))
+    if scenario.hardware.omega.driver == "sim":
+        omega = builder.AddNamedSystem("omega", HapticPlant(scenario.device))
+        builder.ExportInput(omega.GetInputPort("f_ext_T"), "participant.f_hand_T")
+    else:  # a real hand on a real handle: no simulated hand force goes in
+        omega = builder.AddNamedSystem("omega", OmegaDriver(
+            omega_device or ForceDimensionDevice(), scenario.device, scenario.hardware.omega))
     builder.ExportInput(omega.GetInputPort("f_cmd_T"), "omega.f_cmd_T")
-    builder.ExportInput(omega.GetInputPort("f_ext_T"), "participant.f_hand_T")
     for name in ("x_T", "xdot_T", "theta", "force_saturated"):
         builder.ExportOutput(omega.GetOutputPort(name), f"omega.{name}")
 

@@ -91,6 +91,10 @@ def _cases(tmp_path):
                                  "hardware.ur5.driver = 'lcm' with hardware.ft.driver = 'sim'"),
         "emulate a simulated world": (["emulate"], "emulate: the scenario's hardware.ur5.driver "
                                                    "is 'sim'"),
+        "omega.3 without its SDK": (["simulate", "--scenario_text",
+                                     "{hardware: {omega: {driver: sdk}}}"],
+                                    "hardware.omega.driver = 'sdk': the Force Dimension SDK "
+                                    "cannot be loaded"),
     }
 
 
@@ -100,7 +104,7 @@ CASES = ("yaml syntax", "unknown key", "out of range", "missing scenario file",
          "timestamps not increasing", "replay unused by setting", "unwritable --out",
          "unwritable --record", "--graphviz a folder", "bad setting", "study participants",
          "study replay", "haptic demo with gaze", "one world, half real",
-         "emulate a simulated world")
+         "emulate a simulated world", "omega.3 without its SDK")
 
 
 @pytest.mark.parametrize("case", CASES)

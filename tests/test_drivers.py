@@ -425,3 +425,46 @@ def test_shared_station_with_the_headset_over_lcm_has_its_ports():
     with pytest.raises(ScenarioError, match="gaze comes from one of them"):
         load_scenario(scenario_text="{gaze_replay: example_gaze.csv, "
                                     "hardware: {gaze: {driver: lcm}}}")
+
+
+def test_omega_driver_on_the_delta_model_moves_as_the_simulated_device():
+    """The driver's frames and timing, with the project's delta model behind the device
+    interface (reporting in the omega.3's own frame, z up): the handle moves as the simulated
+    station device does under the same command."""
+    from ortho_drake.drivers.omega_sdk import OmegaDriver, SimulatedDeltaDevice
+    from ortho_drake.systems.haptic_plant import HapticPlant
+
+    s = load_scenario(scenario_text="{hardware: {omega: {driver: sdk}}}")
+    command = np.array([0.5, -0.3, 1.0])
+    device = SimulatedDeltaDevice(s.device, s.hardware.omega.rpy_HD)
+    runs = {}
+    for name, system in (("driver", OmegaDriver(device, s.device, s.hardware.omega)),
+                         ("model", HapticPlant(s.device))):
+        sim = Simulator(system)
+        ctx = sim.get_mutable_context()
+        system.GetInputPort("f_cmd_T").FixValue(ctx, command)
+        if name == "model":
+            system.GetInputPort("f_ext_T").FixValue(ctx, np.zeros(3))
+        sim.AdvanceTo(0.2)
+        runs[name] = [system.GetOutputPort(p).Eval(ctx).copy() for p in ("x_T", "xdot_T")]
+    # Both stepped 201 times under the same force: the same handle state, frames undone.
+    for driven, modelled in zip(runs["driver"], runs["model"], strict=True):
+        np.testing.assert_allclose(driven, modelled, atol=1e-12)
+    assert runs["model"][0][2] > 0.001  # it did move (down, +z in T)
+
+
+def test_omega_sdk_missing_says_what_to_install():
+    from ortho_drake.drivers.omega_sdk import ForceDimensionDevice, HardwareUnavailableError
+    from ortho_drake.station import make_station
+
+    # The SDK is not on the CI machine: building an sdk station must fail at once, saying why.
+    try:
+        import forcedimension_core  # noqa: F401
+    except (ImportError, OSError):
+        pass
+    else:
+        pytest.skip("the Force Dimension SDK is installed here")
+    with pytest.raises(HardwareUnavailableError, match=r"pip install 'ortho-drake\[hardware\]'"):
+        ForceDimensionDevice()
+    with pytest.raises(HardwareUnavailableError, match="hardware.omega.driver = 'sdk'"):
+        make_station(load_scenario(scenario_text="{hardware: {omega: {driver: sdk}}}"))
