@@ -127,6 +127,11 @@ def _parser() -> argparse.ArgumentParser:
                     "same scenario against it.")
     emulate.add_argument("--duration", type=float, default=None,
                          help="stop after this many seconds (default: until interrupted)")
+    sub.add_parser("reset", parents=[_common("out")], formatter_class=formatter,
+                   help="clear a hardware run's latched safe state",
+                   description="Sends the operator's reset to a running hardware trial (on the "
+                               "scenario's hardware.operator channel): the watchdog clears the "
+                               "faults whose cause is gone, and the arm may move again.")
     return parser
 
 
@@ -351,8 +356,18 @@ def _emulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reset(args: argparse.Namespace) -> int:
+    from ortho_drake.drivers.operator_lcm import send_reset
+
+    scenario = _scenario(args)
+    operator = scenario.hardware.operator
+    send_reset(operator)
+    print(f"reset sent on {operator.channel} ({operator.lcm_url})")
+    return 0
+
+
 COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
-            "emulate": _emulate}
+            "emulate": _emulate, "reset": _reset}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,9 +21,9 @@ servo's inputs not finite: the arm held), ``p_WD_des`` (3, m), ``depth_measured`
 the tip's depth along the plan from the measured joints), ``f_sensor_T`` (3, N),
 ``w`` (1) and, with attention, ``alpha``, ``alpha_raw`` (1), ``gaze`` (9), ``classified`` (4);
 in an interactive run ``setting`` (1, the index of the chosen w source). With real devices
-(the scenario's ``hardware``) it also reads their ``*.status`` ports and outputs ``safe`` (1)
-and ``safety_reasons`` (4): the stream watchdog's safe state, which gates w and the
-joint velocity command (systems/stream_watchdog.py).
+(the scenario's ``hardware``) it also reads their ``*.status`` ports and ``operator.reset``, and
+outputs ``safe`` (1) and ``safety_reasons`` (4): the stream watchdog's safe state, which gates
+w and the joint velocity command (systems/stream_watchdog.py).
 """
 
 from __future__ import annotations
@@ -126,8 +126,8 @@ def _add_watchdog(builder: DiagramBuilder, scenario: Scenario, w: OutputPort,
                   v_cmd: OutputPort) -> tuple[OutputPort, OutputPort]:
     """Real devices: the stream watchdog (systems/stream_watchdog.py) reads the real drivers'
     status ports (the gaze's only when w comes from it) and, while it holds the safe state, w
-    is 0 and the joint velocity command zero. Returns the gated (w, v_cmd). Its latch is reset
-    only by a new run for now (its ``reset`` input is held at 0)."""
+    is 0 and the joint velocity command zero. Returns the gated (w, v_cmd). The operator's
+    ``operator.reset`` (a station output: ``ortho-drake reset``) clears what no longer holds."""
     watchdog = builder.AddNamedSystem("watchdog", StreamWatchdog(
         scenario.hardware, scenario.robot.time_step))
     real = {"ur5.status": scenario.hardware.ur5.driver != "sim",
@@ -139,8 +139,7 @@ def _add_watchdog(builder: DiagramBuilder, scenario: Scenario, w: OutputPort,
         else:  # a simulated device's stream is always fresh
             fresh = builder.AddNamedSystem(f"fresh_{name}", ConstantVectorSource(FRESH[name]))
             builder.Connect(fresh.get_output_port(), watchdog.GetInputPort(name))
-    no_reset = builder.AddNamedSystem("watchdog_reset", ConstantVectorSource([0.0]))
-    builder.Connect(no_reset.get_output_port(), watchdog.GetInputPort("reset"))
+    builder.ExportInput(watchdog.GetInputPort("reset"), "operator.reset")
     gated = []
     for name, port in (("w", w), ("v_cmd", v_cmd)):
         mux = builder.AddNamedSystem(f"{name}_and_safe", Multiplexer([port.size(), 1]))

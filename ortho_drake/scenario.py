@@ -467,6 +467,15 @@ class GazeDriverConfig:
 
 
 @dc.dataclass
+class OperatorConfig:
+    """The operator's console of a run with real devices: ``lcmt_operator_command`` messages
+    (``ortho-drake reset`` sends one) on ``channel`` over ``lcm_url``."""
+
+    lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"
+    channel: str = "OPERATOR_COMMAND"
+
+
+@dc.dataclass
 class HardwareConfig:
     """Which devices are real. The arm, the bone and the F/T sensor are one world: ``ur5`` and
     ``ft`` are both simulated or both real. The headset and the omega.3 can each be real with
@@ -476,6 +485,7 @@ class HardwareConfig:
     ft: FtDriverConfig = dc.field(default_factory=FtDriverConfig)
     gaze: GazeDriverConfig = dc.field(default_factory=GazeDriverConfig)
     omega: OmegaDriverConfig = dc.field(default_factory=OmegaDriverConfig)
+    operator: OperatorConfig = dc.field(default_factory=OperatorConfig)
 
     def any_real(self) -> bool:
         """Whether any device is real (then the run is paced at real time and watched)."""

@@ -24,7 +24,9 @@ records, bad, gaps, late); the world is then real, so there are no ``truth.*`` p
 ``hardware.gaze.driver: lcm`` the gaze is the headset's over LCM (``drivers/gaze_lcm.py``), with
 ``gaze.status`` (3: sample age s, good, bad) and no ``participant.eye`` input. With
 ``hardware.omega.driver: sdk`` the omega.3 is the real one (``drivers/omega_sdk.py``; its
-``omega.theta`` is NaN) and there is no ``participant.f_hand_T`` input.
+``omega.theta`` is NaN) and there is no ``participant.f_hand_T`` input. With any real device
+there is also ``operator.reset`` (1, a pulse per reset request from the operator's console over
+LCM, ``drivers/operator_lcm.py``).
 
 Simulation only:
   in  ``participant.f_hand_T`` (3, N, the participant's hand on the handle, haptic task frame);
@@ -52,6 +54,7 @@ from pydrake.systems.primitives import Demultiplexer, Saturation
 from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver
 from ortho_drake.drivers.netft_rdt import NetFtReceiver
 from ortho_drake.drivers.omega_sdk import ForceDimensionDevice, HapticDevice, OmegaDriver
+from ortho_drake.drivers.operator_lcm import OperatorReceiver
 from ortho_drake.drivers.raw_lcm import RawLcmMessage
 from ortho_drake.drivers.ur5_lcm import add_ur5_lcm_driver
 from ortho_drake.geometry import TaskGeometry, task_geometry
@@ -174,6 +177,15 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
                                                             scenario.seed))
         builder.ExportInput(tracker.GetInputPort("eye"), "participant.eye")
         builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
+
+    # operator: the console of a run with real devices (the watchdog's reset).
+    if scenario.hardware.any_real():
+        console = scenario.hardware.operator
+        subscriber = builder.AddNamedSystem("operator_subscriber", LcmSubscriberSystem.Make(
+            console.channel, RawLcmMessage, lcms.get(console.lcm_url)))
+        operator = builder.AddNamedSystem("operator", OperatorReceiver(scenario.robot.time_step))
+        builder.Connect(subscriber.get_output_port(), operator.get_input_port())
+        builder.ExportOutput(operator.GetOutputPort("reset"), "operator.reset")
 
     diagram = builder.Build()
     diagram.set_name("station")

@@ -252,6 +252,15 @@ def test_net_ft_driver_reads_rdt_counts_as_newtons_and_counts_what_goes_wrong():
         assert status["status_word"] == 0x80
         sim.AdvanceTo(0.050)  # no record for 46 ms: the reading is that old
         assert receiver.GetOutputPort("status").Eval(ctx)[0] == pytest.approx(0.047, abs=1e-9)
+        # Silent for longer than the retry interval (a box that restarted): the driver asks
+        # it to stream again, and takes its records from sequence 1 again.
+        sim.AdvanceTo(0.6)
+        server.receive_requests(1)
+        assert server.requests[-1] == (0x1234, 0x0002, 0)
+        server.send(_record(1, counts))
+        sim.AdvanceTo(0.602)
+        np.testing.assert_allclose(receiver.GetOutputPort("wrench_S").Eval(ctx)[:3],
+                                   [1.5, -2.0, 5.0])
         receiver.stop()
         server.receive_requests(1)
         assert server.requests[-1] == (0x1234, 0x0000, 0)
@@ -468,3 +477,32 @@ def test_omega_sdk_missing_says_what_to_install():
         ForceDimensionDevice()
     with pytest.raises(HardwareUnavailableError, match="hardware.omega.driver = 'sdk'"):
         make_station(load_scenario(scenario_text="{hardware: {omega: {driver: sdk}}}"))
+
+
+def test_operator_reset_is_one_pulse_per_request():
+    from pydrake.systems.lcm import LcmSubscriberSystem
+
+    from ortho_drake.drivers.operator_lcm import OperatorReceiver, send_reset
+    from ortho_drake.drivers.raw_lcm import RawLcmMessage
+
+    config = load_scenario().hardware.operator
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm))
+    subscriber = builder.AddSystem(LcmSubscriberSystem.Make(config.channel, RawLcmMessage, lcm))
+    receiver = builder.AddSystem(OperatorReceiver(0.001))
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    log = builder.AddSystem(VectorLogSink(1, 0.001))
+    builder.Connect(receiver.GetOutputPort("reset"), log.get_input_port())
+    sim = Simulator(builder.Build())
+    sim.AdvanceTo(0.01)
+    send_reset(config, lcm)
+    sim.AdvanceTo(0.02)
+    lcm.Publish(config.channel, b"junk")
+    sim.AdvanceTo(0.03)
+    send_reset(config, lcm)
+    sim.AdvanceTo(0.04)
+    pulses = log.FindLog(sim.get_context()).data()[0]
+    assert pulses.sum() == 2.0 and set(np.diff(np.flatnonzero(pulses))) == {20}
+    rctx = receiver.GetMyContextFromRoot(sim.get_context())
+    assert receiver.GetOutputPort("counts").Eval(rctx).tolist() == [2, 1]

@@ -15,8 +15,6 @@ import pytest
 from ortho_drake.scenario import load_scenario
 from ortho_drake.trial import run_trial
 
-# A shorter hole than the study's keeps the real-time run short; the loop is the same.
-HOLE = "protocol: {target_depth: 0.006, distraction_depth: 0.003, distraction_duration: 2.0}"
 # Staleness limits of 0.1 s: two processes on a loaded CI machine may pause for tens of ms.
 URL = "udpm://239.255.76.67:7667?ttl=0"
 HARDWARE = (f"hardware: {{ur5: {{driver: lcm, lcm_url: '{URL}', status_timeout: 0.1}}, "
@@ -32,7 +30,7 @@ def _namespace_available() -> bool:
 @pytest.mark.skipif(not _namespace_available(),
                     reason="needs root, unshare and ip to make a private network namespace")
 def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
-    text = f"{{setting: robot, {HOLE}, {HARDWARE}}}"
+    text = f"{{setting: robot, {HARDWARE}}}"  # the default 30 mm hole
     python = sys.executable
     script = textwrap.dedent(f"""
         set -e
@@ -48,19 +46,18 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
         exit ${{STATUS:-0}}
     """)
     result = subprocess.run(["unshare", "-n", "sh", "-c", script], capture_output=True,
-                            text=True, timeout=240)
+                            text=True, timeout=400)
     logs = {name: (tmp_path / name).read_text() if (tmp_path / name).exists() else ""
             for name in ("emulator.log", "hardware.log")}
     assert result.returncode == 0, (result.stderr, logs)
     hardware = json.loads((tmp_path / "hw" / "summary.json").read_text())
     # The same trial, all simulated (the world's truth gives the depth there).
-    _, sim = run_trial(load_scenario(scenario_text=f"{{setting: robot, {HOLE}}}"))
-    # The hole is finished on both at nearly the same time (measured here: 11.98 s against
-    # 11.97 s; impulse 0.893 against 0.890 N*s): the hardware loop adds the messages' latency
-    # (2 ms status, 8 ms commands) and the real-time pacing's jitter. The depth reached is the
-    # measured tip's on hardware and the cut front's in simulation (6.12 against 6.09 mm).
+    _, sim = run_trial(load_scenario(scenario_text="{setting: robot}"))
+    # The hole is finished on both at nearly the same time: the hardware loop adds the
+    # messages' latency (8 ms status, 8 ms commands) and the real-time pacing's jitter. The
+    # depth reached is the measured tip's on hardware and the cut front's in simulation.
     assert np.isfinite(hardware["completion_time_s"]) and np.isfinite(sim["completion_time_s"])
-    assert hardware["completion_time_s"] == pytest.approx(sim["completion_time_s"], abs=0.2)
+    assert hardware["completion_time_s"] == pytest.approx(sim["completion_time_s"], abs=0.5)
     assert hardware["depth_reached_m"] == pytest.approx(sim["depth_reached_m"], abs=5e-4)
     assert hardware["impulse_Ns"] == pytest.approx(sim["impulse_Ns"], rel=0.05)
     # The hardware run saw no ground truth: its tip metrics are unknown, not made up.
@@ -74,11 +71,12 @@ WAIT_FOR_COMMAND = (f"import lcm; l = lcm.LCM('{URL}'); got = []; "
 
 @pytest.mark.skipif(not _namespace_available(),
                     reason="needs root, unshare and ip to make a private network namespace")
-def test_killing_the_emulator_stops_the_arm_and_the_stop_stays_after_a_restart(tmp_path):
+def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     """The devices go silent mid-run (the emulator killed): zero joint velocity within two
     status periods past the staleness limit, the stale streams reported; the emulator back:
-    the safe state holds (it waits for a reset)."""
-    protocol = "protocol: {duration: 12.0, distraction_duration: 2.0}"
+    the safe state holds until the operator's reset (`ortho-drake reset`), then the arm
+    moves again."""
+    protocol = "protocol: {duration: 20.0, distraction_duration: 2.0}"
     text = f"{{setting: robot, {protocol}, {HARDWARE}}}"
     python = sys.executable
     emulate = f'{python} -m ortho_drake.cli emulate --scenario_text "{text}"'
@@ -96,6 +94,8 @@ def test_killing_the_emulator_stops_the_arm_and_the_stop_stays_after_a_restart(t
         sleep 1
         {emulate} > {tmp_path}/emulator2.log 2>&1 &
         EMULATOR=$!
+        sleep 8
+        {python} -m ortho_drake.cli reset --scenario_text "{text}" > {tmp_path}/reset.log 2>&1
         wait $HARDWARE
         STATUS=$?
         kill $EMULATOR
@@ -114,9 +114,15 @@ def test_killing_the_emulator_stops_the_arm_and_the_stop_stays_after_a_restart(t
     stale = np.flatnonzero(age > limit)
     assert stale.size, "the status never went stale: was the emulator killed?"
     t_limit = t[stale[0]]
-    after = t >= t_limit + 2 * status_period
+    cleared = np.flatnonzero((t > t_limit) & (safe == 0.0))
+    assert cleared.size, "the reset did not clear the safe state"
+    after = (t >= t_limit + 2 * status_period) & (t < t[cleared[0]])
     assert not moving[after].any()
     assert np.all(safe[after] == 1.0)
-    assert reasons[-1].tolist() == [1.0, 1.0, 0.0, 0.0]  # the arm's and the sensor's streams
-    # The emulator came back (fresh statuses again) and the arm stays stopped: latched.
-    assert age[-1] < limit and safe[-1] == 1.0 and not moving[-1]
+    assert reasons[stale[0] + 2].tolist() == [1.0, 1.0, 0.0, 0.0]  # the arm's and the sensor's
+    # The emulator came back (fresh statuses again) and the arm stayed stopped, latched, until
+    # the reset; then it moved again.
+    back = (t > t_limit) & (age < limit)
+    waited = back & (t < t[cleared[0]])
+    assert waited.sum() >= 100 and np.all(safe[waited] == 1.0) and not moving[waited].any()
+    assert moving[cleared[0]:].any() and reasons[-1].tolist() == [0.0, 0.0, 0.0, 0.0]

@@ -10,8 +10,9 @@ calibration; the wrench is the load on the transducer in its frame S, the conven
 simulated sensor (``systems/ft_sensor.py``).
 
 ``NetFtReceiver`` owns a UDP socket. At initialization it asks the box to stream (after a
-software-bias request if ``bias_at_start``); every ``period`` it reads every datagram that has
-arrived, without blocking, and keeps the newest record:
+software-bias request if ``bias_at_start``), and asks again every ``RETRY`` s while no record
+comes (a box that restarted, or one that was not up yet, streams again); every ``period`` it
+reads every datagram that has arrived, without blocking, and keeps the newest record:
 
 - a datagram that is not 36 bytes is counted ``bad`` and dropped;
 - a record older than the newest one (reordered on the way) is counted ``late`` and dropped;
@@ -38,6 +39,7 @@ STOP, START_STREAMING, SET_SOFTWARE_BIAS = 0x0000, 0x0002, 0x0042
 REQUEST = struct.Struct(">HHI")
 RECORD = struct.Struct(">III6i")  # 36 bytes
 STATUS_FIELDS = ("age", "status_word", "records", "bad", "gaps", "late")
+RETRY = 0.5  # s between stream requests while the box sends nothing
 
 
 def request(command: int, count: int = 0) -> bytes:
@@ -69,7 +71,8 @@ class NetFtReceiver(LeafSystem):
         self._wrench = self.DeclareDiscreteState(np.full(6, np.nan))
         self._saturated = self.DeclareDiscreteState(np.zeros(1))
         self._status = self.DeclareDiscreteState(np.r_[math.inf, np.zeros(5)])
-        self._newest = self.DeclareDiscreteState(np.array([-1.0, -math.inf]))  # seq, arrived
+        # [newest rdt_sequence, time it arrived, time of the last stream request]
+        self._newest = self.DeclareDiscreteState(np.array([-1.0, -math.inf, 0.0]))
         self.DeclareInitializationDiscreteUpdateEvent(self._start)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
         self.DeclareStateOutputPort("wrench_S", self._wrench)
@@ -86,7 +89,7 @@ class NetFtReceiver(LeafSystem):
         self.socket.sendto(request(STOP), self.address)
 
     def _poll(self, context, discrete_state):
-        newest, arrived = context.get_discrete_state(self._newest).value()
+        newest, arrived, requested = context.get_discrete_state(self._newest).value()
         _, word, records, bad, gaps, late = context.get_discrete_state(self._status).value()
         t = context.get_time()
         record = None
@@ -100,17 +103,20 @@ class NetFtReceiver(LeafSystem):
             except ValueError:
                 bad += 1
                 continue
-            if newest >= 0 and sequence <= newest:
+            if newest >= 0 and sequence <= newest and t - arrived <= RETRY:
                 late += 1
-                continue
-            if newest >= 0:
+                continue  # (after a silence a restarted box counts from 1 again)
+            if 0 <= newest < sequence:
                 gaps += sequence - newest - 1
             newest, record, records, arrived = sequence, (status, counts), records + 1, t
         if record is not None:
             word = float(record[0])
             discrete_state.set_value(self._wrench, record[1] * self._scale)
             discrete_state.set_value(self._saturated, [1.0 if record[0] != 0 else 0.0])
-        discrete_state.set_value(self._newest, [newest, arrived])
+        if t - max(arrived, requested) >= RETRY:
+            self.socket.sendto(request(START_STREAMING), self.address)
+            requested = t
+        discrete_state.set_value(self._newest, [newest, arrived, requested])
         discrete_state.set_value(self._status, [t - arrived, word, records, bad, gaps, late])
 
 

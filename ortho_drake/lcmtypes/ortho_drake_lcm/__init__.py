@@ -5,3 +5,4 @@ lcm-gen 1.5.3
 """
 
 from .lcmt_gaze_sample import lcmt_gaze_sample as lcmt_gaze_sample
+from .lcmt_operator_command import lcmt_operator_command as lcmt_operator_command

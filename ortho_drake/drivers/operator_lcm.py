@@ -1,0 +1,56 @@
+"""The operator's console over LCM: ``lcmt_operator_command`` to the station's
+``operator.reset`` port (1 for one tick after each reset request, else 0), and the sender that
+``ortho-drake reset`` uses. Messages that do not decode are counted (``counts``: good, bad)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.framework import LeafSystem
+
+from ortho_drake.drivers.raw_lcm import RawLcmMessage
+from ortho_drake.lcmtypes.ortho_drake_lcm import lcmt_operator_command
+from ortho_drake.scenario import OperatorConfig
+
+
+class OperatorReceiver(LeafSystem):
+    """Input ``operator_message`` (RawLcmMessage of ``lcmt_operator_command``). State outputs
+    ``reset`` (1) and ``counts`` (2: good, bad)."""
+
+    def __init__(self, period: float):
+        super().__init__()
+        self._message = self.DeclareAbstractInputPort("operator_message",
+                                                      AbstractValue.Make(RawLcmMessage()))
+        self._reset = self.DeclareDiscreteState(np.zeros(1))
+        self._counts = self.DeclareDiscreteState(np.zeros(2))
+        self._seen = self.DeclareDiscreteState(np.zeros(1))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
+        self.DeclareStateOutputPort("reset", self._reset)
+        self.DeclareStateOutputPort("counts", self._counts)
+
+    def _poll(self, context, discrete_state):
+        message = self._message.Eval(context)
+        seen = context.get_discrete_state(self._seen).value()[0]
+        good, bad = context.get_discrete_state(self._counts).value()
+        reset = 0.0
+        if message.serial != seen:
+            try:
+                reset = 1.0 if lcmt_operator_command.decode(message.data).reset else 0.0
+                good += 1
+            except (ValueError, IndexError, TypeError):
+                bad += 1
+        discrete_state.set_value(self._reset, [reset])
+        discrete_state.set_value(self._seen, [message.serial])
+        discrete_state.set_value(self._counts, [good, bad])
+
+
+def send_reset(config: OperatorConfig, lcm: DrakeLcm | None = None) -> None:
+    """Publishes one reset request."""
+    message = lcmt_operator_command()
+    message.utime = int(math.floor(time.time() * 1e6))
+    message.reset = True
+    (lcm or DrakeLcm(config.lcm_url)).Publish(config.channel, message.encode())
