@@ -14,7 +14,8 @@ Per trial, from the logs of ``trial.simulate_trial`` (``trial_metrics``):
 ``trial_summary`` is what ``ortho-drake simulate`` prints: these metrics and
 ``depth_reached_m`` (the deepest cut), ``simulated_s`` and ``peak_handle_force_command_N``.
 With a real world (hardware) there is no ground truth: the tip's metrics are NaN and the depth
-reached is the measured one (``depth_measured``).
+reached is the measured one (``depth_measured``), and the summary adds how the run kept real
+time (``realtime_rate``, ``overruns``, ``max_lag_s``).
 
 Plots smooth force and velocity with a Savitzky-Golay filter of 1 s window (scipy), as the
 paper did.
@@ -66,11 +67,15 @@ def trial_metrics(logs: dict[str, np.ndarray]) -> dict[str, float]:
 def trial_summary(logs: dict[str, np.ndarray]) -> dict[str, float]:
     """The metrics with the depth reached, the simulated time and the peak force command."""
     depth = logs["front"] if "front" in logs else logs["depth_measured"]
-    return {"depth_reached_m": float(np.max(depth)),
-            **trial_metrics(logs),
-            "simulated_s": float(logs["t"][-1]),
-            "peak_handle_force_command_N": float(np.max(np.linalg.norm(logs["f_cmd_T"],
-                                                                        axis=1)))}
+    summary = {"depth_reached_m": float(np.max(depth)),
+               **trial_metrics(logs),
+               "simulated_s": float(logs["t"][-1]),
+               "peak_handle_force_command_N": float(np.max(np.linalg.norm(logs["f_cmd_T"],
+                                                                           axis=1)))}
+    for name in ("realtime_rate", "overruns", "max_lag_s"):
+        if name in logs:
+            summary[name] = float(logs[name][0])
+    return summary
 
 
 def smooth(y: np.ndarray, dt: float, window: float = 1.0, deriv: int = 0) -> np.ndarray:

@@ -4,7 +4,10 @@ One function so that a trial, the haptic demo and the gaze-only run start alike:
 Simulator configured by the scenario's ``SimulatorConfig`` (``ApplySimulatorConfig``), any
 Drake random element sampled from the scenario's seed (``Diagram.SetRandomContext``; the
 project's own noise is drawn from the seed when the Diagram is built, ``systems/noise.py``),
-then ``AdvanceTo``. With real devices (``hardware``) the run is paced at real time.
+then ``AdvanceTo``. With real devices (``hardware``) the run is paced at real time, and a
+``realtime`` dict, if given, receives how well it kept up: ``realtime_rate`` (simulated over
+wall time), ``overruns`` (chunks that took more than 1.5 times their simulated time of wall
+time) and ``max_lag_s`` (the most the run fell behind the wall clock).
 
 A run that must watch itself (a trial ends when its hole is finished; a browser's Stop button)
 gives a ``check``: the run advances in chunks of ``check_every`` s and calls it after each, in
@@ -16,6 +19,7 @@ event times), so the chunks change no simulated value (tests/test_cli.py checks 
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 from pydrake.common import RandomGenerator
@@ -30,7 +34,8 @@ GRID = 0.001  # s: every periodic event of the project is on it (docs/architectu
 def simulate(diagram: Diagram, scenario: Scenario, duration: float,
              check: Callable[[Context], bool] | None = None,
              progress: Callable[[float], None] | None = None,
-             check_every: float = 0.01, progress_every: float = 1.0) -> Simulator:
+             check_every: float = 0.01, progress_every: float = 1.0,
+             realtime: dict | None = None) -> Simulator:
     """Simulates ``diagram`` from the scenario's seed until ``duration`` (s), or until
     ``check(context)`` (called every ``check_every`` s) returns True, calling ``progress(t)``
     every ``progress_every`` s and at the end if given; returns the Simulator (its context
@@ -42,18 +47,28 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
     simulator.Initialize()
-    if check is None and progress is None:
+    if check is None and progress is None and realtime is None:
         simulator.AdvanceTo(duration)
         return simulator
-    ticks = max(round((check_every if check is not None else progress_every) / GRID), 1)
+    chunk = check_every if check is not None or realtime is not None else progress_every
+    ticks = max(round(chunk / GRID), 1)
     report = max(round(progress_every / GRID), 1)
     end = round(duration / GRID)
-    k = 0
+    k, overruns, max_lag = 0, 0, 0.0
+    wall0 = last = time.perf_counter()
     while k < end:
         k = min(k + ticks, end)
+        t_before = context.get_time()
         simulator.AdvanceTo(duration if k == end else k * GRID)
+        now = time.perf_counter()
+        overruns += (now - last) > 1.5 * (context.get_time() - t_before)
+        max_lag = max(max_lag, (now - wall0) - context.get_time())
+        last = now
         if progress is not None and (k % report == 0 or k == end):
             progress(context.get_time())
         if check is not None and check(context):
             break
+    if realtime is not None:
+        realtime.update(realtime_rate=context.get_time() / max(time.perf_counter() - wall0, 1e-9),
+                        overruns=float(overruns), max_lag_s=max_lag)
     return simulator

@@ -169,11 +169,14 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
             done_at.append(ctx.get_time())
         return bool(done_at) and ctx.get_time() >= done_at[0] + SETTLE - 1e-9
 
+    realtime = {} if scenario.hardware.any_real() else None
     simulator = simulate(trial.diagram, scenario,
                          scenario.protocol.duration if duration is None else duration,
-                         finished, progress)
+                         finished, progress, realtime=realtime)
     logs = read_logs(trial.loggers, simulator.get_context())
     logs["completion_time"] = np.array([done_at[0] if done_at else np.nan])
+    for name, value in (realtime or {}).items():  # how a hardware run kept real time
+        logs[name] = np.array([value])
     return logs
 
 

@@ -60,6 +60,9 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
     assert hardware["completion_time_s"] == pytest.approx(sim["completion_time_s"], abs=0.5)
     assert hardware["depth_reached_m"] == pytest.approx(sim["depth_reached_m"], abs=5e-4)
     assert hardware["impulse_Ns"] == pytest.approx(sim["impulse_Ns"], rel=0.05)
+    # It kept real time (the Simulator paced at rate 1), and says so.
+    assert hardware["realtime_rate"] == pytest.approx(1.0, abs=0.05)
+    assert hardware["max_lag_s"] < 1.0
     # The hardware run saw no ground truth: its tip metrics are unknown, not made up.
     assert np.isnan(hardware["peak_thrust_N"]) and np.isnan(hardware["max_lateral_m"])
 
