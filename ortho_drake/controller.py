@@ -41,7 +41,7 @@ from ortho_drake.systems.affine_map import HapticToRobotMap
 from ortho_drake.systems.ft_sensor import FtToTaskForce
 from ortho_drake.systems.measured_depth import MeasuredDepth
 from ortho_drake.systems.shared_impedance import SharedImpedanceController
-from ortho_drake.systems.stream_watchdog import FRESH, StreamWatchdog, safe_gate
+from ortho_drake.systems.stream_watchdog import FRESH, StreamWatchdog, handle_hold, safe_gate
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
 from ortho_drake.w_source import add_w_source, uses_attention
 
@@ -92,15 +92,16 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
         scene = GazeScene(scenario.scene, geometry)
     source = add_w_source(builder, scenario, scene if attention else None, meshcat)
     w, v_cmd = source.w, servo.GetOutputPort("v_cmd")
+    f_cmd = impedance.GetOutputPort("f_cmd_T")
     if scenario.hardware.any_real():
-        w, v_cmd = _add_watchdog(builder, scenario, w, v_cmd)
+        w, v_cmd, f_cmd = _add_watchdog(builder, scenario, w, v_cmd, f_cmd)
     builder.Connect(w, impedance.GetInputPort("w"))
     if source.pipeline is not None:
         builder.ExportInput(source.pipeline.GetInputPort("gaze_sample"), "gaze.sample")
         builder.ConnectInput("omega.x_T", source.pipeline.GetInputPort("x_T"))
 
     # Device commands out, then status.
-    builder.ExportOutput(impedance.GetOutputPort("f_cmd_T"), "omega.f_cmd_T")
+    builder.ExportOutput(f_cmd, "omega.f_cmd_T")
     builder.ExportOutput(v_cmd, "ur5.v_cmd")
     for name in ("f_add_T", "fault"):
         builder.ExportOutput(impedance.GetOutputPort(name), name)
@@ -122,12 +123,13 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     return Controller(diagram, geometry, source.names)
 
 
-def _add_watchdog(builder: DiagramBuilder, scenario: Scenario, w: OutputPort,
-                  v_cmd: OutputPort) -> tuple[OutputPort, OutputPort]:
+def _add_watchdog(builder: DiagramBuilder, scenario: Scenario, w: OutputPort, v_cmd: OutputPort,
+                  f_cmd: OutputPort) -> tuple[OutputPort, OutputPort, OutputPort]:
     """Real devices: the stream watchdog (systems/stream_watchdog.py) reads the real drivers'
     status ports (the gaze's only when w comes from it) and, while it holds the safe state, w
-    is 0 and the joint velocity command zero. Returns the gated (w, v_cmd). The operator's
-    ``operator.reset`` (a station output: ``ortho-drake reset``) clears what no longer holds."""
+    is 0, the joint velocity command zero and the handle held. Returns the gated (w, v_cmd,
+    f_cmd). The operator's ``operator.reset`` (a station output: ``ortho-drake reset``) clears
+    what no longer holds."""
     watchdog = builder.AddNamedSystem("watchdog", StreamWatchdog(
         scenario.hardware, scenario.robot.time_step))
     real = {"ur5.status": scenario.hardware.ur5.driver != "sim",
@@ -148,6 +150,15 @@ def _add_watchdog(builder: DiagramBuilder, scenario: Scenario, w: OutputPort,
         builder.Connect(watchdog.GetOutputPort("safe"), mux.get_input_port(1))
         builder.Connect(mux.get_output_port(), gate.get_input_port())
         gated.append(gate.get_output_port())
+    haptic = scenario.haptic
+    hold = builder.AddNamedSystem("handle_hold", handle_hold(
+        (haptic.hold_stiffness,) * 3, tuple(haptic.D), haptic.period))
+    hold_inputs = builder.AddNamedSystem("handle_hold_inputs", Multiplexer([3, 3, 3, 1]))
+    builder.Connect(f_cmd, hold_inputs.get_input_port(0))
+    builder.ConnectInput("omega.x_T", hold_inputs.get_input_port(1))
+    builder.ConnectInput("omega.xdot_T", hold_inputs.get_input_port(2))
+    builder.Connect(watchdog.GetOutputPort("safe"), hold_inputs.get_input_port(3))
+    builder.Connect(hold_inputs.get_output_port(), hold.get_input_port())
     builder.ExportOutput(watchdog.GetOutputPort("safe"), "safe")
     builder.ExportOutput(watchdog.GetOutputPort("reasons"), "safety_reasons")
-    return gated[0], gated[1]
+    return gated[0], gated[1], hold.get_output_port()

@@ -66,6 +66,9 @@ class HapticControllerConfig:
     feedback_filter_time: float = _num(0.05, "s", lo=0.0, hi=1.0)
     # Controller period, s (the paper's interaction controller runs at 1 kHz).
     period: float = _num(0.001, "s", lo=0.0, lo_open=True, hi=0.1)
+    # With real devices, the handle's spring on all axes while the safe state holds it, N/m
+    # (the omega.3's 12 N then yields 2.4 mm; its rated stiffness is 14.5 N/mm).
+    hold_stiffness: float = _num(5000.0, "N/m", lo=0.0, lo_open=True)
 
 
 @dc.dataclass

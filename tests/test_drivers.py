@@ -506,3 +506,25 @@ def test_operator_reset_is_one_pulse_per_request():
     assert pulses.sum() == 2.0 and set(np.diff(np.flatnonzero(pulses))) == {20}
     rctx = receiver.GetMyContextFromRoot(sim.get_context())
     assert receiver.GetOutputPort("counts").Eval(rctx).tolist() == [2, 1]
+
+
+def test_handle_hold_passes_the_command_until_safe_then_holds_where_the_handle_was():
+    from ortho_drake.systems.stream_watchdog import handle_hold
+
+    K, D = (1000.0, 1000.0, 1000.0), (10.0, 10.0, 50.0)
+    hold = handle_hold(K, D, 0.001)
+    sim = Simulator(hold)
+    ctx = sim.get_mutable_context()
+    f = np.array([0.1, -0.2, 0.3])
+
+    def run(x, xdot, safe, until):
+        hold.get_input_port().FixValue(ctx, np.r_[f, x, xdot, safe])
+        sim.AdvanceTo(until)
+        return hold.get_output_port().Eval(ctx).copy()
+
+    np.testing.assert_array_equal(run([0.0, 0.0, 0.01], [0, 0, 0.001], 0.0, 0.01), f)
+    # Safe: the handle is pulled back to where it was (z = 10 mm), damped.
+    out = run([0.001, 0.0, 0.012], [0.0, 0.0, 0.001], 1.0, 0.02)
+    np.testing.assert_allclose(out, [-1.0, 0.0, -2.0 - 0.05], atol=1e-12)
+    # Out of the safe state the command passes again.
+    np.testing.assert_array_equal(run([0.0, 0.0, 0.02], [0, 0, 0], 0.0, 0.03), f)

@@ -111,6 +111,7 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     with np.load(tmp_path / "hw" / "trial.npz") as npz:
         t, age = npz["t"], npz["ur5_status"][:, 0]
         safe, reasons, v_cmd = npz["safe"][:, 0], npz["safety_reasons"], npz["v_cmd"]
+        x_T = npz["x_T"]
     moving = np.max(np.abs(v_cmd), axis=1) > 0.0
     assert moving[: np.argmax(safe > 0.5)].any()  # it drove before the streams went silent
     limit, status_period = 0.1, 0.008
@@ -122,6 +123,9 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     after = (t >= t_limit + 2 * status_period) & (t < t[cleared[0]])
     assert not moving[after].any()
     assert np.all(safe[after] == 1.0)
+    # The handle is held where it was: the simulated hand, now at w = 0, pushes on, and the
+    # hold spring (5000 N/m) lets it yield no more than the device's 12 N allow, 2.4 mm.
+    assert np.max(np.linalg.norm(x_T[after] - x_T[after][0], axis=1)) < 12.0 / 5000.0
     assert reasons[stale[0] + 2].tolist() == [1.0, 1.0, 0.0, 0.0]  # the arm's and the sensor's
     # The emulator came back (fresh statuses again) and the arm stayed stopped, latched, until
     # the reset; then it moved again.

@@ -15,9 +15,12 @@ A simulated device's stream cannot go stale: the controller feeds its input a co
 status.
 
 A flag, once set, stays set until the ``reset`` input is 1 (and the rule no longer holds); while
-any is set ``safe`` is 1, and the controller then sends zero joint velocity and w = 0 (the
-surgeon has the handle; the robot does not move). The law is closed form: a discrete
-``SymbolicVectorSystem`` in Drake's C++.
+any is set ``safe`` is 1, and the controller then sends zero joint velocity and w = 0, and holds
+the handle where it was (``handle_hold``: a spring of ``haptic.hold_stiffness`` on all three
+axes with the law's damping), so the robot does not move and the handle barely does (a hand
+pushing with the device's full 12 N moves it 2.4 mm at the default 5000 N/m). After a reset
+the drill's target follows the handle again, from wherever the handle was left. The laws are
+closed form: ``SymbolicVectorSystem``s in Drake's C++.
 """
 
 from __future__ import annotations
@@ -91,3 +94,20 @@ def safe_gate(size: int) -> SymbolicVectorSystem:
     u = sym.MakeVectorContinuousVariable(size + 1, "u")
     return SymbolicVectorSystem(input=u, output=[sym.if_then_else(u[size] > 0.5, 0.0, u[i])
                                                  for i in range(size)])
+
+
+def handle_hold(stiffness: tuple[float, float, float], damping: tuple[float, float, float],
+                period: float) -> SymbolicVectorSystem:
+    """The handle held where it was when the safe state began: input [f_cmd_T (3), x_T (3),
+    xdot_T (3), safe (1)], output f_cmd_T (3) — the command as given while safe is 0, else the
+    hold force K (x_hold - x) - D xdot. The state x_hold follows x every ``period`` while safe
+    is 0 and stays still while it is 1 (so it is where the handle was a period before)."""
+    u = sym.MakeVectorContinuousVariable(10, "u")
+    x_hold = sym.MakeVectorContinuousVariable(3, "x_hold")
+    f, x, xdot, safe = u[0:3], u[3:6], u[6:9], u[9]
+    held = safe > 0.5
+    output = [sym.if_then_else(held, stiffness[i] * (x_hold[i] - x[i]) - damping[i] * xdot[i],
+                               f[i]) for i in range(3)]
+    update = [sym.if_then_else(held, x_hold[i], x[i]) for i in range(3)]
+    return SymbolicVectorSystem(state=x_hold, input=u, dynamics=update, output=output,
+                                time_period=period)
