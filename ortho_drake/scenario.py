@@ -423,6 +423,8 @@ class Ur5DriverConfig:
     status_timeout: float = _num(0.05, "s", lo=0.0, lo_open=True)
     # Wall time to wait for the first status when a run starts, s (0: do not wait).
     startup_timeout: float = _num(5.0, "s", lo=0.0)
+    # The arm not executing the commanded velocity for longer than this is a fault, s.
+    ack_timeout: float = _num(0.1, "s", lo=0.0, lo_open=True)
 
 
 @dc.dataclass

@@ -18,15 +18,15 @@ Device ports (a hardware driver provides exactly these):
 
 With ``hardware.ur5.driver: lcm`` and ``hardware.ft.driver: netft`` the arm and the sensor are
 real (drake-ur-driver's LCM messages, ``drivers/ur5_lcm.py``; a Net F/T box's RDT stream,
-``drivers/netft_rdt.py``) behind the same ports, plus ``ur5.status`` (4: status age s,
-robot_mode, good and bad messages) and ``ft.status`` (6: reading age s, the box's status word,
-records, bad, gaps, late); the world is then real, so there are no ``truth.*`` ports. With
-``hardware.gaze.driver: lcm`` the gaze is the headset's over LCM (``drivers/gaze_lcm.py``), with
-``gaze.status`` (3: sample age s, good, bad) and no ``participant.eye`` input. With
-``hardware.omega.driver: sdk`` the omega.3 is the real one (``drivers/omega_sdk.py``; its
-``omega.theta`` is NaN) and there is no ``participant.f_hand_T`` input. With any real device
-there is also ``operator.reset`` (1, a pulse per reset request from the operator's console over
-LCM, ``drivers/operator_lcm.py``).
+``drivers/netft_rdt.py``) behind the same ports, plus ``ur5.status`` (5: status age s,
+robot_mode, good and bad messages, s the commands have gone unexecuted) and ``ft.status`` (6:
+reading age s, the box's status word, records, bad, gaps, late); the world is then real, so
+there are no ``truth.*`` ports. With ``hardware.gaze.driver: lcm`` the gaze is the headset's
+over LCM (``drivers/gaze_lcm.py``), with ``gaze.status`` (3: sample age s, good, bad) and no
+``participant.eye`` input. With ``hardware.omega.driver: sdk`` the omega.3 is the real one
+(``drivers/omega_sdk.py``; its ``omega.theta`` is NaN) and there is no ``participant.f_hand_T``
+input. With any real device there is also ``operator.reset`` (1, a pulse per reset request from
+the operator's console over LCM, ``drivers/operator_lcm.py``).
 
 Simulation only:
   in  ``participant.f_hand_T`` (3, N, the participant's hand on the handle, haptic task frame);

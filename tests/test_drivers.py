@@ -113,6 +113,7 @@ def test_ur5_over_lcm_moves_the_emulated_arm_and_reads_it_back():
     status = log("status")[-1]
     assert status[0] <= 0.002 + 1e-9 and status[1] == 7  # fresh, running
     assert status[2] == pytest.approx(1.0 / 0.002, abs=2) and status[3] == 0
+    assert np.max(log("status")[:, 4]) <= 0.008  # the emulated box executes what is sent
     assert log("counts")[-1].tolist()[1] == 0
 
 
@@ -135,7 +136,7 @@ def test_bad_status_messages_are_counted_and_dropped():
             driver.status.Eval(diagram.GetSubsystemContext(driver.status.get_system(), ctx)))
 
     q, status = read()
-    assert np.isnan(q).all() and status[2:].tolist() == [0, 0]  # nothing yet: q unknown
+    assert np.isnan(q).all() and status[2:4].tolist() == [0, 0]  # nothing yet: q unknown
     good = lcmt_ur_status()
     good.joint_position = [0.1, -1.0, 1.2, 0.0, 0.3, 0.0]
     good.robot_mode = 7
@@ -153,7 +154,7 @@ def test_bad_status_messages_are_counted_and_dropped():
         sim.AdvanceTo(ctx.get_time() + 0.002)
     q, status = read()
     np.testing.assert_array_equal(q, good.joint_position)
-    assert status[2:].tolist() == [1, 4]
+    assert status[2:4].tolist() == [1, 4]
     # The status ages while no good one comes.
     assert status[0] == pytest.approx(ctx.get_time() - 0.001, abs=1e-9)
 
@@ -345,8 +346,9 @@ def test_watchdog_latches_each_stale_stream_until_reset():
     ctx = sim.get_mutable_context()
 
     def step(ur5_age, ft_age, mode=7.0, reset=0.0, ur5_good=1.0, ft_records=1.0,
-             gaze_age=0.0, gaze_good=1.0):
-        watchdog.GetInputPort("ur5.status").FixValue(ctx, [ur5_age, mode, ur5_good, 0.0])
+             gaze_age=0.0, gaze_good=1.0, unacknowledged=0.0):
+        watchdog.GetInputPort("ur5.status").FixValue(ctx, [ur5_age, mode, ur5_good, 0.0,
+                                                            unacknowledged])
         watchdog.GetInputPort("ft.status").FixValue(ctx, [ft_age, 0.0, ft_records, 0, 0, 0])
         watchdog.GetInputPort("gaze.status").FixValue(ctx, [gaze_age, gaze_good, 0.0])
         watchdog.GetInputPort("reset").FixValue(ctx, [reset])
@@ -366,6 +368,9 @@ def test_watchdog_latches_each_stale_stream_until_reset():
     assert safe == 1.0 and flags["ft_stale"] == 1.0
     assert step(0.001, 0.001, reset=1.0)[0] == 0.0
     safe, flags = step(0.001, 0.001, mode=5.0)  # robot idle (protective stop, e-stop)
+    assert safe == 1.0 and flags["ur5_not_running"] == 1.0
+    assert step(0.001, 0.001, reset=1.0)[0] == 0.0
+    safe, flags = step(0.001, 0.001, unacknowledged=0.15)  # the arm ignores our commands
     assert safe == 1.0 and flags["ur5_not_running"] == 1.0
     assert step(0.001, 0.001, reset=1.0)[0] == 0.0
     safe, flags = step(0.001, 0.001, gaze_age=0.25)  # the headset silent for 0.25 s
@@ -528,3 +533,32 @@ def test_handle_hold_passes_the_command_until_safe_then_holds_where_the_handle_w
     np.testing.assert_allclose(out, [-1.0, 0.0, -2.0 - 0.05], atol=1e-12)
     # Out of the safe state the command passes again.
     np.testing.assert_array_equal(run([0.0, 0.0, 0.02], [0, 0, 0], 0.0, 0.03), f)
+
+
+
+def test_a_robot_that_stops_executing_commands_is_seen():
+    """Statuses keep coming, but the robot's executed velocity stays zero while we command
+    motion: the unacknowledged time grows past the watchdog's limit."""
+    s = load_scenario(scenario_text="{hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
+                                    "ft: {driver: netft}}}")
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm))
+    driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001)
+    command = builder.AddSystem(ConstantVectorSource(np.full(6, 0.01)))
+    builder.Connect(command.get_output_port(), driver.v_cmd)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = driver.status.get_system().GetMyContextFromRoot(sim.get_mutable_context())
+    status = lcmt_ur_status()
+    status.robot_mode = 7
+    for k in range(1, 26):  # 0.2 s of statuses at 125 Hz, the robot executing nothing
+        lcm.Publish("UR_ROBOT_STATUS", status.encode())
+        sim.AdvanceTo(k * 0.008)
+        if k == 3:  # the command is 24 ms old; it is held against the robot after 8 ms
+            assert driver.status.Eval(ctx)[4] == pytest.approx(0.016, abs=0.0011)  # 1 ms poll
+    assert driver.status.Eval(ctx)[4] > s.hardware.ur5.ack_timeout
+    status.joint_velocity_desired = [0.01] * 6  # now it does
+    lcm.Publish("UR_ROBOT_STATUS", status.encode())
+    sim.AdvanceTo(0.21)
+    assert driver.status.Eval(ctx)[4] == 0.0

@@ -4,11 +4,16 @@ same messages (the emulator's side).
 The driver side (the station's ``ur5`` device with ``hardware.ur5.driver: lcm``):
 
 - ``Ur5StatusReceiver`` reads ``lcmt_ur_status`` (subscribed as raw bytes, ``raw_lcm.py``) every
-  ``period``: joint positions and velocities of the last good status, and ``status`` = [age (s
-  since the last good status arrived, simulated/real-time clock), robot_mode, good messages,
-  bad messages]. A message that does not decode as ``lcmt_ur_status`` (another type's
-  fingerprint, truncated) or carries a non-finite joint value is counted as bad and dropped;
-  before the first good status q and v are NaN (the controller's servo then refuses to run).
+  ``period``: joint positions and velocities of the last good status, the velocity the robot
+  is executing (``joint_velocity_desired``, its target_qd), and ``status`` = [age (s since the
+  last good status arrived, simulated/real-time clock), robot_mode, good messages, bad
+  messages, unacknowledged (s)]. The last is how long the robot's executed velocity has
+  differed from the velocity we command by more than ``ACK_TOLERANCE`` (a command changed less
+  than ``command_period`` ago is not held against it yet): a robot that stops taking commands
+  while reporting its state. A message that does not decode as ``lcmt_ur_status``
+  (another type's fingerprint, truncated) or carries a non-finite joint value is counted as
+  bad and dropped; before the first good status q and v are NaN (the controller's servo then
+  holds the arm).
 - ``Ur5CommandSender`` turns ``v_cmd`` into ``lcmt_ur_command`` in velocity mode
   (``control_mode_expected = kVelocity``, the joint velocities for speedj, utime the run's
   clock in µs), published every ``command_period``. A non-finite command is sent as zero
@@ -31,12 +36,16 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem, OutputPort
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.primitives import PassThrough
 
 from ortho_drake.drivers.raw_lcm import RawLcmMessage
 from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
 from ortho_drake.scenario import Ur5DriverConfig
 
 ROBOT_MODE_RUNNING = lcmt_ur_status.kRunning
+# |executed - commanded| joint velocity below which a command counts as taken, rad/s: the
+# speedj ramp (1.4 rad/s^2 by default) closes a drilling command's steps within a few ms.
+ACK_TOLERANCE = 0.005
 _DECODE_ERRORS = (ValueError, struct.error, IndexError, TypeError)
 
 
@@ -45,19 +54,24 @@ def _utime(t: float) -> int:
 
 
 class Ur5StatusReceiver(LeafSystem):
-    """Input ``status_message`` (RawLcmMessage of ``lcmt_ur_status``). State outputs
-    ``q_measured`` (6, rad), ``v_measured`` (6, rad/s) and ``status`` (4: age s, robot_mode,
-    good messages, bad messages). Polled every ``period`` and at initialization."""
+    """Inputs ``status_message`` (RawLcmMessage of ``lcmt_ur_status``) and ``v_cmd`` (6, what
+    we command). State outputs ``q_measured`` (6, rad), ``v_measured`` (6, rad/s) and
+    ``status`` (5: age s, robot_mode, good messages, bad messages, unacknowledged s). Polled
+    every ``period`` and at initialization."""
 
-    def __init__(self, period: float):
+    def __init__(self, period: float, command_period: float = 0.008):
         super().__init__()
+        self.command_period = command_period
         self._message = self.DeclareAbstractInputPort("status_message",
                                                       AbstractValue.Make(RawLcmMessage()))
+        self._v_cmd = self.DeclareVectorInputPort("v_cmd", 6)
         self._q = self.DeclareDiscreteState(np.full(6, np.nan))
         self._v = self.DeclareDiscreteState(np.full(6, np.nan))
-        self._status = self.DeclareDiscreteState(np.array([math.inf, -1.0, 0.0, 0.0]))
-        # [serial of the last message seen, time the last good status arrived]
-        self._seen = self.DeclareDiscreteState(np.array([0.0, -math.inf]))
+        self._status = self.DeclareDiscreteState(np.array([math.inf, -1.0, 0.0, 0.0, 0.0]))
+        # [serial of the last message seen, time the last good status arrived, time the
+        # executed velocity last agreed with the command, the robot's executed velocity (6),
+        # the command (6) and when it last changed]
+        self._seen = self.DeclareDiscreteState(np.r_[0.0, -math.inf, 0.0, np.zeros(12), 0.0])
         self.DeclareInitializationDiscreteUpdateEvent(self._poll)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
         for name, group in (("q_measured", self._q), ("v_measured", self._v),
@@ -66,8 +80,10 @@ class Ur5StatusReceiver(LeafSystem):
 
     def _poll(self, context, discrete_state):
         message = self._message.Eval(context)
-        serial, arrived = context.get_discrete_state(self._seen).value()
-        _, mode, good, bad = context.get_discrete_state(self._status).value()
+        seen = context.get_discrete_state(self._seen).value()
+        serial, arrived, agreed = seen[:3]
+        executing, previous, changed = seen[3:9], seen[9:15], seen[15]
+        _, mode, good, bad, _ = context.get_discrete_state(self._status).value()
         t = context.get_time()
         if message.serial != serial:
             serial = message.serial
@@ -75,26 +91,35 @@ class Ur5StatusReceiver(LeafSystem):
             if status is None:
                 bad += 1
             else:
-                q, v, mode = status
+                q, v, executing, mode = status
                 good += 1
                 arrived = t
                 discrete_state.set_value(self._q, q)
                 discrete_state.set_value(self._v, v)
-        discrete_state.set_value(self._seen, [serial, arrived])
-        discrete_state.set_value(self._status, [t - arrived, mode, good, bad])
+        v_cmd = np.asarray(self._v_cmd.Eval(context), float)
+        if not np.array_equal(v_cmd, previous):
+            previous, changed = v_cmd, t
+        # A command newer than one command period may not have been sent or executed yet.
+        if t - changed <= self.command_period or np.max(np.abs(executing - v_cmd)) <= ACK_TOLERANCE:
+            agreed = t
+        discrete_state.set_value(self._seen, np.r_[serial, arrived, agreed, executing,
+                                                   previous, changed])
+        discrete_state.set_value(self._status, [t - arrived, mode, good, bad, t - agreed])
 
 
-def _decode_status(data: bytes) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """(q, v, robot_mode) of an ``lcmt_ur_status``, or None if it does not decode or is not
-    finite."""
+def _decode_status(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """(q, v, v_desired, robot_mode) of an ``lcmt_ur_status``, or None if it does not decode
+    or is not finite."""
     try:
         status = lcmt_ur_status.decode(data)
     except _DECODE_ERRORS:
         return None
     q, v = np.array(status.joint_position, float), np.array(status.joint_velocity, float)
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+    v_desired = np.array(status.joint_velocity_desired, float)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))
+            and np.all(np.isfinite(v_desired))):
         return None
-    return q, v, float(status.robot_mode)
+    return q, v, v_desired, float(status.robot_mode)
 
 
 class Ur5CommandSender(LeafSystem):
@@ -139,13 +164,18 @@ def add_ur5_lcm_driver(builder: DiagramBuilder, config: Ur5DriverConfig, lcm,
     subscriber = builder.AddNamedSystem("ur5_status_subscriber", LcmSubscriberSystem.Make(
         config.status_channel, RawLcmMessage, lcm,
         wait_for_message_on_initialization_timeout=config.startup_timeout))
-    receiver = builder.AddNamedSystem("ur5_status", Ur5StatusReceiver(period))
-    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    receiver = builder.AddNamedSystem("ur5_status", Ur5StatusReceiver(
+        period, config.command_period))
+    builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("status_message"))
     sender = builder.AddNamedSystem("ur5_command", Ur5CommandSender())
+    # One entry for v_cmd: what is sent is also what the status is checked against.
+    v_cmd = builder.AddNamedSystem("ur5_v_cmd", PassThrough(6))
+    builder.Connect(v_cmd.get_output_port(), sender.get_input_port())
+    builder.Connect(v_cmd.get_output_port(), receiver.GetInputPort("v_cmd"))
     publisher = builder.AddNamedSystem("ur5_command_publisher", LcmPublisherSystem.Make(
         config.command_channel, lcmt_ur_command, lcm, publish_period=config.command_period))
     builder.Connect(sender.get_output_port(), publisher.get_input_port())
-    return Ur5LcmDriver(sender.get_input_port(), receiver.GetOutputPort("q_measured"),
+    return Ur5LcmDriver(v_cmd.get_input_port(), receiver.GetOutputPort("q_measured"),
                         receiver.GetOutputPort("v_measured"), receiver.GetOutputPort("status"))
 
 
@@ -196,12 +226,14 @@ class Ur5CommandReceiver(LeafSystem):
 
 
 class Ur5StatusSender(LeafSystem):
-    """Input ``state`` (12: q, v of the arm). Output ``status_message`` (``lcmt_ur_status``,
-    robot_mode running)."""
+    """Inputs ``state`` (12: q, v of the arm) and ``x_des`` (12: the control box's q_des, v_des).
+    Output ``status_message`` (``lcmt_ur_status``, robot_mode running, the desired velocity
+    the box executes)."""
 
     def __init__(self):
         super().__init__()
         self._x = self.DeclareVectorInputPort("state", 12)
+        self._x_des = self.DeclareVectorInputPort("x_des", 12)
         self.DeclareAbstractOutputPort("status_message",
                                        lambda: AbstractValue.Make(lcmt_ur_status()), self._calc)
 
@@ -211,6 +243,9 @@ class Ur5StatusSender(LeafSystem):
         status.utime = status.robot_utime = _utime(context.get_time())
         status.joint_position = x[:6].tolist()
         status.joint_velocity = x[6:].tolist()
+        x_des = self._x_des.Eval(context)
+        status.joint_position_desired = x_des[:6].tolist()
+        status.joint_velocity_desired = x_des[6:].tolist()
         status.robot_mode = ROBOT_MODE_RUNNING
         output.set_value(status)
 
@@ -229,7 +264,8 @@ def add_ur5_lcm_emulator(builder: DiagramBuilder, config: Ur5DriverConfig, ur5, 
     builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
     builder.Connect(receiver.GetOutputPort("v_cmd"), ur5.speedj.GetInputPort("v_cmd"))
     sender = builder.AddNamedSystem("emulator_status", Ur5StatusSender())
-    builder.Connect(ur5.plant.get_state_output_port(ur5.instance), sender.get_input_port())
+    builder.Connect(ur5.plant.get_state_output_port(ur5.instance), sender.GetInputPort("state"))
+    builder.Connect(ur5.speedj.GetOutputPort("x_des"), sender.GetInputPort("x_des"))
     publisher = builder.AddNamedSystem("emulator_status_publisher", LcmPublisherSystem.Make(
         config.status_channel, lcmt_ur_status, lcm, publish_period=status_period))
     builder.Connect(sender.get_output_port(), publisher.get_input_port())

@@ -7,7 +7,9 @@ watchdog reads the drivers' status ports and latches a fault flag per rule:
   come within ``startup_timeout`` of the start);
 - ``ft_stale``: the F/T reading is older than ``hardware.ft.timeout`` (or none within the
   UR5's ``startup_timeout``);
-- ``ur5_not_running``: the arm reports a robot mode other than running (7);
+- ``ur5_not_running``: the arm reports a robot mode other than running (7), or has not
+  executed the velocity we command for longer than ``hardware.ur5.ack_timeout`` (it stopped
+  taking commands);
 - ``gaze_stale``: the headset's newest sample is older than ``hardware.gaze.timeout`` (or none
   within the startup timeout).
 
@@ -32,22 +34,22 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVecto
 from ortho_drake.scenario import HardwareConfig
 
 REASONS = ("ur5_stale", "ft_stale", "ur5_not_running", "gaze_stale")
-STATUS_SIZES = {"ur5.status": 4, "ft.status": 6, "gaze.status": 3}
-# What a simulated device reports: fresh, running, one good message.
-FRESH = {"ur5.status": [0.0, 7.0, 1.0, 0.0], "ft.status": [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+STATUS_SIZES = {"ur5.status": 5, "ft.status": 6, "gaze.status": 3}
+# What a simulated device reports: fresh, running, one good message, commands taken.
+FRESH = {"ur5.status": [0.0, 7.0, 1.0, 0.0, 0.0], "ft.status": [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
          "gaze.status": [0.0, 1.0, 0.0]}
 
 
 def _law(hardware: HardwareConfig, period: float) -> SymbolicVectorSystem:
-    """State: the latched flags of ``REASONS``. Input: [ur5.status (4), ft.status (6),
+    """State: the latched flags of ``REASONS``. Input: [ur5.status (5), ft.status (6),
     gaze.status (3), reset (1)]. Output: [safe, flags]."""
     x = sym.MakeVectorContinuousVariable(len(REASONS), "x")
-    u = sym.MakeVectorContinuousVariable(14, "u")
+    u = sym.MakeVectorContinuousVariable(15, "u")
     t = sym.Variable("t")
-    ur5_age, mode, ur5_good = u[0], u[1], u[2]
-    ft_age, ft_records = u[4], u[6]
-    gaze_age, gaze_good = u[10], u[11]
-    reset = u[13]
+    ur5_age, mode, ur5_good, unacknowledged = u[0], u[1], u[2], u[4]
+    ft_age, ft_records = u[5], u[7]
+    gaze_age, gaze_good = u[11], u[12]
+    reset = u[14]
     startup = hardware.ur5.startup_timeout
     rules = [
         sym.if_then_else(ur5_good > 0.5, sym.if_then_else(ur5_age > hardware.ur5.status_timeout,
@@ -56,8 +58,9 @@ def _law(hardware: HardwareConfig, period: float) -> SymbolicVectorSystem:
         sym.if_then_else(ft_records > 0.5, sym.if_then_else(ft_age > hardware.ft.timeout,
                                                             1.0, 0.0),
                          sym.if_then_else(t > startup, 1.0, 0.0)),
-        sym.if_then_else(ur5_good > 0.5, sym.if_then_else(abs(mode - 7.0) > 0.5, 1.0, 0.0),
-                         0.0),
+        sym.if_then_else(ur5_good > 0.5, sym.if_then_else(
+            sym.logical_or(abs(mode - 7.0) > 0.5, unacknowledged > hardware.ur5.ack_timeout),
+            1.0, 0.0), 0.0),
         sym.if_then_else(gaze_good > 0.5, sym.if_then_else(gaze_age > hardware.gaze.timeout,
                                                            1.0, 0.0),
                          sym.if_then_else(t > startup, 1.0, 0.0)),
@@ -70,7 +73,7 @@ def _law(hardware: HardwareConfig, period: float) -> SymbolicVectorSystem:
 
 
 class StreamWatchdog(Diagram):
-    """Inputs ``ur5.status`` (4), ``ft.status`` (6), ``gaze.status`` (3) (the drivers' ports,
+    """Inputs ``ur5.status`` (5), ``ft.status`` (6), ``gaze.status`` (3) (the drivers' ports,
     ``STATUS_SIZES``) and ``reset`` (1). Outputs ``safe`` (1) and ``reasons`` (4, the latched
     flags of ``REASONS``)."""
 
