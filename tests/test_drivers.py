@@ -562,3 +562,47 @@ def test_a_robot_that_stops_executing_commands_is_seen():
     lcm.Publish("UR_ROBOT_STATUS", status.encode())
     sim.AdvanceTo(0.21)
     assert driver.status.Eval(ctx)[4] == 0.0
+
+
+@pytest.mark.parametrize("channel", ["UR_ROBOT_COMMAND", "GAZE_SAMPLE", "OPERATOR_COMMAND"])
+def test_every_lcm_receiver_counts_wrong_and_truncated_messages(channel):
+    """Another type's message (wrong fingerprint), a truncated message and garbage on each
+    LCM channel the project reads: counted as bad, the loop goes on, the port unchanged."""
+    from pydrake.systems.lcm import LcmSubscriberSystem
+
+    from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver, gaze_message
+    from ortho_drake.drivers.operator_lcm import OperatorReceiver
+    from ortho_drake.drivers.raw_lcm import RawLcmMessage
+    from ortho_drake.drivers.ur5_lcm import Ur5CommandReceiver
+    from ortho_drake.lcmtypes.ortho_drake_lcm import lcmt_operator_command
+    from ortho_drake.systems.gaze_sample import placeholder_sample
+
+    receiver, good, counts, value = {
+        "UR_ROBOT_COMMAND": (Ur5CommandReceiver(0.001, timeout=10.0),
+                             Ur5CommandSender.command(0.0, np.full(6, 0.01)),
+                             lambda r, c: r.GetOutputPort("counts").Eval(c)[1],
+                             lambda r, c: r.GetOutputPort("v_cmd").Eval(c).copy()),
+        "GAZE_SAMPLE": (GazeLcmReceiver(0.001), gaze_message(np.r_[0.5, placeholder_sample()[1:]]),
+                        lambda r, c: r.GetOutputPort("status").Eval(c)[2],
+                        lambda r, c: r.GetOutputPort("sample").Eval(c).copy()),
+        "OPERATOR_COMMAND": (OperatorReceiver(0.001), lcmt_operator_command(),
+                             lambda r, c: r.GetOutputPort("counts").Eval(c)[1],
+                             lambda r, c: r.GetOutputPort("reset").Eval(c).copy()),
+    }[channel]
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm))
+    subscriber = builder.AddSystem(LcmSubscriberSystem.Make(channel, RawLcmMessage, lcm))
+    builder.AddSystem(receiver)
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port(0))
+    sim = Simulator(builder.Build())
+    ctx = receiver.GetMyContextFromRoot(sim.get_mutable_context())
+    lcm.Publish(channel, good.encode())
+    sim.AdvanceTo(0.005)
+    before = value(receiver, ctx)
+    wrong = lcmt_ur_status() if channel != "UR_ROBOT_STATUS" else lcmt_ur_command()
+    for data in (wrong.encode(), good.encode()[:-3], b"\xff" * 7):
+        lcm.Publish(channel, data)
+        sim.AdvanceTo(sim.get_context().get_time() + 0.002)
+    assert counts(receiver, ctx) == 3
+    np.testing.assert_array_equal(value(receiver, ctx), before)

@@ -19,11 +19,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.drivers.raw_lcm import RawLcmMessage
+from ortho_drake.drivers.raw_lcm import DECODE_ERRORS, RawLcmMessage
 from ortho_drake.lcmtypes.ortho_drake_lcm import lcmt_gaze_sample
 from ortho_drake.systems.gaze_sample import placeholder_sample, sample_ray
-
-_DECODE_ERRORS = (ValueError, IndexError, TypeError, OverflowError)
 
 
 def gaze_message(sample: np.ndarray, utime: int = 0) -> lcmt_gaze_sample:
@@ -43,7 +41,7 @@ def decode_gaze(data: bytes) -> np.ndarray | None:
     """The ``gaze.sample`` vector of a message, or None if it is not a usable one."""
     try:
         m = lcmt_gaze_sample.decode(data)
-    except _DECODE_ERRORS:
+    except DECODE_ERRORS:
         return None
     sample = np.array([m.timestamp, 1.0 if m.valid else 0.0, *m.head_position,
                        *m.head_orientation, *m.eye_origin, *m.gaze_direction], dtype=float)

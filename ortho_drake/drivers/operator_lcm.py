@@ -12,7 +12,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.drivers.raw_lcm import RawLcmMessage
+from ortho_drake.drivers.raw_lcm import DECODE_ERRORS, RawLcmMessage
 from ortho_drake.lcmtypes.ortho_drake_lcm import lcmt_operator_command
 from ortho_drake.scenario import OperatorConfig
 
@@ -41,7 +41,7 @@ class OperatorReceiver(LeafSystem):
             try:
                 reset = 1.0 if lcmt_operator_command.decode(message.data).reset else 0.0
                 good += 1
-            except (ValueError, IndexError, TypeError):
+            except DECODE_ERRORS:
                 bad += 1
         discrete_state.set_value(self._reset, [reset])
         discrete_state.set_value(self._seen, [message.serial])

@@ -9,8 +9,12 @@ decodes the bytes itself and counts the messages that do not decode.
 from __future__ import annotations
 
 import itertools
+import struct
 
 _serials = itertools.count(1)
+# What an lcm-gen type's decode raises on bytes that are not one of its messages: another
+# type's fingerprint (ValueError), too few bytes (struct.error), and the like.
+DECODE_ERRORS = (ValueError, struct.error, IndexError, TypeError, OverflowError)
 
 
 class RawLcmMessage:

@@ -29,7 +29,6 @@ replaced by zero (speedj's time argument on the real controller).
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +37,7 @@ from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem, Out
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import PassThrough
 
-from ortho_drake.drivers.raw_lcm import RawLcmMessage
+from ortho_drake.drivers.raw_lcm import DECODE_ERRORS, RawLcmMessage
 from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
 from ortho_drake.scenario import Ur5DriverConfig
 
@@ -46,7 +45,6 @@ ROBOT_MODE_RUNNING = lcmt_ur_status.kRunning
 # |executed - commanded| joint velocity below which a command counts as taken, rad/s: the
 # speedj ramp (1.4 rad/s^2 by default) closes a drilling command's steps within a few ms.
 ACK_TOLERANCE = 0.005
-_DECODE_ERRORS = (ValueError, struct.error, IndexError, TypeError)
 
 
 def _utime(t: float) -> int:
@@ -112,7 +110,7 @@ def _decode_status(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, flo
     or is not finite."""
     try:
         status = lcmt_ur_status.decode(data)
-    except _DECODE_ERRORS:
+    except DECODE_ERRORS:
         return None
     q, v = np.array(status.joint_position, float), np.array(status.joint_velocity, float)
     v_desired = np.array(status.joint_velocity_desired, float)
@@ -212,7 +210,7 @@ class Ur5CommandReceiver(LeafSystem):
                 v = np.array(command.joint_velocity, float)
                 ok = (command.control_mode_expected == lcmt_ur_command.kVelocity
                       and np.all(np.isfinite(v)))
-            except _DECODE_ERRORS:
+            except DECODE_ERRORS:
                 ok = False
             if ok:
                 good, arrived = good + 1, t
