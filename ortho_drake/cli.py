@@ -324,9 +324,8 @@ def _study(args: argparse.Namespace) -> int:
 def _emulate(args: argparse.Namespace) -> int:
     import math
 
-    from pydrake.systems.analysis import Simulator
-
     from ortho_drake.emulator import build_emulator
+    from ortho_drake.simulation import simulate
 
     scenario = _scenario(args)
     hardware = scenario.hardware
@@ -344,13 +343,8 @@ def _emulate(args: argparse.Namespace) -> int:
     print(f"emulating: UR5 on {hardware.ur5.lcm_url} ({hardware.ur5.status_channel} out, "
           f"{hardware.ur5.command_channel} in), Net F/T RDT on {hardware.ft.address}:"
           f"{hardware.ft.port}", flush=True)
-    simulator = Simulator(diagram)
-    simulator.set_target_realtime_rate(1.0)
-    simulator.Initialize()
-    end = math.inf if args.duration is None else args.duration
-    try:
-        while simulator.get_context().get_time() < end:
-            simulator.AdvanceTo(min(simulator.get_context().get_time() + 1.0, end))
+    try:  # paced at real time: the scenario's devices are real (simulation.simulate)
+        simulate(diagram, scenario, math.inf if args.duration is None else args.duration)
     except KeyboardInterrupt:
         pass
     return 0

@@ -19,6 +19,7 @@ event times), so the chunks change no simulated value (tests/test_cli.py checks 
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
@@ -36,10 +37,10 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
              progress: Callable[[float], None] | None = None,
              check_every: float = 0.01, progress_every: float = 1.0,
              realtime: dict | None = None) -> Simulator:
-    """Simulates ``diagram`` from the scenario's seed until ``duration`` (s), or until
-    ``check(context)`` (called every ``check_every`` s) returns True, calling ``progress(t)``
-    every ``progress_every`` s and at the end if given; returns the Simulator (its context
-    holds the logs)."""
+    """Simulates ``diagram`` from the scenario's seed until ``duration`` (s; ``math.inf``: until
+    interrupted), or until ``check(context)`` (called every ``check_every`` s) returns True,
+    calling ``progress(t)`` every ``progress_every`` s and at the end if given; returns the
+    Simulator (its context holds the logs)."""
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     if scenario.hardware.any_real():
@@ -53,7 +54,7 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
     chunk = check_every if check is not None or realtime is not None else progress_every
     ticks = max(round(chunk / GRID), 1)
     report = max(round(progress_every / GRID), 1)
-    end = round(duration / GRID)
+    end = math.inf if math.isinf(duration) else round(duration / GRID)
     k, overruns, max_lag = 0, 0, 0.0
     wall0 = last = time.perf_counter()
     while k < end:

@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -133,3 +134,22 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     waited = back & (t < t[cleared[0]])
     assert waited.sum() >= 100 and np.all(safe[waited] == 1.0) and not moving[waited].any()
     assert moving[cleared[0]:].any() and reasons[-1].tolist() == [0.0, 0.0, 0.0, 0.0]
+
+
+@pytest.mark.skipif(not _namespace_available(),
+                    reason="needs root, unshare and ip to make a private network namespace")
+def test_emulate_runs_for_its_duration_in_real_time():
+    text = f"{{setting: robot, {HARDWARE}}}"
+    script = (f"ip link set lo up && ip route add 224.0.0.0/4 dev lo && "
+              f'{sys.executable} -m ortho_drake.cli emulate --duration 2.0 '
+              f'--scenario_text "{text}"')
+    process = subprocess.Popen(["unshare", "-n", "sh", "-c", script], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    first = process.stdout.readline()  # printed when the world is built, before it runs
+    t0 = time.perf_counter()
+    _, stderr = process.communicate(timeout=120)
+    running = time.perf_counter() - t0
+    assert process.returncode == 0, stderr
+    assert first.startswith("emulating: UR5 on udpm://")
+    # Paced: 2 s simulated take 2 s (unpaced this world runs several times faster).
+    assert 2.0 <= running < 4.0
