@@ -47,6 +47,11 @@ def request(command: int, count: int = 0) -> bytes:
     return REQUEST.pack(HEADER, command, count)
 
 
+def counts_per_unit(config: FtDriverConfig) -> np.ndarray:
+    """The box's calibration per channel (fx fy fz tx ty tz): counts per N, per N*m."""
+    return np.r_[np.full(3, config.counts_per_force), np.full(3, config.counts_per_torque)]
+
+
 def parse_record(data: bytes) -> tuple[int, int, int, np.ndarray]:
     """(rdt_sequence, ft_sequence, status, counts (6)) of a 36-byte RDT record; ValueError if
     the datagram is not one."""
@@ -64,8 +69,7 @@ class NetFtReceiver(LeafSystem):
         super().__init__()
         self.config = config
         self.address = (config.address, config.port)
-        self._scale = np.r_[np.full(3, 1.0 / config.counts_per_force),
-                            np.full(3, 1.0 / config.counts_per_torque)]
+        self._scale = 1.0 / counts_per_unit(config)
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.socket.setblocking(False)
         self._wrench = self.DeclareDiscreteState(np.full(6, np.nan))
@@ -131,8 +135,7 @@ class NetFtServer(LeafSystem):
 
     def __init__(self, config: FtDriverConfig, period: float):
         super().__init__()
-        self._scale = np.r_[np.full(3, config.counts_per_force),
-                            np.full(3, config.counts_per_torque)]
+        self._scale = counts_per_unit(config)
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.socket.bind((config.address, config.port))
         self.socket.setblocking(False)

@@ -17,7 +17,7 @@ The driver side (the station's ``ur5`` device with ``hardware.ur5.driver: lcm``)
 - ``Ur5CommandSender`` turns ``v_cmd`` into ``lcmt_ur_command`` in velocity mode
   (``control_mode_expected = kVelocity``, the joint velocities for speedj, utime the run's
   clock in µs), published every ``command_period``. A non-finite command is sent as zero
-  velocity (the robot stops) and counted.
+  velocity (the robot stops).
 
 The emulator side (``add_ur5_lcm_emulator``): the simulated arm of the station
 (``station.add_ur5_hardware``) taking ``lcmt_ur_command`` and publishing ``lcmt_ur_status``
