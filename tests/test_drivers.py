@@ -117,16 +117,21 @@ def test_ur5_over_lcm_moves_the_emulated_arm_and_reads_it_back():
     assert log("counts")[-1].tolist()[1] == 0
 
 
-def test_bad_status_messages_are_counted_and_dropped():
+def _driver_alone(v_cmd):
+    """The UR5 LCM driver on memq, commanding a constant v_cmd, with no robot behind it."""
     s = load_scenario(scenario_text="{hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
                                     "ft: {driver: netft}}}")
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
     driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001)
-    source = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
+    source = builder.AddSystem(ConstantVectorSource(np.asarray(v_cmd, float)))
     builder.Connect(source.get_output_port(), driver.v_cmd)
-    diagram = builder.Build()
+    return builder.Build(), lcm, driver, s
+
+
+def test_bad_status_messages_are_counted_and_dropped():
+    diagram, lcm, driver, _ = _driver_alone(np.zeros(6))
     sim = Simulator(diagram)
     ctx = sim.get_context()
 
@@ -539,15 +544,7 @@ def test_handle_hold_passes_the_command_until_safe_then_holds_where_the_handle_w
 def test_a_robot_that_stops_executing_commands_is_seen():
     """Statuses keep coming, but the robot's executed velocity stays zero while we command
     motion: the unacknowledged time grows past the watchdog's limit."""
-    s = load_scenario(scenario_text="{hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
-                                    "ft: {driver: netft}}}")
-    lcm = DrakeLcm("memq://")
-    builder = DiagramBuilder()
-    builder.AddSystem(LcmInterfaceSystem(lcm))
-    driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001)
-    command = builder.AddSystem(ConstantVectorSource(np.full(6, 0.01)))
-    builder.Connect(command.get_output_port(), driver.v_cmd)
-    diagram = builder.Build()
+    diagram, lcm, driver, s = _driver_alone(np.full(6, 0.01))
     sim = Simulator(diagram)
     ctx = driver.status.get_system().GetMyContextFromRoot(sim.get_mutable_context())
     status = lcmt_ur_status()
