@@ -48,14 +48,14 @@ from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, SceneGraph
 from pydrake.lcm import DrakeLcm
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
+from pydrake.systems.lcm import LcmInterfaceSystem
 from pydrake.systems.primitives import Demultiplexer, Saturation
 
 from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver
 from ortho_drake.drivers.netft_rdt import NetFtReceiver
 from ortho_drake.drivers.omega_sdk import ForceDimensionDevice, HapticDevice, OmegaDriver
 from ortho_drake.drivers.operator_lcm import OperatorReceiver
-from ortho_drake.drivers.raw_lcm import RawLcmMessage
+from ortho_drake.drivers.raw_lcm import add_raw_receiver
 from ortho_drake.drivers.ur5_lcm import add_ur5_lcm_driver
 from ortho_drake.geometry import TaskGeometry, task_geometry
 from ortho_drake.models.ur5 import EFFORT_LIMITS, add_ur5, kinematic_ur5
@@ -162,10 +162,9 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
     # real headset's samples over LCM.
     gaze_config = scenario.hardware.gaze
     if gaze_config.driver == "lcm":
-        subscriber = builder.AddNamedSystem("gaze_subscriber", LcmSubscriberSystem.Make(
-            gaze_config.channel, RawLcmMessage, lcms.get(gaze_config.lcm_url)))
-        tracker = builder.AddNamedSystem("gaze", GazeLcmReceiver(scenario.robot.time_step))
-        builder.Connect(subscriber.get_output_port(), tracker.get_input_port())
+        tracker = add_raw_receiver(builder, "gaze", gaze_config.channel,
+                                   lcms.get(gaze_config.lcm_url),
+                                   GazeLcmReceiver(scenario.robot.time_step))
         builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
         builder.ExportOutput(tracker.GetOutputPort("status"), "gaze.status")
     elif scenario.gaze_replay:
@@ -181,10 +180,9 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
     # operator: the console of a run with real devices (the watchdog's reset).
     if scenario.hardware.any_real():
         console = scenario.hardware.operator
-        subscriber = builder.AddNamedSystem("operator_subscriber", LcmSubscriberSystem.Make(
-            console.channel, RawLcmMessage, lcms.get(console.lcm_url)))
-        operator = builder.AddNamedSystem("operator", OperatorReceiver(scenario.robot.time_step))
-        builder.Connect(subscriber.get_output_port(), operator.get_input_port())
+        operator = add_raw_receiver(builder, "operator", console.channel,
+                                    lcms.get(console.lcm_url),
+                                    OperatorReceiver(scenario.robot.time_step))
         builder.ExportOutput(operator.GetOutputPort("reset"), "operator.reset")
 
     diagram = builder.Build()

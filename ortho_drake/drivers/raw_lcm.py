@@ -11,6 +11,9 @@ from __future__ import annotations
 import itertools
 import struct
 
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.lcm import LcmSubscriberSystem
+
 _serials = itertools.count(1)
 # What an lcm-gen type's decode raises on bytes that are not one of its messages: another
 # type's fingerprint (ValueError), too few bytes (struct.error), and the like.
@@ -33,3 +36,15 @@ class RawLcmMessage:
 
     def encode(self) -> bytes:
         return self.data
+
+
+def add_raw_receiver(builder: DiagramBuilder, name: str, channel: str, lcm,
+                     receiver: LeafSystem, wait: float = 0.0) -> LeafSystem:
+    """Adds ``receiver`` (named ``name``) fed with the raw messages of ``channel`` on ``lcm``
+    (its input port 0); ``wait`` s of wall time are waited for a first message when the run
+    initializes. Returns the receiver."""
+    subscriber = builder.AddNamedSystem(f"{name}_subscriber", LcmSubscriberSystem.Make(
+        channel, RawLcmMessage, lcm, wait_for_message_on_initialization_timeout=wait))
+    builder.AddNamedSystem(name, receiver)
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port(0))
+    return receiver

@@ -34,10 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem, OutputPort
-from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import PassThrough
 
-from ortho_drake.drivers.raw_lcm import DECODE_ERRORS, RawLcmMessage
+from ortho_drake.drivers.raw_lcm import DECODE_ERRORS, RawLcmMessage, add_raw_receiver
 from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
 from ortho_drake.scenario import Ur5DriverConfig
 
@@ -159,12 +159,9 @@ def add_ur5_lcm_driver(builder: DiagramBuilder, config: Ur5DriverConfig, lcm,
     """The UR5 behind drake-ur-driver's messages on ``lcm`` (a DrakeLcm the builder's Diagram
     pumps with an LcmInterfaceSystem). Status polled every ``period``; the first status is
     waited for up to ``config.startup_timeout`` s (wall time) when the run initializes."""
-    subscriber = builder.AddNamedSystem("ur5_status_subscriber", LcmSubscriberSystem.Make(
-        config.status_channel, RawLcmMessage, lcm,
-        wait_for_message_on_initialization_timeout=config.startup_timeout))
-    receiver = builder.AddNamedSystem("ur5_status", Ur5StatusReceiver(
-        period, config.command_period))
-    builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("status_message"))
+    receiver = add_raw_receiver(builder, "ur5_status", config.status_channel, lcm,
+                                Ur5StatusReceiver(period, config.command_period),
+                                wait=config.startup_timeout)
     sender = builder.AddNamedSystem("ur5_command", Ur5CommandSender())
     # One entry for v_cmd: what is sent is also what the status is checked against.
     v_cmd = builder.AddNamedSystem("ur5_v_cmd", PassThrough(6))
@@ -255,11 +252,8 @@ def add_ur5_lcm_emulator(builder: DiagramBuilder, config: Ur5DriverConfig, ur5, 
     messages on ``lcm``: commands in on ``config.command_channel`` (polled every ``period``),
     status out every ``status_period`` on ``config.status_channel``. Returns the command
     receiver."""
-    subscriber = builder.AddNamedSystem("emulator_command_subscriber", LcmSubscriberSystem.Make(
-        config.command_channel, RawLcmMessage, lcm))
-    receiver = builder.AddNamedSystem("emulator_command", Ur5CommandReceiver(
-        period, command_timeout))
-    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    receiver = add_raw_receiver(builder, "emulator_command", config.command_channel, lcm,
+                                Ur5CommandReceiver(period, command_timeout))
     builder.Connect(receiver.GetOutputPort("v_cmd"), ur5.speedj.GetInputPort("v_cmd"))
     sender = builder.AddNamedSystem("emulator_status", Ur5StatusSender())
     builder.Connect(ur5.plant.get_state_output_port(ur5.instance), sender.GetInputPort("state"))
