@@ -10,38 +10,46 @@ device inputs only, so the same Diagram drives the simulated station or the hard
 - the shared impedance law (eqs. 8-9, ``SharedImpedanceController``): the handle force command;
 - the allocation weight w from its one source (``ortho_drake/w_source.py``): robot (1), human
   (0), a schedule, or attention (gaze ray casting -> fixation segmentation -> attention (eq. 1)
-  -> weight (eq. 2)); in an interactive run the browser's buttons choose among them.
+  -> weight (eq. 2)); in an interactive run the browser's buttons choose among them;
+- the safety supervisor (``systems/safety.py``) between these laws and the devices: it limits
+  the handle position the affine map sees (the depth limit), gates w, the joint velocity and
+  the handle force, and holds the safe state.
 
 Inputs (each the station output of the same name): ``omega.x_T``, ``omega.xdot_T``,
-``ur5.q_measured``, ``ft.wrench_S`` and, when w comes from attention, ``gaze.sample``.
+``ur5.q_measured``, ``ft.wrench_S``, ``ft.saturated``, the drivers' ``ur5.status`` and
+``ft.status`` (a simulated device reports fresh ones), ``operator.reset`` (1, clears the
+supervisor's latched faults) and, when w comes from attention, ``gaze.sample`` and
+``gaze.status``.
 Device commands (each the station input of the same name): ``omega.f_cmd_T``, ``ur5.v_cmd``.
 Status, for logs and displays: ``f_add_T`` (3, N, the additional drilling force inside the
 command), ``fault`` (1, the haptic law's), ``velocity_limited`` (1), ``servo_fault`` (1, the
 servo's inputs not finite: the arm held), ``p_WD_des`` (3, m), ``depth_measured`` (1, m,
 the tip's depth along the plan from the measured joints), ``f_sensor_T`` (3, N),
-``w`` (1) and, with attention, ``alpha``, ``alpha_raw`` (1), ``gaze`` (9), ``classified`` (4);
-in an interactive run ``setting`` (1, the index of the chosen w source). With real devices
-(the scenario's ``hardware``) it also reads their ``*.status`` ports and ``operator.reset``, and
-outputs ``safe`` (1) and ``safety_reasons`` (4): the stream watchdog's safe state, which gates
-w and the joint velocity command (systems/stream_watchdog.py).
+``w`` (1, as the supervisor lets it through), ``safety_mode`` (1, index into
+``safety.MODES``), ``safety_reasons`` (13, the flags of ``safety.REASONS``), ``d_limit`` (1, m,
+the depth the drill may reach) and, with attention, ``alpha``, ``alpha_raw`` (1), ``gaze``
+(9), ``classified`` (4); in an interactive run ``setting`` (1, the index of the chosen w
+source).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 from pydrake.geometry import Meshcat
-from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
 
 from ortho_drake.geometry import TaskGeometry, task_geometry
 from ortho_drake.scenario import Scenario
 from ortho_drake.scene import GazeScene
 from ortho_drake.systems.affine_map import HapticToRobotMap
 from ortho_drake.systems.ft_sensor import FtToTaskForce
+from ortho_drake.systems.gaze_sample import GAZE_SAMPLE_SIZE
 from ortho_drake.systems.measured_depth import MeasuredDepth
+from ortho_drake.systems.safety import FRESH, SafetySupervisor
 from ortho_drake.systems.shared_impedance import SharedImpedanceController
-from ortho_drake.systems.stream_watchdog import FRESH, StreamWatchdog, handle_hold, safe_gate
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
 from ortho_drake.w_source import add_w_source, uses_attention
 
@@ -69,7 +77,8 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
 
     # Affine map (eq. 3) and Cartesian servo (eq. 4).
     amap = builder.AddNamedSystem("affine_map", HapticToRobotMap(geometry))
-    servo = builder.AddNamedSystem("ur5_servo", Ur5CartesianServo(scenario.robot))
+    servo = builder.AddNamedSystem("ur5_servo", Ur5CartesianServo(scenario.robot,
+                                                                  scenario.safety))
     builder.Connect(amap.GetOutputPort("X_WD_des"), servo.GetInputPort("X_WD_des"))
 
     # The sensed drilling force in the task frame, and the shared impedance law (eqs. 8-9).
@@ -78,31 +87,53 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
         scenario.haptic, z_stop=geometry.z_stop))
     builder.Connect(to_task.GetOutputPort("f_sensor_T"), impedance.GetInputPort("f_sensor_T"))
 
-    # Device outputs in: each fans out to the systems that read it.
-    builder.ExportInput(amap.GetInputPort("x_T"), "omega.x_T")
-    builder.ConnectInput("omega.x_T", impedance.GetInputPort("x_T"))
-    builder.ExportInput(impedance.GetInputPort("xdot_T"), "omega.xdot_T")
-    builder.ExportInput(servo.GetInputPort("q"), "ur5.q_measured")
-    builder.ConnectInput("ur5.q_measured", to_task.GetInputPort("q"))
-    builder.ExportInput(to_task.GetInputPort("wrench_S"), "ft.wrench_S")
-
     # The allocation weight w.
     attention = uses_attention(scenario) or meshcat is not None
     if attention and scene is None:
         scene = GazeScene(scenario.scene, geometry)
     source = add_w_source(builder, scenario, scene if attention else None, meshcat)
-    w, v_cmd = source.w, servo.GetOutputPort("v_cmd")
-    f_cmd = impedance.GetOutputPort("f_cmd_T")
-    if scenario.hardware.any_real():
-        w, v_cmd, f_cmd = _add_watchdog(builder, scenario, w, v_cmd, f_cmd)
+
+    # The safety supervisor between the laws and the devices (systems/safety.py).
+    haptic = scenario.haptic
+    safety = builder.AddNamedSystem("safety", SafetySupervisor(
+        scenario.safety, scenario.hardware, haptic.hold_stiffness, tuple(haptic.D),
+        scenario.device.max_force, haptic.period, scenario.protocol.target_depth,
+        geometry.k_scale, geometry.X_WT, watch_gaze=source.pipeline is not None))
+    builder.Connect(safety.GetOutputPort("x_T_limited"), amap.GetInputPort("x_T"))
+    builder.Connect(to_task.GetOutputPort("f_sensor_T"), safety.GetInputPort("f_sensor_T"))
+    builder.Connect(servo.GetOutputPort("robot_limits"), safety.GetInputPort("robot_limits"))
+    builder.Connect(source.w, safety.GetInputPort("w"))
+    builder.Connect(servo.GetOutputPort("v_cmd"), safety.GetInputPort("v_cmd"))
+    builder.Connect(impedance.GetOutputPort("f_cmd_T"), safety.GetInputPort("f_cmd_T"))
+    w = safety.GetOutputPort("w")
     builder.Connect(w, impedance.GetInputPort("w"))
+
+    # Device outputs in: each fans out to the systems that read it.
+    builder.ExportInput(safety.GetInputPort("omega.x_T"), "omega.x_T")
+    builder.ConnectInput("omega.x_T", impedance.GetInputPort("x_T"))
+    builder.ExportInput(impedance.GetInputPort("xdot_T"), "omega.xdot_T")
+    builder.ConnectInput("omega.xdot_T", safety.GetInputPort("omega.xdot_T"))
+    builder.ExportInput(servo.GetInputPort("q"), "ur5.q_measured")
+    builder.ConnectInput("ur5.q_measured", to_task.GetInputPort("q"))
+    builder.ConnectInput("ur5.q_measured", safety.GetInputPort("ur5.q_measured"))
+    builder.ExportInput(to_task.GetInputPort("wrench_S"), "ft.wrench_S")
+    for name in ("ft.saturated", "ur5.status", "ft.status"):
+        builder.ExportInput(safety.GetInputPort(name), name)
+    builder.ExportInput(safety.GetInputPort("reset"), "operator.reset")
     if source.pipeline is not None:
         builder.ExportInput(source.pipeline.GetInputPort("gaze_sample"), "gaze.sample")
+        builder.ConnectInput("gaze.sample", safety.GetInputPort("gaze.sample"))
         builder.ConnectInput("omega.x_T", source.pipeline.GetInputPort("x_T"))
+        builder.ExportInput(safety.GetInputPort("gaze.status"), "gaze.status")
+    else:  # w does not come from the gaze: the supervisor does not watch it
+        for name, value in (("gaze.sample", np.zeros(GAZE_SAMPLE_SIZE)),
+                            ("gaze.status", FRESH["gaze.status"])):
+            unused = builder.AddNamedSystem(f"unwatched_{name}", ConstantVectorSource(value))
+            builder.Connect(unused.get_output_port(), safety.GetInputPort(name))
 
     # Device commands out, then status.
-    builder.ExportOutput(f_cmd, "omega.f_cmd_T")
-    builder.ExportOutput(v_cmd, "ur5.v_cmd")
+    builder.ExportOutput(safety.GetOutputPort("f_cmd_T"), "omega.f_cmd_T")
+    builder.ExportOutput(safety.GetOutputPort("v_cmd"), "ur5.v_cmd")
     for name in ("f_add_T", "fault"):
         builder.ExportOutput(impedance.GetOutputPort(name), name)
     builder.ExportOutput(servo.GetOutputPort("velocity_limited"), "velocity_limited")
@@ -113,6 +144,9 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     builder.ExportOutput(depth.get_output_port(), "depth_measured")
     builder.ExportOutput(to_task.GetOutputPort("f_sensor_T"), "f_sensor_T")
     builder.ExportOutput(w, "w")
+    builder.ExportOutput(safety.GetOutputPort("mode"), "safety_mode")
+    builder.ExportOutput(safety.GetOutputPort("reasons"), "safety_reasons")
+    builder.ExportOutput(safety.GetOutputPort("d_limit"), "d_limit")
     if source.pipeline is not None:
         for name in ("alpha", "alpha_raw", "gaze", "classified"):
             builder.ExportOutput(source.pipeline.GetOutputPort(name), name)
@@ -121,44 +155,3 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     diagram = builder.Build()
     diagram.set_name("controller")
     return Controller(diagram, geometry, source.names)
-
-
-def _add_watchdog(builder: DiagramBuilder, scenario: Scenario, w: OutputPort, v_cmd: OutputPort,
-                  f_cmd: OutputPort) -> tuple[OutputPort, OutputPort, OutputPort]:
-    """Real devices: the stream watchdog (systems/stream_watchdog.py) reads the real drivers'
-    status ports (the gaze's only when w comes from it) and, while it holds the safe state, w
-    is 0, the joint velocity command zero and the handle held. Returns the gated (w, v_cmd,
-    f_cmd). The operator's ``operator.reset`` (a station output: ``ortho-drake reset``) clears
-    what no longer holds."""
-    watchdog = builder.AddNamedSystem("watchdog", StreamWatchdog(
-        scenario.hardware, scenario.robot.time_step))
-    real = {"ur5.status": scenario.hardware.ur5.driver != "sim",
-            "ft.status": scenario.hardware.ft.driver != "sim",
-            "gaze.status": scenario.hardware.gaze.driver != "sim" and uses_attention(scenario)}
-    for name, is_real in real.items():
-        if is_real:
-            builder.ExportInput(watchdog.GetInputPort(name), name)
-        else:  # a simulated device's stream is always fresh
-            fresh = builder.AddNamedSystem(f"fresh_{name}", ConstantVectorSource(FRESH[name]))
-            builder.Connect(fresh.get_output_port(), watchdog.GetInputPort(name))
-    builder.ExportInput(watchdog.GetInputPort("reset"), "operator.reset")
-    gated = []
-    for name, port in (("w", w), ("v_cmd", v_cmd)):
-        mux = builder.AddNamedSystem(f"{name}_and_safe", Multiplexer([port.size(), 1]))
-        gate = builder.AddNamedSystem(f"{name}_gate", safe_gate(port.size()))
-        builder.Connect(port, mux.get_input_port(0))
-        builder.Connect(watchdog.GetOutputPort("safe"), mux.get_input_port(1))
-        builder.Connect(mux.get_output_port(), gate.get_input_port())
-        gated.append(gate.get_output_port())
-    haptic = scenario.haptic
-    hold = builder.AddNamedSystem("handle_hold", handle_hold(
-        (haptic.hold_stiffness,) * 3, tuple(haptic.D), haptic.period))
-    hold_inputs = builder.AddNamedSystem("handle_hold_inputs", Multiplexer([3, 3, 3, 1]))
-    builder.Connect(f_cmd, hold_inputs.get_input_port(0))
-    builder.ConnectInput("omega.x_T", hold_inputs.get_input_port(1))
-    builder.ConnectInput("omega.xdot_T", hold_inputs.get_input_port(2))
-    builder.Connect(watchdog.GetOutputPort("safe"), hold_inputs.get_input_port(3))
-    builder.Connect(hold_inputs.get_output_port(), hold.get_input_port())
-    builder.ExportOutput(watchdog.GetOutputPort("safe"), "safe")
-    builder.ExportOutput(watchdog.GetOutputPort("reasons"), "safety_reasons")
-    return gated[0], gated[1], hold.get_output_port()

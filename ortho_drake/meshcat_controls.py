@@ -5,6 +5,8 @@
 - ``MeshcatDistraction``: the buttons "start distraction" and "end distraction", which drive
   the same ``attending`` / ``distracted`` outputs as the protocol's ``DistractionSchedule``
   (the simulated hand lets go and the simulated gaze looks away while distracted).
+- ``MeshcatReset``: the button "reset safety", the operator's reset of the safety
+  supervisor's latched faults (systems/safety.py).
 - ``MeshcatSetting``: one button per setting ("setting: robot", "setting: human",
   "setting: shared", ...) choosing which ``w`` source drives the station.
 
@@ -120,3 +122,28 @@ class MeshcatSetting(LeafSystem):
     def _calc_w(self, context, output):
         chosen = int(context.get_discrete_state(self._state).value()[0])
         output.SetFromVector(self._inputs[chosen].Eval(context))
+
+
+class MeshcatReset(LeafSystem):
+    """Output ``reset`` (1): 1 for one poll period after each click of "reset safety" (as the
+    operator console's ``operator.reset`` pulse), else 0."""
+
+    BUTTON = "reset safety"
+
+    def __init__(self, meshcat: Meshcat):
+        super().__init__()
+        self.meshcat = meshcat
+        meshcat.AddButton(self.BUTTON)
+        self._state = self.DeclareDiscreteState(2)  # [clicks seen, pulse]
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(PERIOD, 0.0, self._poll)
+        self.DeclareVectorOutputPort("reset", 1, lambda c, o: o.SetAtIndex(
+            0, c.get_discrete_state(self._state).value()[1]), {self.xd_ticket()})
+
+    def _initialize(self, context, discrete_state):
+        discrete_state.set_value(self._state, [self.meshcat.GetButtonClicks(self.BUTTON), 0.0])
+
+    def _poll(self, context, discrete_state):
+        seen = context.get_discrete_state(self._state).value()[0]
+        clicks = self.meshcat.GetButtonClicks(self.BUTTON)
+        discrete_state.set_value(self._state, [clicks, 1.0 if clicks > seen else 0.0])

@@ -408,6 +408,77 @@ class DemoConfig:
 
 
 @dc.dataclass
+class SafetyConfig:
+    """The safety supervisor's limits (systems/safety.py): what it enforces whatever the hand,
+    w or the devices do."""
+
+    # The drill never passes protocol.target_depth + depth_margin, m: the robot's target is
+    # capped there and the handle meets a wall at the matching handle depth.
+    depth_margin: float = _num(0.001, "m", lo=0.0, lo_open=True, hi=0.01)
+    # The drill's target may lead the measured drill depth by at most this, m: the servo
+    # feeds at kp_position times the lead (0.6 mm: 6 mm/s), which bounds the thrust the
+    # robot can drive into bone. (A hand drilling cortex leads by up to 0.48 mm as the bit
+    # bites and slips; the default study never meets the cap.)
+    feed_lead: float = _num(6e-4, "m", lo=0.0, lo_open=True)
+    # Stiffness of the handle's wall at the depth limit (and at a stopped feed), N/m (the
+    # omega.3's 12 N then presses 2.4 mm into it at the default 5000 N/m).
+    wall_stiffness: float = _num(5000.0, "N/m", lo=0.0, lo_open=True)
+    # After a reset ends the safe state, the handle's hold hands over to the controller's
+    # command over this time, s (a hand that pushed against the hold does not lunge).
+    release_time: float = _num(0.5, "s", lo=0.0, lo_open=True, hi=10.0)
+    # The drill tip farther than this from the planned axis stops the feed, m.
+    lateral_limit: float = _num(0.0015, "m", lo=0.0, lo_open=True)
+    # Thrust (the sensed axial force, low-passed by thrust_filter_time) above this stops the
+    # feed, N.
+    thrust_limit: float = _num(30.0, "N", lo=0.0, lo_open=True)
+    # Time constant of the thrust low-pass the force rules read, s (a 1 ms spike of 100 N
+    # moves it 10 N at 10 ms).
+    thrust_filter_time: float = _num(0.01, "s", lo=0.0, lo_open=True, hi=0.5)
+    # Breakthrough (after Ong & Bouazza-Marouf 1999, systems/safety.py): the thrust's recent
+    # peak was above breakthrough_min_thrust, it has fallen below breakthrough_drop of it and
+    # below breakthrough_residual, and the tip is breakthrough_advance deeper than where the
+    # thrust last stood above breakthrough_min_thrust.
+    breakthrough_min_thrust: float = _num(2.0, "N", lo=0.0, lo_open=True)
+    breakthrough_drop: float = _num(0.3, "1", lo=0.0, lo_open=True, hi=1.0, hi_open=True)
+    breakthrough_residual: float = _num(1.0, "N", lo=0.0, lo_open=True)
+    breakthrough_advance: float = _num(2e-4, "m", lo=0.0, lo_open=True)
+    # Time over which the recent thrust peak decays, s.
+    peak_memory: float = _num(1.0, "s", lo=0.0, lo_open=True)
+    # Joint position limits the servo's command respects, rad (default: the UR5's +-2 pi);
+    # a joint is slowed so it would reach its limit no sooner than joint_stop_time.
+    joint_lower: list[float] = _vec([-2 * math.pi] * 6, "rad", n=6)
+    joint_upper: list[float] = _vec([2 * math.pi] * 6, "rad", n=6)
+    joint_stop_time: float = _num(0.1, "s", lo=0.0, lo_open=True)
+    # Largest drill-tip speed the servo commands, m/s (the whole command is scaled down).
+    # (10 mm/s: thirty times the robot's drilling feed, a fifth of a hand's quick motion.)
+    tool_speed_limit: float = _num(0.01, "m/s", lo=0.0, lo_open=True)
+
+
+FAULT_KINDS = ("gaze_dropout", "gaze_loss", "gaze_noise", "gaze_bias", "ft_spike", "ft_drift",
+               "ft_dropout", "command_delay", "command_drop", "hand_spike", "hand_release",
+               "far_cortex")
+
+
+@dc.dataclass
+class FaultConfig:
+    """One injected fault (ortho_drake/faults.py): what, from when, for how long, how big."""
+
+    # One of FAULT_KINDS.
+    kind: str = "ft_spike"
+    # Start, s (for far_cortex, unused).
+    start: float = _num(10.0, "s", lo=0.0)
+    # Length, s.
+    duration: float = _num(1.0, "s", lo=0.0, lo_open=True)
+    # Size, in the kind's unit: gaze_noise deg RMS, gaze_bias deg, ft_spike N (sensor z),
+    # ft_drift N/s, command_delay s, hand_spike N (down the axis), far_cortex m (depth at
+    # which the far cortex ends); unused by the dropouts, losses and the release.
+    size: float = _num(0.0, "(kind)", lo=-1e3, hi=1e3)
+    # Repeat period of ft_spike and hand_spike within the window, s (each lasts one 1 ms
+    # sample, or hand_spike 50 ms).
+    period: float = _num(1.0, "s", lo=0.002)
+
+
+@dc.dataclass
 class Ur5DriverConfig:
     """How the station reaches the UR5: ``"sim"`` (the simulated arm and world) or ``"lcm"``
     (drake-ur-driver's messages, ``lcmt_ur_status`` in and ``lcmt_ur_command`` out)."""
@@ -544,6 +615,9 @@ class Scenario:
     population: PopulationConfig = dc.field(default_factory=PopulationConfig)
     demo: DemoConfig = dc.field(default_factory=DemoConfig)
     hardware: HardwareConfig = dc.field(default_factory=HardwareConfig)
+    safety: SafetyConfig = dc.field(default_factory=SafetyConfig)
+    # Faults injected at the station's ports (ortho_drake/faults.py); none by default.
+    faults: list[FaultConfig] = dc.field(default_factory=list)
     simulator: SimulatorConfig = dc.field(default_factory=_default_simulator)
 
 
@@ -680,6 +754,17 @@ def validate(s: Scenario) -> Scenario:
         raise ScenarioError(
             f"protocol.target_depth = {s.protocol.target_depth!r} m is beyond the bone along the "
             f"plan (patient.layers total {path:.4g} m): the plan leaves the bone")
+    sf = s.safety
+    for i, (lo, hi) in enumerate(zip(sf.joint_lower, sf.joint_upper, strict=True)):
+        if lo >= hi:
+            raise ScenarioError(f"safety.joint_lower[{i}] = {lo!r} must be < "
+                                f"safety.joint_upper[{i}] = {hi!r}")
+    if s.faults and h.any_real():
+        raise ScenarioError(
+            f"faults ({len(s.faults)} given) with real devices (hardware): faults are injected "
+            "into the simulated station's ports; remove them or simulate every device")
+    for i, fault in enumerate(s.faults):
+        _validate_fault(fault, f"faults[{i}]", s)
     dm = s.demo
     if len(dm.w_times) != len(dm.w_values) or not dm.w_times:
         raise ScenarioError(
@@ -700,6 +785,31 @@ def validate(s: Scenario) -> Scenario:
     if sim.max_step_size <= 0 or not math.isfinite(sim.max_step_size):
         raise ScenarioError(f"simulator.max_step_size = {sim.max_step_size!r}: must be > 0 (s)")
     return s
+
+
+# Valid sizes per fault kind: (lo, hi, unit); kinds not listed take no size.
+FAULT_SIZES = {"gaze_noise": (0.0, 30.0, "deg RMS"), "gaze_bias": (-30.0, 30.0, "deg"),
+               "ft_spike": (-500.0, 500.0, "N"), "ft_drift": (-50.0, 50.0, "N/s"),
+               "command_delay": (0.001, 1.0, "s"), "hand_spike": (-50.0, 50.0, "N")}
+
+
+def _validate_fault(fault: FaultConfig, path: str, s: Scenario) -> None:
+    if fault.kind not in FAULT_KINDS:
+        raise ScenarioError(f"{path}.kind = {fault.kind!r}: must be one of {FAULT_KINDS}")
+    _validate_fields(fault, path + ".")
+    if fault.kind in FAULT_SIZES:
+        lo, hi, unit = FAULT_SIZES[fault.kind]
+        _check_bound(f"{path}.size", fault.size, dict(lo=lo, hi=hi, unit=unit))
+    if fault.kind == "far_cortex":
+        first = s.patient.layers[0].thickness
+        if not first < fault.size < s.protocol.target_depth:
+            raise ScenarioError(
+                f"{path}.size = {fault.size!r} m: the far cortex must end past the entry "
+                f"cortex ({first} m) and before the planned depth (protocol.target_depth = "
+                f"{s.protocol.target_depth} m)")
+    elif fault.start >= s.protocol.duration:
+        raise ScenarioError(f"{path}.start = {fault.start} s: at or after the end of the run "
+                            f"(protocol.duration = {s.protocol.duration} s), it would never act")
 
 
 # ----------------------------------------------------------------------------------------------

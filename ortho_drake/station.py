@@ -15,6 +15,9 @@ Device ports (a hardware driver provides exactly these):
   ``ft``     out ``ft.wrench_S`` (6: fx fy fz N, tx ty tz N*m, in the sensor frame S, as the
              Net F/T box streams it), ``ft.saturated`` (1, the box's range status bit)
   ``gaze``   out ``gaze.sample`` (15, the headset's sample, systems/gaze_sample.py)
+  status     out ``ur5.status`` (5), ``ft.status`` (6), ``gaze.status`` (3): each driver's
+             report on its stream (below); a simulated device's says fresh and running
+  operator   out ``operator.reset`` (1): the console's reset pulse (simulated: always 0)
 
 With ``hardware.ur5.driver: lcm`` and ``hardware.ft.driver: netft`` the arm and the sensor are
 real (drake-ur-driver's LCM messages, ``drivers/ur5_lcm.py``; a Net F/T box's RDT stream,
@@ -49,7 +52,7 @@ from pydrake.lcm import DrakeLcm
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.lcm import LcmInterfaceSystem
-from pydrake.systems.primitives import Demultiplexer, Saturation
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Saturation
 
 from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver
 from ortho_drake.drivers.netft_rdt import NetFtReceiver
@@ -65,6 +68,7 @@ from ortho_drake.systems.eye_tracker import EyeTracker
 from ortho_drake.systems.ft_sensor import FtSensor
 from ortho_drake.systems.gaze_replay import GazeReplaySource, load_gaze_csv
 from ortho_drake.systems.haptic_plant import HapticPlant
+from ortho_drake.systems.safety import FRESH
 from ortho_drake.systems.ur5_joint_controller import JointController
 from ortho_drake.systems.ur5_speedj import SpeedjIntegrator
 
@@ -176,6 +180,8 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
                                                             scenario.seed))
         builder.ExportInput(tracker.GetInputPort("eye"), "participant.eye")
         builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
+    if gaze_config.driver == "sim":
+        _export_fresh_status(builder, "gaze.status")
 
     # operator: the console of a run with real devices (the watchdog's reset).
     if scenario.hardware.any_real():
@@ -184,6 +190,9 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
                                     lcms.get(console.lcm_url),
                                     OperatorReceiver(scenario.robot.time_step))
         builder.ExportOutput(operator.GetOutputPort("reset"), "operator.reset")
+    else:  # no console: nothing resets the supervisor (an interactive run has a button)
+        no_reset = builder.AddNamedSystem("no_reset", ConstantVectorSource(np.zeros(1)))
+        builder.ExportOutput(no_reset.get_output_port(), "operator.reset")
 
     diagram = builder.Build()
     diagram.set_name("station")
@@ -223,6 +232,8 @@ def add_simulated_world(builder: DiagramBuilder, scenario: Scenario,
 
 
 def _export_simulated_world(builder: DiagramBuilder, world: SimulatedWorld) -> None:
+    _export_fresh_status(builder, "ur5.status")
+    _export_fresh_status(builder, "ft.status")
     builder.ExportInput(world.ur5.speedj.GetInputPort("v_cmd"), "ur5.v_cmd")
     builder.ExportOutput(world.ur5.q_port, "ur5.q_measured")
     builder.ExportOutput(world.ur5.v_port, "ur5.v_measured")
@@ -230,6 +241,15 @@ def _export_simulated_world(builder: DiagramBuilder, world: SimulatedWorld) -> N
     builder.ExportOutput(world.ft_saturated, "ft.saturated")
     for name, port in world.truth.items():
         builder.ExportOutput(port, f"truth.{name}")
+
+
+def _export_fresh_status(builder: DiagramBuilder, name: str) -> None:
+    """A simulated device's status, as its driver would report a healthy stream (fresh,
+    running, messages good): constant, so only an injected fault (ortho_drake/faults.py) can
+    age it."""
+    source = builder.AddNamedSystem(f"{name.split('.')[0]}_status", ConstantVectorSource(
+        np.array(FRESH[name])))
+    builder.ExportOutput(source.get_output_port(), name)
 
 
 class _Lcms:

@@ -19,6 +19,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from ortho_drake.controller import Controller, make_controller
+from ortho_drake.faults import add_faults, faulted_ports, world_scenario
 from ortho_drake.geometry import task_geometry
 from ortho_drake.logs import Loggers, add_loggers, read_logs, write_npz
 from ortho_drake.metrics import trial_summary
@@ -36,14 +37,17 @@ SETTLE = 2.0  # s simulated after the hole is finished
 LOGGED = {
     "station": ("omega.x_T", "omega.xdot_T", "omega.force_saturated", "ur5.q_measured",
                 "ur5.v_measured", "ur5.status", "ft.wrench_S", "ft.saturated", "ft.status",
+                "gaze.status",
                 "truth.thrust", "truth.depth",
                 "truth.front", "truth.layer", "truth.lateral_offset", "truth.p_tip_T"),
     "controller": ("omega.f_cmd_T", "ur5.v_cmd", "f_add_T", "fault", "velocity_limited",
                    "servo_fault", "p_WD_des", "depth_measured", "f_sensor_T", "w", "alpha",
-                   "alpha_raw", "gaze", "classified", "setting", "safe", "safety_reasons"),
+                   "alpha_raw", "gaze", "classified", "setting", "safety_mode", "safety_reasons",
+                   "d_limit"),
     "participant": ("participant.f_hand_T", "hand_push", "attending", "gaze_truth"),
 }
-LOG_NAMES = {"ft.saturated": "ft_saturated", "ur5.status": "ur5_status", "ft.status": "ft_status"}
+LOG_NAMES = {"ft.saturated": "ft_saturated", "ur5.status": "ur5_status", "ft.status": "ft_status",
+             "gaze.status": "gaze_status"}
 # Logged only when the controller uses attention (a shared or interactive run).
 ATTENTION_LOGS = ("alpha", "alpha_raw", "gaze", "classified", "gaze_truth")
 
@@ -63,13 +67,14 @@ class Trial:
         return self.diagram.GetSubsystemByName(name)
 
 
-def connect_by_name(builder: DiagramBuilder, source: Diagram, sink: Diagram) -> list[str]:
-    """Connects every input of ``sink`` that ``source`` has an output of the same name for;
-    returns the names connected."""
+def connect_by_name(builder: DiagramBuilder, source: Diagram, sink: Diagram,
+                    skip: tuple[str, ...] = ()) -> list[str]:
+    """Connects every input of ``sink`` (but those in ``skip``) that ``source`` has an output
+    of the same name for; returns the names connected."""
     connected = []
     for i in range(sink.num_input_ports()):
         name = sink.get_input_port(i).get_name()
-        if source.HasOutputPort(name):
+        if source.HasOutputPort(name) and name not in skip:
             builder.Connect(source.GetOutputPort(name), sink.get_input_port(i))
             connected.append(name)
     return connected
@@ -77,9 +82,10 @@ def connect_by_name(builder: DiagramBuilder, source: Diagram, sink: Diagram) -> 
 
 def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None,
                 meshcat: Meshcat | None = None, interactive: bool = False,
-                log: bool = True) -> Trial:
+                log: bool = True, resets: list[float] | None = None) -> Trial:
     """The trial Diagram. ``push`` = (times, forces): piecewise-constant extra force on the
-    handle (N, task frame), none by default; ``log`` adds the loggers of ``LOGGED``. With a
+    handle (N, task frame), none by default; ``resets``: times (s) at which an operator resets
+    the safety supervisor (a 10 ms pulse each); ``log`` adds the loggers of ``LOGGED``. With a
     ``meshcat`` the scene is drawn there (ortho_drake/visualization.py); with ``interactive``
     too, the person at the browser is the surgeon (ortho_drake/meshcat_controls.py): a slider
     pushes the handle instead of ``push``, buttons start and end the distraction instead of the
@@ -98,32 +104,47 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     builder = DiagramBuilder()
     participant = builder.AddNamedSystem("participant", make_participant(
         scenario, geometry, scene, controls))
-    station = make_station(scenario, geometry)
+    # The station's world: the scenario's, or the bone a far_cortex fault makes.
+    station = make_station(world_scenario(scenario), geometry)
     builder.AddNamedSystem("station", station.diagram)
     controller = make_controller(scenario, geometry, scene, controls)
     builder.AddNamedSystem("controller", controller.diagram)
-    connect_by_name(builder, station.diagram, controller.diagram)
-    connect_by_name(builder, controller.diagram, station.diagram)
-    connect_by_name(builder, station.diagram, participant)
-    connect_by_name(builder, participant, station.diagram)
+    parts = {"station": station.diagram, "controller": controller.diagram,
+             "participant": participant}
+    # Faulted ports go through the fault systems (ortho_drake/faults.py); in an interactive
+    # run the browser's button resets the supervisor.
+    skip = faulted_ports(scenario) + (("operator.reset",) if interactive or resets else ())
+    connect_by_name(builder, station.diagram, controller.diagram, skip)
+    connect_by_name(builder, controller.diagram, station.diagram, skip)
+    connect_by_name(builder, station.diagram, participant, skip)
+    connect_by_name(builder, participant, station.diagram, skip)
+    add_faults(builder, scenario, parts)
     if real_world:
         # No simulated world to tell the depth: the participant sees the measured one, as the
         # AR display would show it.
         builder.Connect(controller.diagram.GetOutputPort("depth_measured"),
                         participant.GetInputPort("truth.depth"))
 
+    if resets and not interactive:
+        times = sorted(resets)
+        pulses = piecewise_constant(
+            builder, "operator_resets", [0.0, *[t + d for t in times for d in (0.0, 0.01)]],
+            [[0.0, *[v for _ in times for v in (1.0, 0.0)]]])
+        builder.Connect(pulses.get_output_port(), controller.diagram.GetInputPort(
+            "operator.reset"))
     if interactive:
-        from ortho_drake.meshcat_controls import MeshcatPush
+        from ortho_drake.meshcat_controls import MeshcatPush, MeshcatReset
 
         push_port = builder.AddNamedSystem("meshcat_push", MeshcatPush(meshcat)).get_output_port()
+        reset = builder.AddNamedSystem("meshcat_reset", MeshcatReset(meshcat))
+        builder.Connect(reset.get_output_port(), controller.diagram.GetInputPort(
+            "operator.reset"))
     else:
         times, forces = push if push is not None else ([0.0], [[0.0, 0.0, 0.0]])
         push_port = piecewise_constant(builder, "push_schedule", times,
                                        np.asarray(forces).T).get_output_port()
     builder.Connect(push_port, participant.GetInputPort("f_push_T"))
 
-    parts = {"station": station.diagram, "controller": controller.diagram,
-             "participant": participant}
     ports = {LOG_NAMES.get(port, port.split(".")[-1]): parts[part].GetOutputPort(port)
              for part, names in LOGGED.items() for port in names
              if parts[part].HasOutputPort(port)}
@@ -181,9 +202,11 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
 
 
 def run_trial(scenario: Scenario, out_dir: Path | None = None, duration: float | None = None,
-              push=None, progress=None) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+              push=None, progress=None, resets: list[float] | None = None,
+              ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Builds and simulates a trial; writes ``trial.npz`` into ``out_dir`` if given."""
-    logs = simulate_trial(build_trial(scenario, push), scenario, duration, progress=progress)
+    logs = simulate_trial(build_trial(scenario, push, resets=resets), scenario, duration,
+                          progress=progress)
     if out_dir is not None:
         write_npz(Path(out_dir) / "trial.npz", logs)
     return logs, trial_summary(logs)

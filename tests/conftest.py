@@ -56,3 +56,34 @@ def run_device_loop(scenario: Scenario, w: float, f_ext, f_sensor, duration: flo
 def slope(t: np.ndarray, y: np.ndarray) -> float:
     """Least-squares rate of y over t."""
     return float(np.polyfit(t, y, 1)[0])
+
+
+def supervisor_alone(scenario: Scenario | None = None, hardware=None, watch_gaze: bool = True):
+    """The safety supervisor of ``scenario`` (default: the defaults) alone in a Simulator,
+    every input fixed to a healthy value: the handle at the entry, the arm at the entry pose,
+    no force, fresh streams, commands w = 1, v = 0.1 rad/s, f = 1 N down. Returns
+    (supervisor, simulator, context, fix) with ``fix(name, value)`` setting an input."""
+    from ortho_drake.geometry import task_geometry
+    from ortho_drake.systems.safety import FRESH, INPUTS, SafetySupervisor
+
+    scenario = scenario or load_scenario()
+    hardware = hardware or scenario.hardware
+    geometry = task_geometry(scenario)
+    haptic = scenario.haptic
+    supervisor = SafetySupervisor(
+        scenario.safety, hardware, haptic.hold_stiffness, tuple(haptic.D),
+        scenario.device.max_force, haptic.period, scenario.protocol.target_depth,
+        geometry.k_scale, geometry.X_WT, watch_gaze=watch_gaze)
+    sim = Simulator(supervisor)
+    ctx = sim.get_mutable_context()
+
+    def fix(name, value):
+        supervisor.GetInputPort(name).FixValue(ctx, np.asarray(value, dtype=float))
+
+    healthy = {"ur5.q_measured": geometry.q0, "gaze.sample": np.r_[0.0, 1.0, np.zeros(13)],
+               "w": [1.0], "v_cmd": np.full(6, 0.1), "f_cmd_T": [0.0, 0.0, 1.0], **FRESH}
+    for name, size in INPUTS:
+        fix(name, healthy.get(name, np.zeros(size)))
+    for name in ("w", "v_cmd", "f_cmd_T"):
+        fix(name, healthy[name])
+    return supervisor, sim, ctx, fix

@@ -12,10 +12,13 @@ from ortho_drake.models.ur5 import SENSOR_LENGTH, TOOL_TIP_OFFSET, dh_forward, u
 from ortho_drake.participant import make_participant
 from ortho_drake.scenario import load_scenario
 from ortho_drake.station import make_station
+from ortho_drake.systems.safety import FRESH
 from ortho_drake.trial import build_trial
 
 # No feedback filter: the law's output is then a function of its inputs after the first tick.
-UNFILTERED = "{haptic: {feedback_filter_time: 0.0}}"
+# No feedback filter, and a tool speed limit above the 11 mm/s the 1 mm target offset below
+# asks for (eq. 4 unclipped; tests/test_safety.py checks the clipping).
+UNFILTERED = "{haptic: {feedback_filter_time: 0.0}, safety: {tool_speed_limit: 0.05}}"
 
 
 def _walk(diagram: Diagram) -> list:
@@ -66,7 +69,8 @@ def test_controller_alone_on_plain_sources_computes_eqs_3_4_and_9(setting, w):
     diagram = controller.diagram
     assert "MultibodyPlant" not in _type_names(diagram)  # no simulated world inside
     inputs = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
-    assert inputs == {"omega.x_T", "omega.xdot_T", "ur5.q_measured", "ft.wrench_S"}
+    assert inputs == {"omega.x_T", "omega.xdot_T", "ur5.q_measured", "ft.wrench_S",
+                      "ft.saturated", "ur5.status", "ft.status", "operator.reset"}
 
     # What the devices would report: the handle 3 mm down and 1 mm aside, moving; the arm at
     # the entry pose; the sensor feeling the tool's weight and 4 N of bone thrust in T.
@@ -82,8 +86,10 @@ def test_controller_alone_on_plain_sources_computes_eqs_3_4_and_9(setting, w):
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     for name, value in (("omega.x_T", x), ("omega.xdot_T", xdot), ("ur5.q_measured", q),
-                        ("ft.wrench_S", wrench_S)):
-        diagram.GetInputPort(name).FixValue(context, value)
+                        ("ft.wrench_S", wrench_S), ("ft.saturated", [0.0]),
+                        ("operator.reset", [0.0]), *FRESH.items()):
+        if diagram.HasInputPort(name):
+            diagram.GetInputPort(name).FixValue(context, value)
     simulator.AdvanceTo(0.01)
 
     def out(name):
@@ -109,6 +115,7 @@ def test_controller_alone_on_plain_sources_computes_eqs_3_4_and_9(setting, w):
     twist = np.r_[np.zeros(3), s.robot.kp_position * (p_d - _tip(q))]
     np.testing.assert_allclose(_jacobian(q) @ out("ur5.v_cmd"), twist, atol=1e-6)
     assert out("velocity_limited")[0] == 0.0
+    assert out("safety_mode")[0] == 0.0 and not out("safety_reasons").any()
 
 
 def test_the_shared_controller_reads_the_headset_and_nothing_else_new():
@@ -116,7 +123,8 @@ def test_the_shared_controller_reads_the_headset_and_nothing_else_new():
     diagram = make_controller(s).diagram
     inputs = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
     assert inputs == {"omega.x_T", "omega.xdot_T", "ur5.q_measured", "ft.wrench_S",
-                      "gaze.sample"}
+                      "ft.saturated", "ur5.status", "ft.status", "operator.reset",
+                      "gaze.sample", "gaze.status"}
     assert {"AttentionPipeline", "GazeRayCaster", "FixationSegmenter",
             "AttentionEstimator", "AllocationWeight"} <= _type_names(diagram)
 
@@ -124,7 +132,7 @@ def test_the_shared_controller_reads_the_headset_and_nothing_else_new():
 CONTROLLER_SYSTEMS = {"HapticToRobotMap", "Ur5CartesianServo", "FtToTaskForce",
                       "SharedImpedanceController", "AttentionPipeline", "GazeRayCaster",
                       "FixationSegmenter", "AttentionEstimator", "AllocationWeight",
-                      "MeshcatSetting"}
+                      "MeshcatSetting", "SafetySupervisor", "SupervisorLaw"}
 WORLD_SYSTEMS = {"MultibodyPlant", "SceneGraph", "HapticPlant", "DeltaDynamics", "DrillBoneForce",
                  "FtSensor", "FtTransducer", "EyeTracker", "GazeReplaySource", "JointController",
                  "SpeedjIntegrator", "SurgeonGaze", "SurgeonHand", "DistractionSchedule",
@@ -148,7 +156,8 @@ def test_station_holds_no_controller_and_controller_no_device_or_truth():
               for (system, index), (source, out) in trial.diagram.connection_map().items()}
     for i in range(controller.num_input_ports()):
         name = controller.get_input_port(i).get_name()
-        assert name.split(".")[0] in ("omega", "ur5", "ft", "gaze") and name in station_out
+        assert name.split(".")[0] in ("omega", "ur5", "ft", "gaze", "operator")
+        assert name in station_out
         # ... and in the trial it is wired to exactly that station output.
         source = ("station", int(station.GetOutputPort(name).get_index()))
         assert wiring[("controller", i)] == source
@@ -159,7 +168,8 @@ def test_station_holds_no_controller_and_controller_no_device_or_truth():
     # Simulation-only ports are the participant's and the truth's, nothing else.
     assert {n for n in station_in if n not in DEVICE_COMMANDS} == {"participant.f_hand_T",
                                                                      "participant.eye"}
-    assert {n.split(".")[0] for n in station_out} == {"omega", "ur5", "ft", "gaze", "truth"}
+    assert {n.split(".")[0] for n in station_out} == {"omega", "ur5", "ft", "gaze", "truth",
+                                                       "operator"}
 
 
 def test_station_on_its_own_speaks_the_device_contract():
@@ -173,7 +183,8 @@ def test_station_on_its_own_speaks_the_device_contract():
     assert {k: v for k, v in sizes.items() if not k.startswith("truth.")} == {
         "omega.x_T": 3, "omega.xdot_T": 3, "omega.theta": 3, "omega.force_saturated": 1,
         "ur5.q_measured": 6, "ur5.v_measured": 6, "ft.wrench_S": 6, "ft.saturated": 1,
-        "gaze.sample": 15}
+        "gaze.sample": 15, "ur5.status": 5, "ft.status": 6, "gaze.status": 3,
+        "operator.reset": 1}
     # At rest at the entry pose: the arm where the geometry put it, the handle at home, and
     # the sensor carrying the tool's weight.
     context = diagram.CreateDefaultContext()

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import supervisor_alone
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -342,13 +343,11 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     assert np.max(np.linalg.norm(tips[50:] - p_des[50:], axis=1)) < 1e-3
 
 
-def test_watchdog_latches_each_stale_stream_until_reset():
-    from ortho_drake.systems.stream_watchdog import REASONS, StreamWatchdog
+def test_supervisor_latches_each_stale_stream_until_reset():
+    from ortho_drake.systems.safety import REASONS
 
     hardware = load_scenario(scenario_text="{hardware: {ft: {timeout: 0.01}}}").hardware
-    watchdog = StreamWatchdog(hardware, 0.001)
-    sim = Simulator(watchdog)
-    ctx = sim.get_mutable_context()
+    watchdog, sim, ctx, _ = supervisor_alone(hardware=hardware)
 
     def step(ur5_age, ft_age, mode=7.0, reset=0.0, ur5_good=1.0, ft_records=1.0,
              gaze_age=0.0, gaze_good=1.0, unacknowledged=0.0):
@@ -359,10 +358,11 @@ def test_watchdog_latches_each_stale_stream_until_reset():
         watchdog.GetInputPort("reset").FixValue(ctx, [reset])
         sim.AdvanceTo(ctx.get_time() + 0.002)
         flags = watchdog.GetOutputPort("reasons").Eval(ctx)
-        return watchdog.GetOutputPort("safe").Eval(ctx)[0], dict(zip(REASONS, flags,
-                                                                      strict=True))
+        return float(watchdog.GetOutputPort("mode").Eval(ctx)[0] == 3.0), dict(zip(
+            REASONS, flags, strict=True))
 
     assert step(0.008, 0.001) == (0.0, dict.fromkeys(REASONS, 0.0))
+    # (the ages are infinite before a stream's first message: that is not a non-finite fault)
     assert step(0.049, 0.0099)[0] == 0.0  # just inside both limits
     safe, flags = step(0.051, 0.001)
     assert safe == 1.0 and flags["ur5_stale"] == 1.0 and flags["ft_stale"] == 0.0
@@ -439,8 +439,10 @@ def test_shared_station_with_the_headset_over_lcm_has_its_ports():
     controller = make_controller(s).diagram
     needs = {controller.get_input_port(i).get_name()
              for i in range(controller.num_input_ports())}
-    assert "gaze.status" in needs and "ur5.status" not in needs  # only the real stream watched
-    assert controller.HasOutputPort("safe")
+    # The supervisor watches every stream (a simulated one reports fresh) and the gaze's
+    # because w comes from it.
+    assert {"gaze.status", "ur5.status", "ft.status", "operator.reset"} <= needs
+    assert controller.HasOutputPort("safety_mode")
     with pytest.raises(ScenarioError, match="gaze comes from one of them"):
         load_scenario(scenario_text="{gaze_replay: example_gaze.csv, "
                                     "hardware: {gaze: {driver: lcm}}}")
@@ -518,17 +520,17 @@ def test_operator_reset_is_one_pulse_per_request():
     assert receiver.GetOutputPort("counts").Eval(rctx).tolist() == [2, 1]
 
 
-def test_handle_hold_passes_the_command_until_safe_then_holds_where_the_handle_was():
-    from ortho_drake.systems.stream_watchdog import handle_hold
+def test_handle_gate_passes_the_command_until_safe_then_holds_where_the_handle_was():
+    from ortho_drake.systems.safety import handle_gate
 
-    K, D = (1000.0, 1000.0, 1000.0), (10.0, 10.0, 50.0)
-    hold = handle_hold(K, D, 0.001)
+    K, D = 1000.0, (10.0, 10.0, 50.0)
+    hold = handle_gate(K, D, 5000.0, 12.0, 0.001)
     sim = Simulator(hold)
     ctx = sim.get_mutable_context()
     f = np.array([0.1, -0.2, 0.3])
 
-    def run(x, xdot, safe, until):
-        hold.get_input_port().FixValue(ctx, np.r_[f, x, xdot, safe])
+    def run(x, xdot, safe, until, z_limit=1.0):
+        hold.get_input_port().FixValue(ctx, np.r_[f, x, xdot, safe, z_limit])
         sim.AdvanceTo(until)
         return hold.get_output_port().Eval(ctx).copy()
 
@@ -536,9 +538,22 @@ def test_handle_hold_passes_the_command_until_safe_then_holds_where_the_handle_w
     # Safe: the handle is pulled back to where it was (z = 10 mm), damped.
     out = run([0.001, 0.0, 0.012], [0.0, 0.0, 0.001], 1.0, 0.02)
     np.testing.assert_allclose(out, [-1.0, 0.0, -2.0 - 0.05], atol=1e-12)
-    # Out of the safe state the command passes again.
-    np.testing.assert_array_equal(run([0.0, 0.0, 0.02], [0, 0, 0], 0.0, 0.03), f)
-
+    # Out of the safe state the hold hands over to the command over release_time (0.5 s):
+    # half way after 0.25 s, then the command alone.
+    hold_force = np.array([0.0, 0.0, 1000.0 * (0.01 - 0.02)])  # held at z = 10 mm
+    np.testing.assert_allclose(run([0.0, 0.0, 0.02], [0, 0, 0], 0.0, 0.02 + 0.25),
+                               0.5 * f + 0.5 * hold_force, atol=1e-12)
+    np.testing.assert_array_equal(run([0.0, 0.0, 0.02], [0, 0, 0], 0.0, 0.03 + 0.5), f)
+    # Past the depth limit the wall pushes back; the total is limited to the device's 12 N.
+    out = run([0.0, 0.0, 0.021], [0, 0, 0], 0.0, 0.54, z_limit=0.02)
+    np.testing.assert_allclose(out, f + [0.0, 0.0, -5.0], atol=1e-12)
+    out = run([0.0, 0.0, 0.03], [0, 0, 0], 0.0, 0.55, z_limit=0.02)
+    assert np.linalg.norm(out) == pytest.approx(12.0)
+    np.testing.assert_allclose(out / 12.0, (f + [0, 0, -50.0]) / np.linalg.norm(
+        f + [0, 0, -50.0]))
+    # Nothing it needs finite: no force.
+    hold.get_input_port().FixValue(ctx, np.r_[f, np.nan, 0, 0, 0, 0, 0, 0.0, 1.0])
+    assert hold.get_output_port().Eval(ctx).tolist() == [0.0, 0.0, 0.0]
 
 
 def test_a_robot_that_stops_executing_commands_is_seen():

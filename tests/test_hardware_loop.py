@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from ortho_drake.scenario import load_scenario
+from ortho_drake.systems.safety import LIMITING, REASONS
 from ortho_drake.trial import run_trial
 
 # Staleness limits of 0.1 s: two processes on a loaded CI machine may pause for tens of ms.
@@ -111,7 +112,8 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     assert result.returncode == 0, (result.stderr, logs)
     with np.load(tmp_path / "hw" / "trial.npz") as npz:
         t, age = npz["t"], npz["ur5_status"][:, 0]
-        safe, reasons, v_cmd = npz["safe"][:, 0], npz["safety_reasons"], npz["v_cmd"]
+        safe = (npz["safety_mode"][:, 0] == 3.0).astype(float)
+        reasons, v_cmd = npz["safety_reasons"], npz["v_cmd"]
         x_T = npz["x_T"]
     moving = np.max(np.abs(v_cmd), axis=1) > 0.0
     assert moving[: np.argmax(safe > 0.5)].any()  # it drove before the streams went silent
@@ -127,13 +129,16 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     # The handle is held where it was: the simulated hand, now at w = 0, pushes on, and the
     # hold spring (5000 N/m) lets it yield no more than the device's 12 N allow, 2.4 mm.
     assert np.max(np.linalg.norm(x_T[after] - x_T[after][0], axis=1)) < 12.0 / 5000.0
-    assert reasons[stale[0] + 2].tolist() == [1.0, 1.0, 0.0, 0.0]  # the arm's and the sensor's
+    fired = {name for name, on in zip(REASONS, reasons[stale[0] + 2], strict=True) if on}
+    assert fired == {"ur5_stale", "ft_stale"}  # the arm's and the sensor's
     # The emulator came back (fresh statuses again) and the arm stayed stopped, latched, until
     # the reset; then it moved again.
     back = (t > t_limit) & (age < limit)
     waited = back & (t < t[cleared[0]])
     assert waited.sum() >= 100 and np.all(safe[waited] == 1.0) and not moving[waited].any()
-    assert moving[cleared[0]:].any() and reasons[-1].tolist() == [0.0, 0.0, 0.0, 0.0]
+    # Nothing latched at the end (a limit, such as the tool speed's while the arm catches up
+    # with the handle, may still act).
+    assert moving[cleared[0]:].any() and not reasons[-1][len(LIMITING):].any()
 
 
 @pytest.mark.skipif(not _namespace_available(),

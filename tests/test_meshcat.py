@@ -206,3 +206,25 @@ def test_interactive_without_meshcat_is_refused():
 def test_meshcat_setting_refuses_an_unknown_initial_setting(meshcat):
     with pytest.raises(ValueError, match="initial setting 'drone' is not one of"):
         MeshcatSetting(meshcat, ["robot", "human"], "drone")
+
+
+def test_the_reset_button_clears_a_latched_safe_state(meshcat):
+    """A sensor dropout latches the safe state in a live run; the browser's "reset safety"
+    clears it once the stream is back."""
+    from ortho_drake.meshcat_controls import MeshcatReset
+
+    s = load_scenario(scenario_text="{setting: robot, faults: [{kind: ft_dropout, start: 0.05, "
+                                    "duration: 0.1}]}")
+    trial = build_trial(s, meshcat=meshcat, interactive=True)
+    simulator = Simulator(trial.diagram)
+    controller = trial.subsystem("controller")
+
+    def mode():
+        context = controller.GetMyContextFromRoot(simulator.get_context())
+        return controller.GetOutputPort("safety_mode").Eval(context)[0]
+
+    simulator.AdvanceTo(0.3)
+    assert mode() == 3.0  # latched after the stream came back at 0.15 s
+    _click(meshcat, MeshcatReset.BUTTON)
+    simulator.AdvanceTo(0.35)
+    assert mode() == 0.0

@@ -56,7 +56,7 @@ def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
 def _servo_rig(scenario, X_target):
     builder = DiagramBuilder()
     ur5 = add_ur5_hardware(builder, scenario, task_geometry(scenario).q0)
-    servo = builder.AddSystem(Ur5CartesianServo(scenario.robot))
+    servo = builder.AddSystem(Ur5CartesianServo(scenario.robot, scenario.safety))
     target = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_target)))
     builder.Connect(target.get_output_port(), servo.GetInputPort("X_WD_des"))
     builder.Connect(ur5.q_port, servo.GetInputPort("q"))
@@ -82,8 +82,12 @@ def _tip_poses(q_log):
     return out
 
 
+# Eq. 4's own behaviour: no tool speed limit in the way (tests/test_safety.py checks it).
+FAST_TOOL = "safety: {tool_speed_limit: 10.0}"
+
+
 def test_servo_tracks_a_5_mm_step_along_the_axis_as_its_gain_predicts():
-    s = load_scenario()
+    s = load_scenario(scenario_text=f"{{{FAST_TOOL}}}")
     geometry = task_geometry(s)
     X_WT, R_WD0 = geometry.X_WT, geometry.R_WD0
     axis = X_WT.rotation().col(2)
@@ -113,7 +117,7 @@ def test_servo_tracks_a_5_mm_step_along_the_axis_as_its_gain_predicts():
 
 
 def test_servo_scales_commands_to_the_joint_velocity_limit_and_flags_it():
-    s = load_scenario(scenario_text="{robot: {joint_velocity_limit: 0.05}}")
+    s = load_scenario(scenario_text=f"{{robot: {{joint_velocity_limit: 0.05}}, {FAST_TOOL}}}")
     geometry = task_geometry(s)
     X_WT, R_WD0 = geometry.X_WT, geometry.R_WD0
     X_target = RigidTransform(R_WD0, X_WT.translation() + [0.0, 0.05, 0.0])  # 5 cm away

@@ -172,8 +172,9 @@ def test_servo_command_equals_eq_4_on_drakes_kinematics():
 
     from ortho_drake.systems.ur5_servo import Ur5CartesianServo
 
-    config = load_scenario().robot
-    servo = Ur5CartesianServo(config)
+    s = load_scenario(scenario_text="{safety: {tool_speed_limit: 10.0}}")  # eq. 4 unclipped
+    config = s.robot
+    servo = Ur5CartesianServo(config, s.safety)
     plant = kinematic_ur5()
     ctx = plant.CreateDefaultContext()
     tip = plant.GetFrameByName(ur5_model().tip_frame)

@@ -13,6 +13,11 @@ and at the roll the initial configuration chose), and a damped pseudoinverse
 singular value, eps = ``RobotConfig.singular_threshold`` and lambda_max = ``max_damping``: an
 exact pseudoinverse away from singularities, bounded joint speeds near them.
 
+Robot limits (the safety supervisor's, ``systems/safety.py``, applied here where the Jacobian
+is at hand): each joint is slowed so it reaches ``safety.joint_lower``/``joint_upper`` no sooner
+than ``joint_stop_time``, and the whole command scaled so the tip moves no faster than
+``tool_speed_limit``; the ``robot_limits`` output says which clipped it.
+
 Joint-velocity limit (a safety rule): if any |u_i| exceeds ``joint_velocity_limit`` the whole
 vector is scaled down so the largest is at the limit (the Cartesian direction is kept) and the
 ``velocity_limited`` output is 1 for that period. A measured q or a target that is not finite
@@ -36,7 +41,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.scenario import RobotConfig
+from ortho_drake.scenario import RobotConfig, SafetyConfig
+from ortho_drake.systems.safety import limit_joint_command
 from ortho_drake.ur5_fk import tip_pose_jacobian
 
 
@@ -79,64 +85,81 @@ def damped_pseudoinverse(J: np.ndarray, threshold: float, max_damping: float) ->
 
 
 @njit(cache=True)
-def _command(q, R_d, p_d, gains):
-    """[u (6), limited]: eq. 4 at q for the target (R_d, p_d); ``gains`` = (kp_orientation,
-    kp_position, singular_threshold, max_damping, joint_velocity_limit)."""
+def _command(q, R_d, p_d, gains, lower, upper):
+    """[u (6), velocity_limited, joint_limited, tool_speed_limited]: eq. 4 at q for the target
+    (R_d, p_d), then the supervisor's robot limits (``safety.limit_joint_command``: joint
+    positions, tool speed), then the joint speed limit; ``gains`` = (kp_orientation,
+    kp_position, singular_threshold, max_damping, joint_velocity_limit, joint_stop_time,
+    tool_speed_limit)."""
     R, p, J = tip_pose_jacobian(q)
     twist = np.empty(6)
     twist[:3] = gains[0] * _rotation_error(R_d, R)
     twist[3:] = gains[1] * (p_d - p)
     u = damped_pseudoinverse(J, gains[2], gains[3]) @ twist
-    out = np.zeros(7)
+    u, joint, tool = limit_joint_command(q, u, J, lower, upper, gains[5], gains[6])
+    out = np.zeros(9)
     peak = np.max(np.abs(u))
     if peak > gains[4]:
         out[:6], out[6] = u * (gains[4] / peak), 1.0
     else:
         out[:6] = u
+    out[7], out[8] = joint, tool
     return out
 
 
 class Ur5CartesianServo(LeafSystem):
     """Input ports: ``q`` (6, measured joint positions, rad), ``X_WD_des`` (RigidTransform of
     the drill tip target). Output ports: ``v_cmd`` (6, rad/s, the speedj command),
-    ``velocity_limited`` (1) and ``input_fault`` (1), held between servo samples.
+    ``velocity_limited`` (1), ``robot_limits`` (2: the supervisor's joint-position and
+    tool-speed limits clipped it, ``systems/safety.py``) and ``input_fault`` (1), held between
+    servo samples.
 
     The Jacobian and the tip pose come from the controller's own kinematic model of the arm
     (the compiled DH chain, ``ortho_drake/ur5_fk.py``) evaluated at the measured q, never from
     the simulated plant.
     """
 
-    def __init__(self, config: RobotConfig):
+    def __init__(self, config: RobotConfig, safety: SafetyConfig | None = None):
         super().__init__()
         self.config = config
+        safety = safety or SafetyConfig()
         self._gains = np.array([config.kp_orientation, config.kp_position,
                                 config.singular_threshold, config.max_damping,
-                                config.joint_velocity_limit])
+                                config.joint_velocity_limit, safety.joint_stop_time,
+                                safety.tool_speed_limit])
+        self._lower = np.array(safety.joint_lower, dtype=float)
+        self._upper = np.array(safety.joint_upper, dtype=float)
         self._q = self.DeclareVectorInputPort("q", 6)
         self._X_des = self.DeclareAbstractInputPort(
             "X_WD_des", AbstractValue.Make(RigidTransform()))
-        self._state = self.DeclareDiscreteState(8)  # v_cmd (6), limited (1), input fault (1)
+        # v_cmd (6), velocity limited, joint limited, tool speed limited, input fault.
+        self._state = self.DeclareDiscreteState(10)
         self.DeclarePeriodicDiscreteUpdateEvent(config.servo_period, 0.0, self._update)
         self.DeclareVectorOutputPort("v_cmd", 6, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._state).value()[:6]), {self.xd_ticket()})
         self.DeclareVectorOutputPort("velocity_limited", 1, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._state).value()[6:7]), {self.xd_ticket()})
+        self.DeclareVectorOutputPort("robot_limits", 2, lambda c, o: o.SetFromVector(
+            c.get_discrete_state(self._state).value()[7:9]), {self.xd_ticket()})
         self.DeclareVectorOutputPort("input_fault", 1, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._state).value()[7:]), {self.xd_ticket()})
+            c.get_discrete_state(self._state).value()[9:]), {self.xd_ticket()})
 
     def command(self, q: np.ndarray, X_WD_des: RigidTransform) -> tuple[np.ndarray, bool]:
-        """The limited joint-velocity command for measured q and the target."""
+        """The limited joint-velocity command for measured q and the target, and whether the
+        joint speed limit scaled it."""
         out = self._packed_command(np.asarray(q, float), X_WD_des.GetAsMatrix34())
         return out[:6], bool(out[6])
 
     def _packed_command(self, q: np.ndarray, X34: np.ndarray) -> np.ndarray:
-        return _command(q, np.ascontiguousarray(X34[:, :3]), X34[:, 3].copy(), self._gains)
+        """[u (6), velocity_limited, joint_limited, tool_speed_limited]."""
+        return _command(q, np.ascontiguousarray(X34[:, :3]), X34[:, 3].copy(), self._gains,
+                        self._lower, self._upper)
 
     def _update(self, context, discrete_state):
         q = self._q.Eval(context)
         X34 = self._X_des.Eval(context).GetAsMatrix34()
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(X34))):
-            discrete_state.get_mutable_vector().SetFromVector(np.r_[np.zeros(7), 1.0])
+            discrete_state.get_mutable_vector().SetFromVector(np.r_[np.zeros(9), 1.0])
             return
         discrete_state.get_mutable_vector().SetFromVector(
             np.r_[self._packed_command(q, X34), 0.0])

@@ -1,0 +1,348 @@
+"""The safety supervisor (ortho_drake/systems/safety.py): each rule driven in the whole trial
+Diagram, with the safe response and the reason; the gates and the law alone; and properties
+for any finite inputs (hypothesis)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import supervisor_alone
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ortho_drake.geometry import task_geometry
+from ortho_drake.scenario import load_scenario
+from ortho_drake.systems.safety import (
+    MODES,
+    REASONS,
+    command_gate,
+    handle_gate,
+    limit_joint_command,
+    target_limit,
+)
+from ortho_drake.systems.shared_impedance import shared_impedance_force
+from ortho_drake.systems.ur5_servo import Ur5CartesianServo
+from ortho_drake.trial import run_trial
+from ortho_drake.ur5_fk import tip_pose_jacobian
+
+# A 4 mm hole with no distraction: long enough for the cortex and some cancellous bone.
+SHORT = "protocol: {target_depth: 0.004, distraction_duration: 0.0}"
+MARGIN = 0.001  # safety.depth_margin's default
+
+
+def drill(setting: str, extra: str = "", duration: float = 12.0, push=None, resets=None):
+    s = load_scenario(scenario_text=f"{{setting: {setting}, {SHORT}, {extra}}}")
+    logs, _ = run_trial(s, duration=duration, push=push, resets=resets)
+    return s, logs
+
+
+def fired(logs, at: int | None = None) -> set[str]:
+    """The reasons set at log sample ``at`` (default: at any time)."""
+    flags = logs["safety_reasons"] if at is None else logs["safety_reasons"][[at]]
+    return {name for name, column in zip(REASONS, flags.T, strict=True) if column.max() > 0.5}
+
+
+def first(logs, mode: str) -> int:
+    """The first log sample in ``mode`` or worse."""
+    reached = logs["safety_mode"][:, 0] >= MODES.index(mode)
+    assert reached.any(), f"never reached {mode}: reasons {fired(logs)}"
+    return int(np.argmax(reached))
+
+
+# ---------------------------------------------------------------------------------------------
+# Each rule in the trial Diagram
+
+
+@pytest.mark.parametrize("setting, push", [
+    ("human", ([0.0, 1.0], [[0.0] * 3, [0.0, 0.0, 3.0]])),
+    ("robot", ([0.0, 6.0], [[0.0] * 3, [0.0, 0.0, 0.6]]))])
+def test_depth_limit_holds_a_hand_that_keeps_pushing(setting, push):
+    """A push down the axis on top of the hand, for good (at w = 1 a light one: with no
+    feedback to balance it, the handle would run): the drill never passes the plan's depth +
+    margin, and the handle meets the wall there and is held by it."""
+    s, logs = drill(setting, duration=16.0, push=push)
+    depth = logs["depth"][:, 0]
+    limit = s.protocol.target_depth + MARGIN
+    assert depth.max() <= limit + 1e-6
+    assert "depth_limit" in fired(logs) and logs["safety_mode"].max() == MODES.index("limited")
+    # The wall: the handle pressed past k_scale * limit, but no farther than 12 N / wall
+    # stiffness. (At w = 0 the rendered thrust of each bite still kicks the handle back.)
+    z_wall = s.map.k_scale * limit
+    assert z_wall < logs["x_T"][:, 2].max() < z_wall + 12.0 / s.safety.wall_stiffness
+    assert fired(logs, -1) == {"depth_limit"}
+    if setting == "robot":  # position-controlled: it reaches the limit and stays
+        end = logs["t"] > logs["t"][-1] - 1.0
+        assert np.all(depth[end] > limit - 2e-6)
+
+
+def test_lateral_deviation_stops_the_feed():
+    """An 8 N sideways push from 4 s: the handle's 1000 N/m lets it 8 mm aside, the drill
+    ~2.7 mm, past the 1.5 mm bound: the feed stops where the drill was and w drops to 0."""
+    s, logs = drill("robot", duration=9.0, push=([0.0, 4.0], [[0.0] * 3, [8.0, 0.0, 0.0]]))
+    k = first(logs, "feed_stopped")
+    assert fired(logs, k) == {"lateral"}
+    assert logs["lateral_offset"][k - 1, 0] <= s.safety.lateral_limit + 2e-4
+    assert np.all(logs["w"][k + 1:, 0] == 0.0)
+    depth = logs["depth"][:, 0]
+    assert depth[k:].max() - depth[k] < 5e-5  # the feed is cut
+    assert logs["d_limit"][-1, 0] == pytest.approx(depth[k], abs=5e-5)
+
+
+def test_thrust_above_its_limit_stops_the_feed():
+    s, logs = drill("robot", "safety: {thrust_limit: 5.0}")
+    k = first(logs, "feed_stopped")
+    assert fired(logs, k) == {"thrust"}
+    assert logs["thrust"][max(k - 3, 0):k + 1, 0].max() > 5.0
+    depth = logs["depth"][:, 0]
+    assert depth[k:].max() - depth[k] < 5e-5 and logs["w"][-1, 0] == 0.0
+    assert not np.isfinite(logs["completion_time"][0])
+
+
+def test_a_saturated_sensor_stops_the_feed():
+    """A Mini40 ranged to 6 N on z saturates in the cortex (~9 N at the robot's feed)."""
+    _, logs = drill("robot", "ft_sensor: {force_range: [80.0, 80.0, 6.0]}")
+    k = first(logs, "feed_stopped")
+    assert "ft_saturated" in fired(logs, k) and logs["ft_saturated"][:k + 1, 0].max() == 1.0
+    depth = logs["depth"][:, 0]
+    assert depth[k:].max() - depth[k] < 5e-5
+
+
+@pytest.mark.parametrize("setting, push", [
+    ("robot", None), ("human", ([0.0, 1.0], [[0.0] * 3, [0.0, 0.0, 3.0]]))])
+def test_breakthrough_at_a_far_cortex_stops_the_drill_within_the_margin(setting, push):
+    """The far cortex ends at 3 mm, before the planned 5 mm: at w = 1, and at w = 0 with a hand
+    that keeps pushing (3 N more than its own), the drill stops within the margin past it."""
+    breach = 0.003
+    s, logs = drill(setting, "protocol: {target_depth: 0.005, distraction_duration: 0.0}, "
+                    f"faults: [{{kind: far_cortex, size: {breach}}}]", duration=14.0, push=push)
+    k = first(logs, "feed_stopped")
+    assert "breakthrough" in fired(logs, k)
+    depth = logs["depth"][:, 0]
+    assert depth[k] > breach
+    assert depth.max() < breach + MARGIN
+    assert depth.max() - depth[k] < 5e-4
+    assert logs["thrust"][k:, 0].max() == 0.0  # nothing behind the breach
+
+
+def test_no_breakthrough_in_an_intact_bone_at_either_end_of_the_hand():
+    """The cortex-to-cancellous step halves the thrust and a stick-slipping hand drops it to 0
+    between bites: neither is a breakthrough."""
+    for setting in ("human", "robot"):
+        _, logs = drill(setting, duration=10.0)
+        assert logs["safety_mode"].max() == 0.0, (setting, fired(logs))
+        assert logs["depth"][:, 0].max() > 0.0025  # well into the cancellous bone
+
+
+def test_a_dropped_sensor_stream_gives_the_safe_state_until_reset():
+    """The F/T reading freezes at 3 s for 0.5 s: stale after ft.timeout, then zero joint
+    velocity, w = 0, the handle held; latched through the fault's end until the reset at 5 s,
+    after which drilling goes on."""
+    s, logs = drill("robot", "faults: [{kind: ft_dropout, start: 3.0, duration: 0.5}]",
+                    resets=[5.0])
+    t = logs["t"]
+    k = first(logs, "safe")
+    assert fired(logs, k) == {"ft_stale"}
+    assert t[k] - 3.0 <= s.hardware.ft.timeout + 0.011  # 10 ms log grid
+    held = (t > t[k] + 0.01) & (t < 5.0)
+    assert np.all(logs["safety_mode"][held, 0] == MODES.index("safe"))
+    assert np.all(logs["v_cmd"][held] == 0.0) and np.all(logs["w"][held, 0] == 0.0)
+    assert np.ptp(logs["x_T"][held, 2]) < 12.0 / s.haptic.hold_stiffness
+    depth = logs["depth"][:, 0]
+    assert np.ptp(depth[held]) < 2e-5
+    after = t > 5.05
+    assert np.all(logs["safety_mode"][after, 0] == 0.0)
+    assert depth[-1] > depth[held].max() + 5e-4  # drilling again
+
+
+def test_commands_that_stop_reaching_the_arm_give_the_safe_state():
+    s, logs = drill("robot", "faults: [{kind: command_drop, start: 3.0, duration: 1.0}]",
+                    duration=5.0)
+    k = first(logs, "safe")
+    assert fired(logs, k) == {"ur5_not_running"}
+    # The arm coasts on its last command until the speedj timeout; the supervisor notices the
+    # executed command differing from the sent one within the ack timeout.
+    assert logs["t"][k] - 3.0 <= s.hardware.ur5.ack_timeout + 0.03
+
+
+def test_a_lost_headset_in_the_shared_setting_gives_the_safe_state():
+    s, logs = drill("shared", "faults: [{kind: gaze_loss, start: 3.0, duration: 2.0}]",
+                    duration=5.0)
+    k = first(logs, "safe")
+    assert fired(logs, k) == {"gaze_stale"}
+    assert logs["t"][k] - 3.0 <= s.hardware.gaze.timeout + 0.04  # + one 30 Hz sample, log grid
+    assert np.all(logs["w"][k + 1:, 0] == 0.0)
+
+
+def test_joint_position_limits_are_enforced_not_only_flagged():
+    """Joint limits 2 mrad around the entry pose: drilling 4 mm needs more, so the servo's
+    command stops each joint at its limit."""
+    s0 = load_scenario(scenario_text=f"{{{SHORT}}}")
+    q0 = task_geometry(s0).q0
+    lower, upper = (q0 - 0.002).tolist(), (q0 + 0.002).tolist()
+    _, logs = drill("robot", f"safety: {{joint_lower: {lower}, joint_upper: {upper}}}")
+    q = logs["q_measured"]
+    assert np.all(q <= np.array(upper) + 1e-4) and np.all(q >= np.array(lower) - 1e-4)
+    assert "joint_limit" in fired(logs) and logs["safety_mode"].max() == MODES.index("limited")
+    assert logs["depth"][:, 0].max() < 0.0035
+
+
+def test_tool_speed_limit_is_enforced():
+    """A tool speed limit of 0.1 mm/s, below the robot's 0.33 mm/s feed: the drill advances at
+    the limit."""
+    _, logs = drill("robot", "safety: {tool_speed_limit: 0.0001}", duration=6.0)
+    assert "tool_speed" in fired(logs)
+    t, depth = logs["t"], logs["depth"][:, 0]
+    speed = np.abs(np.diff(depth)) / np.diff(t)
+    assert speed.max() < 1.1e-4
+    assert depth[-1] > 0.8 * 1e-4 * (t[-1] - 1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# The supervisor alone: non-finite inputs, latching and reset, the gates
+
+
+def test_non_finite_input_gives_the_safe_state_and_a_reset_clears_it():
+    supervisor, sim, ctx, fix = supervisor_alone()
+
+    def out(name):
+        return supervisor.GetOutputPort(name).Eval(ctx).copy()
+
+    sim.AdvanceTo(0.005)
+    assert out("mode")[0] == 0.0 and out("w")[0] == 1.0
+    np.testing.assert_array_equal(out("v_cmd"), np.full(6, 0.1))
+    np.testing.assert_array_equal(out("f_cmd_T"), [0.0, 0.0, 1.0])
+    fix("f_sensor_T", [0.0, 0.0, np.nan])  # a broken F/T reading
+    sim.AdvanceTo(0.008)
+    assert out("mode")[0] == MODES.index("safe") and out("reasons")[REASONS.index(
+        "non_finite")] == 1.0
+    assert out("w")[0] == 0.0 and not out("v_cmd").any()
+    hold = out("f_cmd_T")  # the hold spring, at the handle's place: no force
+    np.testing.assert_allclose(hold, 0.0, atol=1e-12)
+    fix("f_sensor_T", [0.0, 0.0, 0.0])
+    sim.AdvanceTo(0.02)
+    assert out("mode")[0] == MODES.index("safe")  # latched
+    fix("reset", [1.0])
+    sim.AdvanceTo(0.022)
+    fix("reset", [0.0])
+    sim.AdvanceTo(0.025)
+    assert out("mode")[0] == 0.0 and out("w")[0] == 1.0
+    fix("omega.x_T", [np.inf, 0.0, 0.0])  # the handle's position lost
+    sim.AdvanceTo(0.03)
+    assert out("mode")[0] == MODES.index("safe")
+    np.testing.assert_array_equal(out("f_cmd_T"), [0.0, 0.0, 0.0])  # nothing to hold against
+
+
+def test_before_a_real_stream_starts_its_nan_values_are_not_a_fault():
+    """A real driver reports NaN joints and an infinite age until its first status: tolerated
+    until the startup timeout, as the stale rule says."""
+    supervisor, sim, ctx, fix = supervisor_alone()
+    fix("ur5.status", [np.inf, 0.0, 0.0, 0.0, 0.0])
+    fix("ur5.q_measured", np.full(6, np.nan))
+    sim.AdvanceTo(0.1)
+    assert supervisor.GetOutputPort("mode").Eval(ctx)[0] == 0.0
+
+
+def test_commands_and_targets_pass_unchanged_when_no_rule_fires():
+    gate = command_gate(6)
+    ctx = gate.CreateDefaultContext()
+    v = np.array([0.1, -0.2, 0.3, 1e-9, -5.0, 2.0])
+    gate.get_input_port().FixValue(ctx, np.r_[v, 0.0])
+    np.testing.assert_array_equal(gate.get_output_port().Eval(ctx), v)
+    gate.get_input_port().FixValue(ctx, np.r_[v, 1.0])
+    np.testing.assert_array_equal(gate.get_output_port().Eval(ctx), np.zeros(6))
+    gate.get_input_port().FixValue(ctx, np.r_[v[:5], np.nan, 0.0])
+    np.testing.assert_array_equal(gate.get_output_port().Eval(ctx), np.zeros(6))
+    limit = target_limit()
+    ctx = limit.CreateDefaultContext()
+    limit.get_input_port().FixValue(ctx, [0.001, -0.002, 0.05, 0.093])
+    np.testing.assert_array_equal(limit.get_output_port().Eval(ctx), [0.001, -0.002, 0.05])
+    limit.get_input_port().FixValue(ctx, [0.001, -0.002, 0.1, 0.093])
+    np.testing.assert_array_equal(limit.get_output_port().Eval(ctx), [0.001, -0.002, 0.093])
+
+
+# ---------------------------------------------------------------------------------------------
+# Properties, for any finite inputs
+
+FINITE = st.floats(-1e3, 1e3, allow_nan=False)
+VEC3 = st.lists(FINITE, min_size=3, max_size=3)
+
+
+@settings(max_examples=150, deadline=None)
+@given(w=st.floats(0.0, 1.0), x=VEC3, xdot=VEC3, f_sensor=VEC3, x_hold=VEC3,
+       safe=st.sampled_from([0.0, 1.0]), z_limit=st.floats(0.0, 0.2),
+       share=st.floats(0.0, 1.0))
+def test_the_haptic_command_never_exceeds_the_devices_ceiling(w, x, xdot, f_sensor, x_hold,
+                                                              safe, z_limit, share):
+    s = load_scenario()
+    x, xdot = np.array(x) * 1e-3, np.array(xdot) * 1e-3  # up to 1 m, 1 m/s
+    f, _ = shared_impedance_force(s.haptic, w, x, xdot, f_sensor, z_stop=0.093)
+    gate = handle_gate(s.haptic.hold_stiffness, tuple(s.haptic.D), s.safety.wall_stiffness,
+                       s.device.max_force, s.haptic.period)
+    ctx = gate.CreateDefaultContext()
+    ctx.SetDiscreteState(np.r_[np.array(x_hold) * 1e-3, share])
+    gate.get_input_port().FixValue(ctx, np.r_[f, x, xdot, safe, z_limit])
+    out = gate.get_output_port().Eval(ctx)
+    assert np.all(np.isfinite(out))
+    assert np.linalg.norm(out) <= s.device.max_force * (1 + 1e-12)
+
+
+ANGLE = st.floats(-math.pi, math.pi)
+
+
+@settings(max_examples=150, deadline=None)
+@given(q=st.lists(ANGLE, min_size=6, max_size=6), p=VEC3, roll=ANGLE,
+       margin=st.floats(0.0, 0.5), tool=st.floats(1e-4, 0.1))
+def test_servo_commands_never_exceed_the_joint_limits(q, p, roll, margin, tool):
+    """For any joint angles inside the limits and any target, the command respects the joint
+    speed limit, brings no joint past its position limit within joint_stop_time, and moves the
+    tip no faster than the tool speed limit."""
+    q = np.array(q)
+    lower, upper = q - margin - 1e-3, q + margin * 0.5 + 1e-3
+    s = load_scenario(scenario_text=f"{{safety: {{joint_lower: {lower.tolist()}, "
+                                    f"joint_upper: {upper.tolist()}, tool_speed_limit: {tool}}}}}")
+    servo = Ur5CartesianServo(s.robot, s.safety)
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    target = RigidTransform(RollPitchYaw(roll, 0.3, -roll), np.array(p) * 1e-3)
+    u, _ = servo.command(q, target)
+    assert np.all(np.abs(u) <= s.robot.joint_velocity_limit * (1 + 1e-12))
+    stop = s.safety.joint_stop_time
+    assert np.all(q + u * stop <= upper + 1e-12) and np.all(q + u * stop >= lower - 1e-12)
+    J = tip_pose_jacobian(q)[2]
+    assert np.linalg.norm(J[3:] @ u) <= tool * (1 + 1e-9)
+
+
+@settings(max_examples=150, deadline=None)
+@given(x=VEC3, thrust=FINITE, reset=st.sampled_from([0.0, 1.0]),
+       steps=st.integers(1, 20), depth_offset=st.floats(-0.01, 0.05))
+def test_the_supervisor_never_lets_the_commanded_depth_past_the_limit(x, thrust, reset, steps,
+                                                                      depth_offset):
+    """Whatever the handle, the thrust, the reset and the drill's own depth (the arm moved
+    along the plan), the drill's target (eq. 3 of the limited handle position) is never
+    deeper than the plan + margin."""
+    s = load_scenario()
+    geometry = task_geometry(s)
+    supervisor, sim, ctx, fix = supervisor_alone(s)
+    x = np.array(x) * 1e-3
+    fix("omega.x_T", x)
+    fix("f_sensor_T", [0.0, 0.0, -thrust])
+    fix("reset", [reset])
+    sim.AdvanceTo(steps * 0.001)
+    x_limited = supervisor.GetOutputPort("x_T_limited").Eval(ctx)
+    p_T = geometry.X_WT.inverse() @ geometry.p_WD(x_limited)
+    d_max = s.protocol.target_depth + s.safety.depth_margin
+    assert p_T[2] <= d_max + 1e-12
+    assert supervisor.GetOutputPort("d_limit").Eval(ctx)[0] <= d_max + 1e-12
+
+
+def test_limit_joint_command_stops_at_the_limit_and_lets_the_joint_back():
+    q = np.zeros(6)
+    J = tip_pose_jacobian(np.array([0.3, -1.9, -1.6, -1.2, 1.57, 0.0]))[2]
+    upper, lower = np.full(6, 1e-3), np.full(6, -1.0)
+    u, joint, _ = limit_joint_command(q, np.full(6, 0.5), J, lower, upper, 0.1, 10.0)
+    np.testing.assert_allclose(u, 0.01) and joint == 1.0
+    u, joint, _ = limit_joint_command(q + 2e-3, np.full(6, -0.5), J, lower, upper, 0.1, 10.0)
+    np.testing.assert_allclose(u, -0.5)  # past its limit, a joint may always come back
+    assert joint == 0.0
