@@ -27,6 +27,9 @@ EXAMPLES = """examples:
   ortho-drake simulate --setting shared --meshcat       # live in Meshcat, at real time
   ortho-drake simulate --setting shared --record replay.html
   ortho-drake study -n 12 --scenario_text "{attention: {alpha0: 0.2, T: 3.0}}"
+  ortho-drake faults                                    # the fault campaign, every setting
+  ortho-drake faults --only ft_dropout_0.5s,far_cortex_20mm --settings robot
+  ortho-drake simulate --scenario_text "{faults: [{kind: ft_spike, start: 20, size: 100}]}"
   ortho-drake haptic-demo --scenario_file diagrams/scenarios.yaml --scenario_name haptic_schedule
   ortho-drake emulate --scenario_file diagrams/scenarios.yaml --scenario_name emulated_hardware
 
@@ -127,11 +130,27 @@ def _parser() -> argparse.ArgumentParser:
                     "same scenario against it.")
     emulate.add_argument("--duration", type=float, default=None,
                          help="stop after this many seconds (default: until interrupted)")
+    faults = sub.add_parser(
+        "faults", parents=[_common("out/faults")], formatter_class=formatter,
+        help="the fault campaign: every injected fault in every setting, against the limits",
+        description="Runs each fault of the campaign (ortho_drake/fault_campaign.py) in the "
+                    "robot, human and shared settings, prints and writes (OUT/faults.csv) "
+                    "the table of depth, lateral deviation, time to stop, finished and the "
+                    "rules fired, with pass/fail; exits 1 if any row fails.")
+    faults.add_argument("--only", default=None,
+                        help="comma-separated campaign faults to run (default: all)")
+    faults.add_argument("--settings", default="robot,human,shared",
+                        help="comma-separated settings (default: robot,human,shared)")
+    faults.add_argument("--workers", type=int, default=None,
+                        help="parallel worker processes (default: one per core)")
+    faults.add_argument("--start", type=float, default=20.0,
+                        help="simulated time at which the faults begin, s (default 20: mid-hole)")
     sub.add_parser("reset", parents=[_common("out")], formatter_class=formatter,
                    help="clear a hardware run's latched safe state",
                    description="Sends the operator's reset to a running hardware trial (on the "
-                               "scenario's hardware.operator channel): the watchdog clears the "
-                               "faults whose cause is gone, and the arm may move again.")
+                               "scenario's hardware.operator channel): the safety supervisor "
+                               "clears the faults whose cause is gone, and the arm may move "
+                               "again.")
     return parser
 
 
@@ -321,6 +340,24 @@ def _study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _faults(args: argparse.Namespace) -> int:
+    from ortho_drake.fault_campaign import format_table, run_campaign
+    from ortho_drake.progress import wanted
+
+    scenario = _scenario(args)
+    only = tuple(n.strip() for n in args.only.split(",")) if args.only else None
+    settings = tuple(n.strip() for n in args.settings.split(","))
+    _writable_dir(args.out, "--out")
+    if not 0.0 <= args.start < scenario.protocol.duration:
+        raise UsageError(f"--start = {args.start}: must be in [0, protocol.duration = "
+                         f"{scenario.protocol.duration}) s")
+    rows = run_campaign(scenario, args.out, only, settings, args.workers, args.start,
+                        progress=wanted(args.quiet))
+    print(format_table(rows))
+    print(f"outputs: {args.out}/ (faults.csv, trials/*.npz)")
+    return 0 if all(r["pass"] for r in rows) else 1
+
+
 def _emulate(args: argparse.Namespace) -> int:
     import math
 
@@ -361,7 +398,7 @@ def _reset(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
-            "emulate": _emulate, "reset": _reset}
+            "faults": _faults, "emulate": _emulate, "reset": _reset}
 
 
 def main(argv: list[str] | None = None) -> int:

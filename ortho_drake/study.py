@@ -16,20 +16,18 @@ from __future__ import annotations
 
 import csv
 import json
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 from scipy.stats import wilcoxon
-from threadpoolctl import threadpool_limits
 
 from ortho_drake.logs import write_npz
 from ortho_drake.metrics import METRICS, trial_metrics
 from ortho_drake.population import SETTINGS, setting_order, trial_scenario
 from ortho_drake.progress import bar
 from ortho_drake.scenario import Scenario, dump_scenario, load_scenario
+from ortho_drake.workers import run_parallel
 
 # Settings by wall time per trial with the default scenario (shared: the gaze pipeline; human:
 # the longest completion time; robot: the shortest).
@@ -56,7 +54,8 @@ def _run_one(job: tuple[str, int, int, str, str, bool]) -> dict:
     return row
 
 
-def _check_output(out_dir: Path) -> None:
+def check_output(out_dir: Path) -> None:
+    """Makes ``out_dir``/trials, or says why it cannot (StudyError)."""
     try:
         (out_dir / "trials").mkdir(parents=True, exist_ok=True)
         probe = out_dir / ".write_test"
@@ -80,36 +79,18 @@ def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: in
     if workers < 1:
         raise StudyError(f"workers = {workers}: must be at least 1")
     out_dir = Path(out_dir)
-    _check_output(out_dir)
+    check_output(out_dir)
     text = dump_scenario(scenario)
     jobs = [(text, i, k, setting, str(out_dir), force_w1) for i in range(participants)
             for k, setting in enumerate(setting_order(scenario, i)) if setting in settings]
     # Longest trials first, so the pool does not end waiting on one long trial (the order
     # changes nothing else: every trial has its own seed and rows are sorted below).
     jobs.sort(key=lambda job: SLOWEST_FIRST.index(job[3]))
-    rows = []
     # The bar is drawn before the first trial starts and counts trials as they finish.
     with bar(len(jobs), f"study ({min(workers, len(jobs))} workers)", "trials",
              progress) as shown:
-        if workers == 1 or len(jobs) == 1:
-            for job in jobs:
-                rows.append(_run_one(job))
-                shown.update(1)
-        else:
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context,
-                                     initializer=_one_blas_thread) as ex:
-                for future in as_completed([ex.submit(_run_one, job) for job in jobs]):
-                    rows.append(future.result())
-                    shown.update(1)
+        rows = run_parallel(_run_one, jobs, workers, lambda: shown.update(1))
     return sorted(rows, key=lambda r: (r["participant"], SETTINGS.index(r["setting"])))
-
-
-def _one_blas_thread() -> None:
-    """A trial's linear algebra is on 3x3 to 6x6 matrices, which BLAS threads never speed up;
-    their spinning takes the cores the other workers need (on 2 cores, 2 workers ran 1.37x one
-    worker with them and 1.69x without)."""
-    threadpool_limits(1)
 
 
 def summarize(rows: list[dict]) -> dict:

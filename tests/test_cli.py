@@ -95,6 +95,23 @@ def _cases(tmp_path):
                                      "{hardware: {omega: {driver: sdk}}}"],
                                     "hardware.omega.driver = 'sdk': the Force Dimension SDK "
                                     "cannot be loaded"),
+        "unknown fault kind": (["simulate", "--scenario_text", "{faults: [{kind: ft_glitch}]}"],
+                               "faults[0].kind = 'ft_glitch': must be one of"),
+        "fault size out of range": (["simulate", "--scenario_text",
+                                     "{faults: [{kind: ft_spike, size: 1000}]}"],
+                                    "faults[0].size = 1000.0: must be <= 500.0 (N)"),
+        "faults with real devices": (["simulate", "--scenario_text",
+                                      "{faults: [{kind: ft_spike}], "
+                                      "hardware: {gaze: {driver: lcm}}}"],
+                                     "faults (1 given) with real devices (hardware)"),
+        "campaign: unknown fault": (["faults", "--only", "ft_glitch"],
+                                    "--only 'ft_glitch': not a campaign fault"),
+        "campaign: breach past the plan": (
+            ["faults", "--only", "far_cortex_20mm", "--scenario_text",
+             "{protocol: {target_depth: 0.01, distraction_duration: 0.0}}"],
+            "faults[0].size = 0.02 m: the far cortex must end past the entry cortex"),
+        "campaign: --start": (["faults", "--start", "500"],
+                              "--start = 500.0: must be in [0, protocol.duration = 120.0) s"),
     }
 
 
@@ -104,7 +121,9 @@ CASES = ("yaml syntax", "unknown key", "out of range", "missing scenario file",
          "timestamps not increasing", "replay unused by setting", "unwritable --out",
          "unwritable --record", "--graphviz a folder", "bad setting", "study participants",
          "study replay", "haptic demo with gaze", "one world, half real",
-         "emulate a simulated world", "omega.3 without its SDK")
+         "emulate a simulated world", "omega.3 without its SDK", "unknown fault kind",
+         "fault size out of range", "faults with real devices", "campaign: unknown fault",
+         "campaign: breach past the plan", "campaign: --start")
 
 
 @pytest.mark.parametrize("case", CASES)
