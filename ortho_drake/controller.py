@@ -94,11 +94,8 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     source = add_w_source(builder, scenario, scene if attention else None, meshcat)
 
     # The safety supervisor between the laws and the devices (systems/safety.py).
-    haptic = scenario.haptic
-    safety = builder.AddNamedSystem("safety", SafetySupervisor(
-        scenario.safety, scenario.hardware, haptic.hold_stiffness, tuple(haptic.D),
-        scenario.device.max_force, haptic.period, scenario.protocol.target_depth,
-        geometry.k_scale, geometry.X_WT, watch_gaze=source.pipeline is not None))
+    safety = builder.AddNamedSystem("safety", SafetySupervisor.for_scenario(
+        scenario, geometry, watch_gaze=source.pipeline is not None))
     builder.Connect(safety.GetOutputPort("x_T_limited"), amap.GetInputPort("x_T"))
     builder.Connect(to_task.GetOutputPort("f_sensor_T"), safety.GetInputPort("f_sensor_T"))
     builder.Connect(servo.GetOutputPort("robot_limits"), safety.GetInputPort("robot_limits"))

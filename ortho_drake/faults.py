@@ -16,6 +16,7 @@ simulation. Outside the fault's window [start, start + duration) every port pass
 - ``ft_spike``: ``size`` N on the sensor's z for one 1 ms sample, every ``period``.
 - ``ft_drift``: a bias on the sensor's z growing at ``size`` N/s.
 - ``ft_dropout``: the reading stays at the last one and ``ft.status``'s age grows.
+- ``ft_nan``: the reading is NaN (a broken driver or cable: what a corrupt record gives).
 - ``command_delay``: the arm executes the joint velocity command ``size`` s late.
 - ``command_drop``: no commands reach the arm: it goes on at the last one until the control
   box's speedj timeout (``COMMAND_TIMEOUT``), then stops.
@@ -49,7 +50,7 @@ FAULT_PORTS = {
     "gaze_dropout": ("gaze.sample",), "gaze_loss": ("gaze.sample", "gaze.status"),
     "gaze_noise": ("gaze.sample",), "gaze_bias": ("gaze.sample",),
     "ft_spike": ("ft.wrench_S",), "ft_drift": ("ft.wrench_S",),
-    "ft_dropout": ("ft.wrench_S", "ft.status"),
+    "ft_dropout": ("ft.wrench_S", "ft.status"), "ft_nan": ("ft.wrench_S",),
     "command_delay": ("ur5.v_cmd", "ur5.status"), "command_drop": ("ur5.v_cmd", "ur5.status"),
     "hand_spike": ("participant.f_hand_T",), "hand_release": ("participant.f_hand_T",),
     "far_cortex": (),
@@ -95,7 +96,7 @@ class PortFault(LeafSystem):
     (what the other side gets), feedthrough; the fault's memory (the held value, the delay
     line) is sampled every 1 ms."""
 
-    def __init__(self, fault: FaultConfig, seed: int = 0, duration: float = 0.0):
+    def __init__(self, fault: FaultConfig, seed: int = 0):
         super().__init__()
         self.fault = fault
         self.ports = FAULT_PORTS[fault.kind]
@@ -186,6 +187,8 @@ class PortFault(LeafSystem):
                         u[2] += fault.size
                 elif kind == "ft_drift":
                     u[2] += fault.size * elapsed
+                elif kind == "ft_nan":
+                    u[:] = np.nan
                 else:  # ft_dropout
                     u = state[:self._n].copy()
             elif name == "participant.f_hand_T":
@@ -223,7 +226,7 @@ def add_faults(builder: DiagramBuilder, scenario: Scenario, parts: dict) -> list
         if not FAULT_PORTS[fault.kind]:
             continue
         system = builder.AddNamedSystem(f"fault_{i}_{fault.kind}", PortFault(
-            fault, scenario.seed, scenario.protocol.duration))
+            fault, scenario.seed))
         systems.append(system)
         for name in FAULT_PORTS[fault.kind]:
             source = current.get(name) or _port(parts, name, 0)

@@ -455,8 +455,8 @@ class SafetyConfig:
 
 
 FAULT_KINDS = ("gaze_dropout", "gaze_loss", "gaze_noise", "gaze_bias", "ft_spike", "ft_drift",
-               "ft_dropout", "command_delay", "command_drop", "hand_spike", "hand_release",
-               "far_cortex")
+               "ft_dropout", "ft_nan", "command_delay", "command_drop", "hand_spike",
+               "hand_release", "far_cortex")
 
 
 @dc.dataclass

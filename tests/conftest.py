@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from pydrake.common import RandomGenerator
@@ -66,14 +68,11 @@ def supervisor_alone(scenario: Scenario | None = None, hardware=None, watch_gaze
     from ortho_drake.geometry import task_geometry
     from ortho_drake.systems.safety import FRESH, INPUTS, SafetySupervisor
 
-    scenario = scenario or load_scenario()
-    hardware = hardware or scenario.hardware
+    scenario = copy.deepcopy(scenario or load_scenario())
+    if hardware is not None:
+        scenario.hardware = hardware
     geometry = task_geometry(scenario)
-    haptic = scenario.haptic
-    supervisor = SafetySupervisor(
-        scenario.safety, hardware, haptic.hold_stiffness, tuple(haptic.D),
-        scenario.device.max_force, haptic.period, scenario.protocol.target_depth,
-        geometry.k_scale, geometry.X_WT, watch_gaze=watch_gaze)
+    supervisor = SafetySupervisor.for_scenario(scenario, geometry, watch_gaze)
     sim = Simulator(supervisor)
     ctx = sim.get_mutable_context()
 

@@ -45,6 +45,7 @@ class Rig:
 def test_outside_its_window_every_fault_passes_its_ports_unchanged():
     for kind, size in (("gaze_dropout", 0), ("gaze_loss", 0), ("gaze_noise", 3),
                        ("gaze_bias", 5), ("ft_spike", 50), ("ft_drift", 1), ("ft_dropout", 0),
+                       ("ft_nan", 0),
                        ("command_delay", 0.05), ("command_drop", 0), ("hand_spike", 8),
                        ("hand_release", 0)):
         rig = Rig(kind, size=size)

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from ortho_drake.geometry import task_geometry
 from ortho_drake.scenario import load_scenario
 from ortho_drake.systems.safety import (
+    LIMITING,
     MODES,
     REASONS,
     command_gate,
@@ -44,6 +45,12 @@ def fired(logs, at: int | None = None) -> set[str]:
     return {name for name, column in zip(REASONS, flags.T, strict=True) if column.max() > 0.5}
 
 
+def latched(logs, at: int) -> set[str]:
+    """The latched reasons (feed stops, safe state) set at log sample ``at``: the limits may
+    act alongside (in the safe state the target may not lead the held drill at all)."""
+    return fired(logs, at) - set(LIMITING)
+
+
 def first(logs, mode: str) -> int:
     """The first log sample in ``mode`` or worse."""
     reached = logs["safety_mode"][:, 0] >= MODES.index(mode)
@@ -71,8 +78,8 @@ def test_depth_limit_holds_a_hand_that_keeps_pushing(setting, push):
     # stiffness. (At w = 0 the rendered thrust of each bite still kicks the handle back.)
     z_wall = s.map.k_scale * limit
     assert z_wall < logs["x_T"][:, 2].max() < z_wall + 12.0 / s.safety.wall_stiffness
-    assert fired(logs, -1) == {"depth_limit"}
     if setting == "robot":  # position-controlled: it reaches the limit and stays
+        assert fired(logs, -1) == {"depth_limit"}
         end = logs["t"] > logs["t"][-1] - 1.0
         assert np.all(depth[end] > limit - 2e-6)
 
@@ -82,7 +89,7 @@ def test_lateral_deviation_stops_the_feed():
     ~2.7 mm, past the 1.5 mm bound: the feed stops where the drill was and w drops to 0."""
     s, logs = drill("robot", duration=9.0, push=([0.0, 4.0], [[0.0] * 3, [8.0, 0.0, 0.0]]))
     k = first(logs, "feed_stopped")
-    assert fired(logs, k) == {"lateral"}
+    assert latched(logs, k) == {"lateral"}
     assert logs["lateral_offset"][k - 1, 0] <= s.safety.lateral_limit + 2e-4
     assert np.all(logs["w"][k + 1:, 0] == 0.0)
     depth = logs["depth"][:, 0]
@@ -93,7 +100,7 @@ def test_lateral_deviation_stops_the_feed():
 def test_thrust_above_its_limit_stops_the_feed():
     s, logs = drill("robot", "safety: {thrust_limit: 5.0}")
     k = first(logs, "feed_stopped")
-    assert fired(logs, k) == {"thrust"}
+    assert latched(logs, k) == {"thrust"}
     assert logs["thrust"][max(k - 3, 0):k + 1, 0].max() > 5.0
     depth = logs["depth"][:, 0]
     assert depth[k:].max() - depth[k] < 5e-5 and logs["w"][-1, 0] == 0.0
@@ -143,7 +150,7 @@ def test_a_dropped_sensor_stream_gives_the_safe_state_until_reset():
                     resets=[5.0])
     t = logs["t"]
     k = first(logs, "safe")
-    assert fired(logs, k) == {"ft_stale"}
+    assert latched(logs, k) == {"ft_stale"}
     assert t[k] - 3.0 <= s.hardware.ft.timeout + 0.011  # 10 ms log grid
     held = (t > t[k] + 0.01) & (t < 5.0)
     assert np.all(logs["safety_mode"][held, 0] == MODES.index("safe"))
@@ -151,16 +158,44 @@ def test_a_dropped_sensor_stream_gives_the_safe_state_until_reset():
     assert np.ptp(logs["x_T"][held, 2]) < 12.0 / s.haptic.hold_stiffness
     depth = logs["depth"][:, 0]
     assert np.ptp(depth[held]) < 2e-5
-    after = t > 5.05
-    assert np.all(logs["safety_mode"][after, 0] == 0.0)
+    after = t > 5.05  # limited at most while the feed restarts softly, then normal
+    assert np.all(logs["safety_mode"][after, 0] <= MODES.index("limited"))
+    assert logs["safety_mode"][-1, 0] == 0.0
     assert depth[-1] > depth[held].max() + 5e-4  # drilling again
+
+
+def test_a_non_finite_reading_gives_the_safe_state():
+    """The F/T reading is NaN for 20 ms: the safe state at once, latched."""
+    _, logs = drill("robot", "faults: [{kind: ft_nan, start: 3.0, duration: 0.02}]",
+                    duration=4.0)
+    k = first(logs, "safe")
+    assert latched(logs, k) == {"non_finite"} and logs["t"][k] - 3.0 <= 0.011
+    after = logs["t"] > logs["t"][k] + 0.01
+    assert np.all(logs["safety_mode"][after, 0] == MODES.index("safe"))
+    assert np.all(logs["v_cmd"][after] == 0.0) and np.all(logs["w"][after, 0] == 0.0)
+    assert np.all(np.isfinite(logs["f_cmd_T"]))
+
+
+def test_after_a_safe_state_the_feed_restarts_softly():
+    """The hand pushed on while the arm was held (human setting, sensor dropout at 3 s): after
+    the reset the target may lead the drill only by a cap that grows back over release_time,
+    so the arm takes up the lead without a lunge into the cortex (the thrust stays below its
+    limit) and the hole is finished."""
+    s, logs = drill("human", "faults: [{kind: ft_dropout, start: 3.0, duration: 0.5}]",
+                    duration=20.0, resets=[4.5])
+    t = logs["t"]
+    after = t > 4.5
+    assert "feed_lead" in fired({"safety_reasons": logs["safety_reasons"][after]})
+    assert logs["thrust"][after, 0].max() < s.safety.thrust_limit
+    assert logs["safety_mode"][after, 0].max() <= MODES.index("limited")
+    assert np.isfinite(logs["completion_time"][0])
 
 
 def test_commands_that_stop_reaching_the_arm_give_the_safe_state():
     s, logs = drill("robot", "faults: [{kind: command_drop, start: 3.0, duration: 1.0}]",
                     duration=5.0)
     k = first(logs, "safe")
-    assert fired(logs, k) == {"ur5_not_running"}
+    assert latched(logs, k) == {"ur5_not_running"}
     # The arm coasts on its last command until the speedj timeout; the supervisor notices the
     # executed command differing from the sent one within the ack timeout.
     assert logs["t"][k] - 3.0 <= s.hardware.ur5.ack_timeout + 0.03
@@ -170,7 +205,7 @@ def test_a_lost_headset_in_the_shared_setting_gives_the_safe_state():
     s, logs = drill("shared", "faults: [{kind: gaze_loss, start: 3.0, duration: 2.0}]",
                     duration=5.0)
     k = first(logs, "safe")
-    assert fired(logs, k) == {"gaze_stale"}
+    assert latched(logs, k) == {"gaze_stale"}
     assert logs["t"][k] - 3.0 <= s.hardware.gaze.timeout + 0.04  # + one 30 Hz sample, log grid
     assert np.all(logs["w"][k + 1:, 0] == 0.0)
 

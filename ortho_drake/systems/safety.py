@@ -74,7 +74,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
 
-from ortho_drake.scenario import HardwareConfig, SafetyConfig
+from ortho_drake.geometry import TaskGeometry
+from ortho_drake.scenario import HardwareConfig, SafetyConfig, Scenario
 from ortho_drake.ur5_fk import tip_state
 
 MODES = ("normal", "limited", "feed_stopped", "safe")
@@ -397,10 +398,11 @@ class SafetySupervisor(Diagram):
         for i, (name, _) in enumerate(INPUTS):
             builder.ExportInput(inputs.get_input_port(i), name)
         state = {name: split.get_output_port(i) for i, (name, _) in enumerate(STATE)}
-        # Which gates close: "feed" (w) in feed_stopped and safe, "safe" (v) in safe.
+        # Which gates close: w's in feed_stopped and safe, the joint velocity's in safe.
+        mode = sym.Variable("mode")
         stops = builder.AddNamedSystem("stops", SymbolicVectorSystem(
-            input=[m := sym.Variable("mode")], output=[sym.if_then_else(m > 1.5, 1.0, 0.0),
-                                                        sym.if_then_else(m > 2.5, 1.0, 0.0)]))
+            input=[mode], output=[sym.if_then_else(mode > 1.5, 1.0, 0.0),
+                                  sym.if_then_else(mode > 2.5, 1.0, 0.0)]))
         builder.Connect(state["mode"], stops.get_input_port())
         stop_split = builder.AddNamedSystem("stop_split", Demultiplexer([1, 1]))
         builder.Connect(stops.get_output_port(), stop_split.get_input_port())
@@ -438,3 +440,14 @@ class SafetySupervisor(Diagram):
         builder.ExportOutput(state["flags"], "reasons")
         builder.BuildInto(self)
         self.set_name("safety")
+
+    @staticmethod
+    def for_scenario(scenario: Scenario, geometry: TaskGeometry,
+                     watch_gaze: bool) -> SafetySupervisor:
+        """The supervisor of ``scenario``'s limits on ``geometry``'s plan; ``watch_gaze``: w
+        comes from the gaze, so its stream is watched."""
+        haptic = scenario.haptic
+        return SafetySupervisor(
+            scenario.safety, scenario.hardware, haptic.hold_stiffness, tuple(haptic.D),
+            scenario.device.max_force, haptic.period, scenario.protocol.target_depth,
+            geometry.k_scale, geometry.X_WT, watch_gaze)
