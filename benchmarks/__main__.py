@@ -156,6 +156,36 @@ def interaction_path(ticks: int) -> dict:
             "p99_us": float(np.percentile(times, 99)), "ticks": int(len(times))}
 
 
+def supervisor_tick(ticks: int) -> dict:
+    """One 1 kHz tick of the safety supervisor's rules (``SupervisorLaw``: the packed input,
+    the compiled step, the state written), with the handle moving each tick."""
+    from ortho_drake.geometry import task_geometry
+    from ortho_drake.scenario import Scenario
+    from ortho_drake.systems.safety import FRESH, INPUTS, SafetySupervisor
+
+    s = Scenario()
+    geometry = task_geometry(s)
+    supervisor = SafetySupervisor.for_scenario(s, geometry, watch_gaze=True)
+    law = supervisor.law
+    context = law.CreateDefaultContext()
+    healthy = {"ur5.q_measured": geometry.q0, **FRESH}
+    u = np.concatenate([np.asarray(healthy.get(name, np.zeros(size)), float)
+                        for name, size in INPUTS])
+    value = law.get_input_port().FixValue(context, u)
+    xs = np.random.default_rng(0).normal(0, 1e-3, (ticks, 3))
+    times = []
+    for k in range(ticks):
+        u[:3] = xs[k]
+        t0 = time.perf_counter()
+        value.GetMutableData().get_mutable_value().SetFromVector(u)
+        # (its update is a periodic event: a "forced" update would not run it)
+        law.EvalUniquePeriodicDiscreteUpdate(context)
+        times.append((time.perf_counter() - t0) * 1e6)
+    times = np.array(times[100:])
+    return {"mean_us": float(times.mean()), "p50_us": float(np.percentile(times, 50)),
+            "p99_us": float(np.percentile(times, 99)), "ticks": int(len(times))}
+
+
 def gmm_refit(repeats: int) -> dict:
     from ortho_drake.attention_pipeline import run_gaze_only
     from ortho_drake.fixation import OnlineFixationSegmenter
@@ -226,6 +256,7 @@ def main() -> None:
     result = {"machine": machine()}
     result["real_time"] = real_time_factor(10.0 if quick else 60.0, 1 if quick else 3)
     result["interaction_path_1kHz"] = interaction_path(2000 if quick else 20000)
+    result["supervisor_1kHz"] = supervisor_tick(2000 if quick else 20000)
     result["gmm_refit"] = gmm_refit(5 if quick else 20)
     result["ray_cast"] = ray_cast(500 if quick else 5000)
     result["study_throughput"] = study_throughput()

@@ -9,8 +9,9 @@ which rules fired, and pass/fail against the limits:
 - depth: never past the plan + ``safety.depth_margin`` (with a far cortex before the plan:
   never past the breach + the margin);
 - lateral: never past ``safety.lateral_limit``;
-- time to the safe state, for the faults that must cause it (``EXPECTED``): within the
-  stream's limit + ``REACTION`` (the stale rules' timeouts, the ack timeout).
+- the rule a fault must fire (``EXPECTED``) fired, and where a deadline applies within it +
+  ``REACTION`` (a stale stream: its timeout; a dropped command: the control box's speedj
+  timeout + the ack timeout).
 
 The operator resets the supervisor ``RESET_AFTER`` s after each fault ends (as one would,
 once the stream is back), so a recovered trial can still finish its hole.
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ortho_drake.faults import COMMAND_TIMEOUT
 from ortho_drake.logs import write_npz
 from ortho_drake.progress import bar
 from ortho_drake.scenario import FaultConfig, Scenario, ScenarioError, dump_scenario, validate
@@ -63,12 +65,16 @@ CAMPAIGN = {
     "far_cortex_20mm": [FaultConfig("far_cortex", 0.0, 1.0, 0.02)],
 }
 # The rule a fault must fire (in the settings where its stream is watched) and its deadline
-# from the fault's start: a function of the scenario.
+# from the fault's start, a function of the scenario (None: no deadline). A dropped command
+# can only be seen once the arm stops executing it (the control box's speedj timeout, then
+# the ack timeout); a delayed one only when the command changes by more than the driver's
+# tolerance within the delay (a steady feed, delayed, is the same feed), so it has no deadline.
 EXPECTED = {
     "gaze_loss_2s": ("gaze_stale", lambda s: s.hardware.gaze.timeout, ("shared",)),
     "ft_dropout_0.5s": ("ft_stale", lambda s: s.hardware.ft.timeout, SETTINGS),
-    "command_delay_200ms": ("ur5_not_running", lambda s: s.hardware.ur5.ack_timeout, SETTINGS),
-    "command_drop_0.5s": ("ur5_not_running", lambda s: s.hardware.ur5.ack_timeout, SETTINGS),
+    "command_delay_200ms": ("ur5_not_running", None, SETTINGS),
+    "command_drop_0.5s": ("ur5_not_running",
+                          lambda s: COMMAND_TIMEOUT + s.hardware.ur5.ack_timeout, SETTINGS),
     "far_cortex_20mm": ("breakthrough", None, SETTINGS),
 }
 COLUMNS = ("fault", "setting", "past_plan_mm", "lateral_mm", "to_stop_s", "finished",

@@ -429,8 +429,9 @@ class SafetyConfig:
     # The drill tip farther than this from the planned axis stops the feed, m.
     lateral_limit: float = _num(0.0015, "m", lo=0.0, lo_open=True)
     # Thrust (the sensed axial force, low-passed by thrust_filter_time) above this stops the
-    # feed, N.
-    thrust_limit: float = _num(30.0, "N", lo=0.0, lo_open=True)
+    # feed, N (a quarter of the Mini40's 240 N range; the robot's feed through human cortex,
+    # the shipped human_lumbar scenario, needs 33 N).
+    thrust_limit: float = _num(60.0, "N", lo=0.0, lo_open=True)
     # Time constant of the thrust low-pass the force rules read, s (a 1 ms spike of 100 N
     # moves it 10 N at 10 ms).
     thrust_filter_time: float = _num(0.01, "s", lo=0.0, lo_open=True, hi=0.5)

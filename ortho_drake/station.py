@@ -183,7 +183,7 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
     if gaze_config.driver == "sim":
         _export_fresh_status(builder, "gaze.status")
 
-    # operator: the console of a run with real devices (the watchdog's reset).
+    # operator: the console of a run with real devices (the safety supervisor's reset).
     if scenario.hardware.any_real():
         console = scenario.hardware.operator
         operator = add_raw_receiver(builder, "operator", console.channel,

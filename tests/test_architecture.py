@@ -16,9 +16,10 @@ from ortho_drake.systems.safety import FRESH
 from ortho_drake.trial import build_trial
 
 # No feedback filter: the law's output is then a function of its inputs after the first tick.
-# No feedback filter, and a tool speed limit above the 11 mm/s the 1 mm target offset below
-# asks for (eq. 4 unclipped; tests/test_safety.py checks the clipping).
-UNFILTERED = "{haptic: {feedback_filter_time: 0.0}, safety: {tool_speed_limit: 0.05}}"
+# No feedback filter, and the supervisor's tool speed and lead limits above what the 1 mm
+# target offset below asks for (eqs. 3 and 4 unclipped; tests/test_safety.py checks them).
+UNFILTERED = ("{haptic: {feedback_filter_time: 0.0}, "
+              "safety: {tool_speed_limit: 0.05, feed_lead: 0.01}}")
 
 
 def _walk(diagram: Diagram) -> list:

@@ -129,7 +129,8 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     # The handle is held where it was: the simulated hand, now at w = 0, pushes on, and the
     # hold spring (5000 N/m) lets it yield no more than the device's 12 N allow, 2.4 mm.
     assert np.max(np.linalg.norm(x_T[after] - x_T[after][0], axis=1)) < 12.0 / 5000.0
-    fired = {name for name, on in zip(REASONS, reasons[stale[0] + 2], strict=True) if on}
+    fired = {name for name, on in zip(REASONS, reasons[stale[0] + 2], strict=True)
+             if on and name not in LIMITING}
     assert fired == {"ur5_stale", "ft_stale"}  # the arm's and the sensor's
     # The emulator came back (fresh statuses again) and the arm stayed stopped, latched, until
     # the reset; then it moved again.

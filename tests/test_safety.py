@@ -177,18 +177,22 @@ def test_a_non_finite_reading_gives_the_safe_state():
 
 
 def test_after_a_safe_state_the_feed_restarts_softly():
-    """The hand pushed on while the arm was held (human setting, sensor dropout at 3 s): after
-    the reset the target may lead the drill only by a cap that grows back over release_time,
-    so the arm takes up the lead without a lunge into the cortex (the thrust stays below its
-    limit) and the hole is finished."""
-    s, logs = drill("human", "faults: [{kind: ft_dropout, start: 3.0, duration: 0.5}]",
-                    duration=20.0, resets=[4.5])
-    t = logs["t"]
-    after = t > 4.5
-    assert "feed_lead" in fired({"safety_reasons": logs["safety_reasons"][after]})
-    assert logs["thrust"][after, 0].max() < s.safety.thrust_limit
-    assert logs["safety_mode"][after, 0].max() <= MODES.index("limited")
-    assert np.isfinite(logs["completion_time"][0])
+    """The hand pushed on while the arm was held (human setting, sensor dropout at 3 s, in the
+    cortex): after the reset the target may lead the drill only by the capped lead, grown
+    back over release_time, so the arm takes up the handle's lead without a lunge: 25 N at
+    most against 33 N with no cap (measured), and the hole is finished."""
+    fault = "faults: [{kind: ft_dropout, start: 3.0, duration: 0.5}]"
+    peaks = {}
+    for name, extra in (("capped", ""),
+                        ("uncapped", ", safety: {feed_lead: 0.01, release_time: 0.001}")):
+        s, logs = drill("human", fault + extra, duration=20.0, resets=[4.5])
+        after = logs["t"] > 4.5
+        peaks[name] = logs["thrust"][after, 0].max()
+        if name == "capped":
+            assert "feed_lead" in fired({"safety_reasons": logs["safety_reasons"][after]})
+            assert logs["safety_mode"][after, 0].max() <= MODES.index("limited")
+            assert np.isfinite(logs["completion_time"][0])
+    assert peaks["capped"] < 26.0 and peaks["uncapped"] > peaks["capped"] + 5.0
 
 
 def test_commands_that_stop_reaching_the_arm_give_the_safe_state():

@@ -83,6 +83,18 @@ def test_default_study_reproduces_the_papers_ordering(paper_study):
         assert r["completion_time_s"] < 120.0  # every hole finished
 
 
+def test_no_safety_rule_fires_in_the_default_study(paper_study):
+    """The supervisor passes every command unchanged while no rule fires, and none does in
+    the default study: so it costs the shared setting nothing (the README's table is the same
+    with it as without)."""
+    s, rows, out = paper_study
+    for r in rows:
+        with np.load(out / "trials" / f"p{r['participant']}_{r['setting']}.npz") as logs:
+            assert logs["safety_mode"].max() == 0.0, (r["participant"], r["setting"])
+            assert not logs["safety_reasons"].any()
+            assert logs["depth"].max() < s.protocol.target_depth + s.safety.depth_margin
+
+
 def test_without_attention_the_distraction_movement_comes_back(paper_study):
     s, rows, out = paper_study
     # Participant 0 only: one more full trial is enough to show it and keeps CI short.
