@@ -13,7 +13,7 @@ import time
 
 MODULES = ("haptic_plant", "shared_impedance", "drill_bone", "ft_sensor", "ur5_speedj",
            "ur5_servo", "surgeon_hand", "surgeon_gaze", "eye_tracker", "gaze_ray_caster",
-           "attention", "weight", "distraction", "affine_map")
+           "attention", "weight", "distraction", "affine_map", "safety", "measured_depth")
 PREFIXES = ("_step", "_update", "_calc", "_poll")
 
 totals: dict[str, float] = collections.defaultdict(float)

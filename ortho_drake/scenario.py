@@ -412,6 +412,9 @@ class SafetyConfig:
     """The safety supervisor's limits (systems/safety.py): what it enforces whatever the hand,
     w or the devices do."""
 
+    # Period of the supervisor's rules, s: a whole number of milliseconds (events on the 1 ms
+    # grid); its gates act on every 1 ms sample whatever this is.
+    period: float = _num(0.002, "s", lo=0.0, lo_open=True, hi=0.05)
     # The drill never passes protocol.target_depth + depth_margin, m: the robot's target is
     # capped there and the handle meets a wall at the matching handle depth.
     depth_margin: float = _num(0.001, "m", lo=0.0, lo_open=True, hi=0.01)
@@ -756,6 +759,10 @@ def validate(s: Scenario) -> Scenario:
             f"protocol.target_depth = {s.protocol.target_depth!r} m is beyond the bone along the "
             f"plan (patient.layers total {path:.4g} m): the plan leaves the bone")
     sf = s.safety
+    period_ms = 1000.0 * sf.period
+    if abs(period_ms - round(period_ms)) > 1e-9:
+        raise ScenarioError(f"safety.period = {sf.period} s: must be a whole number of "
+                            "milliseconds (every event on the 1 ms grid), e.g. 0.002")
     for i, (lo, hi) in enumerate(zip(sf.joint_lower, sf.joint_upper, strict=True)):
         if lo >= hi:
             raise ScenarioError(f"safety.joint_lower[{i}] = {lo!r} must be < "

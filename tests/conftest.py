@@ -86,3 +86,38 @@ def supervisor_alone(scenario: Scenario | None = None, hardware=None, watch_gaze
     for name in ("w", "v_cmd", "f_cmd_T"):
         fix(name, healthy[name])
     return supervisor, sim, ctx, fix
+
+
+class Gates:
+    """The supervisor's gates (``safety.gates``) alone, with named inputs and outputs."""
+
+    def __init__(self, hold_stiffness=1000.0, damping=(10.0, 10.0, 50.0), wall_stiffness=5000.0,
+                 max_force=12.0, period=0.001, release_time=0.5):
+        from pydrake.systems.analysis import Simulator as _Simulator
+
+        from ortho_drake.systems.safety import GATE_INPUTS, gates
+
+        self.system = gates(hold_stiffness, damping, wall_stiffness, max_force, period,
+                            release_time)
+        self.simulator = _Simulator(self.system)
+        self.context = self.simulator.get_mutable_context()
+        self.values = {"x_T": np.zeros(3), "xdot_T": np.zeros(3), "w": [1.0],
+                       "v_cmd": np.zeros(6), "f_cmd_T": np.zeros(3), "mode": [0.0],
+                       "z_target_T": [1.0], "z_wall_T": [1.0]}
+        self.layout = GATE_INPUTS
+
+    def __call__(self, until: float | None = None, **values) -> dict[str, np.ndarray]:
+        """Sets the named inputs, advances to ``until`` if given, returns the outputs."""
+        from ortho_drake.systems.safety import GATE_OUTPUTS
+
+        self.values.update(values)
+        u = np.concatenate([np.asarray(self.values[n], float) for n, _ in self.layout])
+        self.system.get_input_port().FixValue(self.context, u)
+        if until is not None:
+            self.simulator.AdvanceTo(until)
+        y = self.system.get_output_port().Eval(self.context)
+        out, at = {}, 0
+        for name, size in GATE_OUTPUTS:
+            out[name] = y[at:at + size].copy()
+            at += size
+        return out

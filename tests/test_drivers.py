@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import supervisor_alone
+from conftest import Gates, supervisor_alone
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -384,7 +384,7 @@ def test_supervisor_latches_each_stale_stream_until_reset():
     # No stream at all: tolerated until the startup timeout (5 s), then stale.
     silent = dict(ur5_good=0.0, ft_records=0.0, gaze_age=np.inf, gaze_good=0.0)
     assert step(np.inf, np.inf, **silent)[0] == 0.0
-    sim.AdvanceTo(5.0)
+    sim.AdvanceTo(5.005)
     safe, flags = step(np.inf, np.inf, **silent)
     assert safe == 1.0
     assert flags["ur5_stale"] == flags["ft_stale"] == flags["gaze_stale"] == 1.0
@@ -521,18 +521,12 @@ def test_operator_reset_is_one_pulse_per_request():
 
 
 def test_handle_gate_passes_the_command_until_safe_then_holds_where_the_handle_was():
-    from ortho_drake.systems.safety import handle_gate
-
-    K, D = 1000.0, (10.0, 10.0, 50.0)
-    hold = handle_gate(K, D, 5000.0, 12.0, 0.001)
-    sim = Simulator(hold)
-    ctx = sim.get_mutable_context()
+    gate = Gates(hold_stiffness=1000.0)
     f = np.array([0.1, -0.2, 0.3])
 
-    def run(x, xdot, safe, until, z_limit=1.0):
-        hold.get_input_port().FixValue(ctx, np.r_[f, x, xdot, safe, z_limit])
-        sim.AdvanceTo(until)
-        return hold.get_output_port().Eval(ctx).copy()
+    def run(x, xdot, safe, until, z_wall=1.0):
+        return gate(until, f_cmd_T=f, x_T=x, xdot_T=xdot, mode=[3.0 * safe],
+                    z_wall_T=[z_wall])["f_cmd_T"]
 
     np.testing.assert_array_equal(run([0.0, 0.0, 0.01], [0, 0, 0.001], 0.0, 0.01), f)
     # Safe: the handle is pulled back to where it was (z = 10 mm), damped.
@@ -545,15 +539,14 @@ def test_handle_gate_passes_the_command_until_safe_then_holds_where_the_handle_w
                                0.5 * f + 0.5 * hold_force, atol=1e-12)
     np.testing.assert_array_equal(run([0.0, 0.0, 0.02], [0, 0, 0], 0.0, 0.03 + 0.5), f)
     # Past the depth limit the wall pushes back; the total is limited to the device's 12 N.
-    out = run([0.0, 0.0, 0.021], [0, 0, 0], 0.0, 0.54, z_limit=0.02)
+    out = run([0.0, 0.0, 0.021], [0, 0, 0], 0.0, 0.54, z_wall=0.02)
     np.testing.assert_allclose(out, f + [0.0, 0.0, -5.0], atol=1e-12)
-    out = run([0.0, 0.0, 0.03], [0, 0, 0], 0.0, 0.55, z_limit=0.02)
+    out = run([0.0, 0.0, 0.03], [0, 0, 0], 0.0, 0.55, z_wall=0.02)
     assert np.linalg.norm(out) == pytest.approx(12.0)
     np.testing.assert_allclose(out / 12.0, (f + [0, 0, -50.0]) / np.linalg.norm(
         f + [0, 0, -50.0]))
     # Nothing it needs finite: no force.
-    hold.get_input_port().FixValue(ctx, np.r_[f, np.nan, 0, 0, 0, 0, 0, 0.0, 1.0])
-    assert hold.get_output_port().Eval(ctx).tolist() == [0.0, 0.0, 0.0]
+    np.testing.assert_array_equal(run([np.nan, 0.0, 0.0], [0, 0, 0], 1.0, 0.56), np.zeros(3))
 
 
 def test_a_robot_that_stops_executing_commands_is_seen():

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import supervisor_alone
+from conftest import Gates, supervisor_alone
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -18,10 +18,7 @@ from ortho_drake.systems.safety import (
     LIMITING,
     MODES,
     REASONS,
-    command_gate,
-    handle_gate,
     limit_joint_command,
-    target_limit,
 )
 from ortho_drake.systems.shared_impedance import shared_impedance_force
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
@@ -284,21 +281,21 @@ def test_before_a_real_stream_starts_its_nan_values_are_not_a_fault():
 
 
 def test_commands_and_targets_pass_unchanged_when_no_rule_fires():
-    gate = command_gate(6)
-    ctx = gate.CreateDefaultContext()
+    gate = Gates()
     v = np.array([0.1, -0.2, 0.3, 1e-9, -5.0, 2.0])
-    gate.get_input_port().FixValue(ctx, np.r_[v, 0.0])
-    np.testing.assert_array_equal(gate.get_output_port().Eval(ctx), v)
-    gate.get_input_port().FixValue(ctx, np.r_[v, 1.0])
-    np.testing.assert_array_equal(gate.get_output_port().Eval(ctx), np.zeros(6))
-    gate.get_input_port().FixValue(ctx, np.r_[v[:5], np.nan, 0.0])
-    np.testing.assert_array_equal(gate.get_output_port().Eval(ctx), np.zeros(6))
-    limit = target_limit()
-    ctx = limit.CreateDefaultContext()
-    limit.get_input_port().FixValue(ctx, [0.001, -0.002, 0.05, 0.093])
-    np.testing.assert_array_equal(limit.get_output_port().Eval(ctx), [0.001, -0.002, 0.05])
-    limit.get_input_port().FixValue(ctx, [0.001, -0.002, 0.1, 0.093])
-    np.testing.assert_array_equal(limit.get_output_port().Eval(ctx), [0.001, -0.002, 0.093])
+    x = np.array([0.001, -0.002, 0.05])
+    out = gate(v_cmd=v, x_T=x, w=[0.7], f_cmd_T=[1.0, 2.0, 3.0], z_target_T=[0.093])
+    np.testing.assert_array_equal(out["v_cmd"], v)
+    np.testing.assert_array_equal(out["x_T_limited"], x)
+    assert out["w"][0] == 0.7 and out["f_cmd_T"].tolist() == [1.0, 2.0, 3.0]
+    out = gate(x_T=[0.001, -0.002, 0.1])  # past the target limit: z capped
+    np.testing.assert_array_equal(out["x_T_limited"], [0.001, -0.002, 0.093])
+    out = gate(x_T=x, mode=[2.0])  # feed stopped: w cut, the arm still commanded
+    assert out["w"][0] == 0.0 and np.array_equal(out["v_cmd"], v)
+    out = gate(mode=[3.0])  # safe: the arm stopped too
+    assert out["w"][0] == 0.0 and not out["v_cmd"].any()
+    out = gate(mode=[0.0], v_cmd=np.r_[v[:5], np.nan], w=[np.inf])  # not finite: nothing
+    assert out["w"][0] == 0.0 and not out["v_cmd"].any()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -317,12 +314,11 @@ def test_the_haptic_command_never_exceeds_the_devices_ceiling(w, x, xdot, f_sens
     s = load_scenario()
     x, xdot = np.array(x) * 1e-3, np.array(xdot) * 1e-3  # up to 1 m, 1 m/s
     f, _ = shared_impedance_force(s.haptic, w, x, xdot, f_sensor, z_stop=0.093)
-    gate = handle_gate(s.haptic.hold_stiffness, tuple(s.haptic.D), s.safety.wall_stiffness,
-                       s.device.max_force, s.haptic.period)
-    ctx = gate.CreateDefaultContext()
-    ctx.SetDiscreteState(np.r_[np.array(x_hold) * 1e-3, share])
-    gate.get_input_port().FixValue(ctx, np.r_[f, x, xdot, safe, z_limit])
-    out = gate.get_output_port().Eval(ctx)
+    gate = Gates(s.haptic.hold_stiffness, tuple(s.haptic.D), s.safety.wall_stiffness,
+                 s.device.max_force, s.haptic.period)
+    gate.context.SetDiscreteState(np.r_[np.array(x_hold) * 1e-3, share])
+    out = gate(f_cmd_T=f, x_T=x, xdot_T=xdot, mode=[3.0 * safe], z_wall_T=[z_limit],
+               w=[w])["f_cmd_T"]
     assert np.all(np.isfinite(out))
     assert np.linalg.norm(out) <= s.device.max_force * (1 + 1e-12)
 

@@ -4,8 +4,10 @@ links do (the paper: "the robot will continuously monitor and enforce safety con
 It sits at the controller's boundary with the devices, in simulation and on hardware alike: it
 reads every device output the controller reads (and the drivers' status), limits the handle
 position the affine map turns into the drill's target, and gates the three commands (w, the
-joint velocity, the handle force). Every ``period`` (1 ms) :class:`SupervisorLaw` evaluates the
-rules and latches what it finds; its state is the supervisor's ``mode`` and ``reasons``.
+joint velocity, the handle force). Every ``safety.period`` (2 ms: a safety controller's
+cycle; the CB3 takes a command every 8 ms, and the gates act on every 1 ms sample)
+:class:`SupervisorLaw` evaluates the rules and latches what it finds; its state is the
+supervisor's ``mode`` and ``reasons``.
 
 Rules (``REASONS``), by response (``MODES``):
 
@@ -310,53 +312,54 @@ def _finite(values) -> sym.Formula:
     return sym.logical_and(*[abs(v) < math.inf for v in values])
 
 
-def target_limit() -> SymbolicVectorSystem:
-    """Input [x_T (3), z_target_T (1)]; output x_T with z capped at z_target_T (stateless)."""
-    u = sym.MakeVectorContinuousVariable(4, "u")
-    return SymbolicVectorSystem(input=u, output=[u[0], u[1], sym.min(u[2], u[3])])
+# The gates' packed input and output, in order (name, size).
+GATE_INPUTS = (("x_T", 3), ("xdot_T", 3), ("w", 1), ("v_cmd", 6), ("f_cmd_T", 3), ("mode", 1),
+               ("z_target_T", 1), ("z_wall_T", 1))
+GATE_OUTPUTS = (("x_T_limited", 3), ("w", 1), ("v_cmd", 6), ("f_cmd_T", 3))
 
 
-def command_gate(size: int) -> SymbolicVectorSystem:
-    """Input [value (size), stop (1)]; output the value, or zeros while stop is 1 or the value
-    is not finite (stateless)."""
-    u = sym.MakeVectorContinuousVariable(size + 1, "u")
-    passes = sym.logical_and(u[size] < 0.5, _finite(u[:size]))
-    return SymbolicVectorSystem(input=u, output=[sym.if_then_else(passes, u[i], 0.0)
-                                                 for i in range(size)])
+def gates(hold_stiffness: float, damping: tuple[float, float, float], wall_stiffness: float,
+          max_force: float, period: float, release_time: float) -> SymbolicVectorSystem:
+    """What the supervisor lets through, in one closed-form system (Drake C++): input
+    ``GATE_INPUTS`` packed, output ``GATE_OUTPUTS`` packed, feedthrough.
 
+    - ``x_T_limited``: the handle position with z capped at z_target_T (the depth limit and
+      the lead cap), what the affine map may turn into the drill's target;
+    - ``w``: w, or 0 in feed_stopped and safe (or not finite);
+    - ``v_cmd``: the joint velocity, or zeros in safe (or not finite);
+    - ``f_cmd_T``: normally the command plus the wall -wall_stiffness (x_z - z_wall_T) on z
+      while the handle is past z_wall_T; in safe the hold force K (x_hold - x) - D xdot,
+      x_hold where the handle was a period before the safe state began; after it, for
+      ``release_time``, a blend that hands the handle back from the hold to the command
+      linearly (a hand that pushed against the hold does not lunge when it ends); zero if
+      anything it needs is not finite; then limited in norm to ``max_force`` (direction
+      kept), as the device would.
 
-def handle_gate(hold_stiffness: float, damping: tuple[float, float, float],
-                wall_stiffness: float, max_force: float, period: float,
-                release_time: float = 0.5) -> SymbolicVectorSystem:
-    """The handle force sent to the device. Input [f_cmd_T (3), x_T (3), xdot_T (3), safe (1),
-    z_limit_T (1)]; output f_cmd_T (3):
-
-    - normally the command plus the wall -wall_stiffness (x_z - z_limit_T) on z while the
-      handle is past z_limit_T;
-    - while safe is 1, the hold force K (x_hold - x) - D xdot, x_hold where the handle was a
-      period before the safe state began;
-    - after it, for ``release_time``, a blend that hands the handle back from the hold to the
-      command linearly (a hand that pushed against the hold does not lunge when it ends);
-    - zero if anything it needs is not finite;
-
-    then limited in norm to ``max_force`` (direction kept), as the device would. State
-    [x_hold (3), hold share (1)]: x_hold follows x every ``period`` while the share is 0."""
-    u = sym.MakeVectorContinuousVariable(11, "u")
+    State [x_hold (3), hold share (1)], every ``period``: x_hold follows x while the share is
+    0; the share is 1 while safe, then falls to 0 over release_time."""
+    u = sym.MakeVectorContinuousVariable(sum(n for _, n in GATE_INPUTS), "u")
     state = sym.MakeVectorContinuousVariable(4, "s")
+    x, xdot, w, v, f = u[0:3], u[3:6], u[6], u[7:13], u[13:16]
+    mode, z_target, z_wall = u[16], u[17], u[18]
     x_hold, share = state[:3], state[3]
-    f, x, xdot, safe, z_limit = u[0:3], u[3:6], u[6:9], u[9], u[10]
-    held = safe > 0.5
-    wall = -wall_stiffness * sym.max(x[2] - z_limit, 0.0)
+    held = mode > 2.5
+    feed = mode < 1.5
+    x_limited = [x[0], x[1], sym.min(x[2], z_target)]
+    w_out = sym.if_then_else(sym.logical_and(feed, abs(w) < math.inf), w, 0.0)
+    moving = sym.logical_and(sym.logical_not(held), _finite(v))
+    v_out = [sym.if_then_else(moving, v[i], 0.0) for i in range(6)]
+
+    wall = -wall_stiffness * sym.max(x[2] - z_wall, 0.0)
     normal = [f[0], f[1], f[2] + wall]
     hold = [hold_stiffness * (x_hold[i] - x[i]) - damping[i] * xdot[i] for i in range(3)]
-    # The share of the hold: 1 while safe, then down to 0 over release_time.
     weight = sym.if_then_else(held, 1.0, share)
     hold_good = _finite(list(x) + list(xdot) + list(x_hold))
+    normal_good = _finite(list(x) + list(xdot) + list(f) + [z_wall])
     blended = [weight * hold[i] + (1.0 - weight) * normal[i] for i in range(3)]
     raw = [sym.if_then_else(held, sym.if_then_else(hold_good, hold[i], 0.0),
                             sym.if_then_else(share > 0.0, sym.if_then_else(
-                                sym.logical_and(hold_good, _finite(u)), blended[i], 0.0),
-                                sym.if_then_else(_finite(u), normal[i], 0.0)))
+                                sym.logical_and(hold_good, normal_good), blended[i], 0.0),
+                                sym.if_then_else(normal_good, normal[i], 0.0)))
            for i in range(3)]
     norm = sym.sqrt(raw[0] ** 2 + raw[1] ** 2 + raw[2] ** 2)
     scale = sym.if_then_else(norm > max_force, max_force / norm, 1.0)
@@ -364,8 +367,9 @@ def handle_gate(hold_stiffness: float, damping: tuple[float, float, float],
     update = [sym.if_then_else(sym.logical_or(held, share > 0.0), x_hold[i], x[i])
               for i in range(3)]
     update.append(sym.if_then_else(held, 1.0, sym.max(share - step, 0.0)))
-    return SymbolicVectorSystem(state=state, input=u, dynamics=update,
-                                output=[raw[i] * scale for i in range(3)], time_period=period)
+    output = [*x_limited, w_out, *v_out, *[raw[i] * scale for i in range(3)]]
+    return SymbolicVectorSystem(state=state, input=u, dynamics=update, output=output,
+                                time_period=period)
 
 
 class SafetySupervisor(Diagram):
@@ -386,8 +390,10 @@ class SafetySupervisor(Diagram):
                  damping: tuple[float, float, float], max_force: float, period: float,
                  target_depth: float, k_scale: float, X_WT: RigidTransform,
                  watch_gaze: bool):
+        """``period``: the gates' (the haptic law's, 1 ms); the rules run every
+        ``safety.period``."""
         super().__init__()
-        prm = supervisor_parameters(safety, hardware, period, target_depth, k_scale,
+        prm = supervisor_parameters(safety, hardware, safety.period, target_depth, k_scale,
                                     watch_gaze)
         builder = DiagramBuilder()
         inputs = builder.AddNamedSystem("inputs", Multiplexer([n for _, n in INPUTS]))
@@ -398,42 +404,25 @@ class SafetySupervisor(Diagram):
         for i, (name, _) in enumerate(INPUTS):
             builder.ExportInput(inputs.get_input_port(i), name)
         state = {name: split.get_output_port(i) for i, (name, _) in enumerate(STATE)}
-        # Which gates close: w's in feed_stopped and safe, the joint velocity's in safe.
-        mode = sym.Variable("mode")
-        stops = builder.AddNamedSystem("stops", SymbolicVectorSystem(
-            input=[mode], output=[sym.if_then_else(mode > 1.5, 1.0, 0.0),
-                                  sym.if_then_else(mode > 2.5, 1.0, 0.0)]))
-        builder.Connect(state["mode"], stops.get_input_port())
-        stop_split = builder.AddNamedSystem("stop_split", Demultiplexer([1, 1]))
-        builder.Connect(stops.get_output_port(), stop_split.get_input_port())
-        feed_stop, safe = stop_split.get_output_port(0), stop_split.get_output_port(1)
 
-        limit_in = builder.AddNamedSystem("target_limit_inputs", Multiplexer([3, 1]))
-        limit = builder.AddNamedSystem("target_limit", target_limit())
-        builder.ConnectInput("omega.x_T", limit_in.get_input_port(0))
-        builder.Connect(state["z_target_T"], limit_in.get_input_port(1))
-        builder.Connect(limit_in.get_output_port(), limit.get_input_port())
-        builder.ExportOutput(limit.get_output_port(), "x_T_limited")
-
-        for name, size, stop in (("w", 1, feed_stop), ("v_cmd", 6, safe)):
-            mux = builder.AddNamedSystem(f"{name}_and_stop", Multiplexer([size, 1]))
-            gate = builder.AddNamedSystem(f"{name}_gate", command_gate(size))
-            builder.ExportInput(mux.get_input_port(0), name)
-            builder.Connect(stop, mux.get_input_port(1))
-            builder.Connect(mux.get_output_port(), gate.get_input_port())
-            builder.ExportOutput(gate.get_output_port(), name)
-
-        hand_in = builder.AddNamedSystem("handle_gate_inputs", Multiplexer([3, 3, 3, 1, 1]))
-        hand = builder.AddNamedSystem("handle_gate", handle_gate(
+        gate_in = builder.AddNamedSystem("gate_inputs", Multiplexer(
+            [n for _, n in GATE_INPUTS]))
+        self.gates = builder.AddNamedSystem("gates", gates(
             hold_stiffness, damping, safety.wall_stiffness, max_force, period,
             safety.release_time))
-        builder.ExportInput(hand_in.get_input_port(0), "f_cmd_T")
-        builder.ConnectInput("omega.x_T", hand_in.get_input_port(1))
-        builder.ConnectInput("omega.xdot_T", hand_in.get_input_port(2))
-        builder.Connect(safe, hand_in.get_input_port(3))
-        builder.Connect(state["z_wall_T"], hand_in.get_input_port(4))
-        builder.Connect(hand_in.get_output_port(), hand.get_input_port())
-        builder.ExportOutput(hand.get_output_port(), "f_cmd_T")
+        gate_out = builder.AddNamedSystem("gate_outputs", Demultiplexer(
+            [n for _, n in GATE_OUTPUTS]))
+        builder.Connect(gate_in.get_output_port(), self.gates.get_input_port())
+        builder.Connect(self.gates.get_output_port(), gate_out.get_input_port())
+        for i, (name, _) in enumerate(GATE_INPUTS):
+            if name in ("x_T", "xdot_T"):
+                builder.ConnectInput(f"omega.{name}", gate_in.get_input_port(i))
+            elif name in state:
+                builder.Connect(state[name], gate_in.get_input_port(i))
+            else:
+                builder.ExportInput(gate_in.get_input_port(i), name)
+        for i, (name, _) in enumerate(GATE_OUTPUTS):
+            builder.ExportOutput(gate_out.get_output_port(i), name)
 
         for name in ("mode", "d_limit"):
             builder.ExportOutput(state[name], name)
