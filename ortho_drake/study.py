@@ -20,13 +20,13 @@ import os
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import wilcoxon
 
 from ortho_drake.logs import write_npz
 from ortho_drake.metrics import METRICS, trial_metrics
 from ortho_drake.population import SETTINGS, setting_order, trial_scenario
 from ortho_drake.progress import bar
 from ortho_drake.scenario import Scenario, dump_scenario, load_scenario
+from ortho_drake.statistics import holm, paired_comparison
 from ortho_drake.workers import run_parallel
 
 # Settings by wall time per trial with the default scenario (shared: the gaze pipeline; human:
@@ -94,7 +94,9 @@ def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: in
 
 
 def summarize(rows: list[dict]) -> dict:
-    """Mean and SD per setting; paired differences of shared control vs the baselines."""
+    """Mean and SD per setting; paired differences of shared control vs the baselines
+    (``statistics.paired_comparison``: Wilcoxon p, rank-biserial r, bootstrap interval of the
+    median; and the Holm-adjusted p across the metrics)."""
     participants = sorted({r["participant"] for r in rows})
     by = {(r["participant"], r["setting"]): r for r in rows}
     summary: dict = {"participants": len(participants), "settings": {}, "shared_minus": {}}
@@ -104,14 +106,12 @@ def summarize(rows: list[dict]) -> dict:
             m: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1
                 else 0.0} for m, v in vals.items()}
     for other in ("robot", "human"):
-        entry = {}
-        for m in METRICS:
-            d = np.array([by[p, "shared"][m] - by[p, other][m] for p in participants])
-            item = {"mean": float(np.mean(d)),
-                    "sd": float(np.std(d, ddof=1)) if len(d) > 1 else 0.0}
-            if len(d) >= 6 and np.all(np.isfinite(d)) and np.any(d != 0):
-                item["wilcoxon_p"] = float(wilcoxon(d).pvalue)
-            entry[m] = item
+        entry = {m: paired_comparison(np.array([by[p, "shared"][m] - by[p, other][m]
+                                                for p in participants]))
+                 for m in METRICS}
+        adjusted = holm([entry[m]["wilcoxon_p"] for m in METRICS])
+        for m, p_holm in zip(METRICS, adjusted, strict=True):
+            entry[m]["holm_p"] = p_holm
         summary["shared_minus"][other] = entry
     return summary
 
@@ -134,12 +134,24 @@ def format_table(summary: dict) -> str:
             cells.append(f"{e['mean'] * k:9.3g} ± {e['sd'] * k:<6.2g}")
         for other in ("robot", "human"):
             e = summary["shared_minus"][other][m]
-            p = f" p={e['wilcoxon_p']:.2g}" if "wilcoxon_p" in e else ""
+            shown = summary["participants"] >= 6 and np.isfinite(e["wilcoxon_p"])
+            p = f" p={e['wilcoxon_p']:.2g}" if shown else ""
             cells.append(f"{e['mean'] * k:9.3g}{p:>9s}")
         lines.append(f"{label + ' (' + unit + ')':36s}" + "".join(f"{c:>18s}" for c in cells))
     lines.append(f"(mean ± SD over {summary['participants']} participants; paired differences "
                  "with a Wilcoxon signed-rank p-value from 6 participants on)")
     return "\n".join(lines)
+
+
+def json_safe(value):
+    """The summary with NaN (a statistic undefined for these data) as null: strict JSON."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
 
 
 def write_outputs(rows: list[dict], out_dir: Path) -> dict:
@@ -153,7 +165,8 @@ def write_outputs(rows: list[dict], out_dir: Path) -> dict:
         for r in rows:
             writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
     summary = summarize(rows)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    (out_dir / "summary.json").write_text(
+        json.dumps(json_safe(summary), indent=2, sort_keys=True, allow_nan=False) + "\n")
     metrics_figure(rows, out_dir / "fig_metrics.png")
     first = min(r["participant"] for r in rows)
     with np.load(out_dir / "trials" / f"p{first}_shared.npz") as logs:
