@@ -229,20 +229,18 @@ def add_faults(builder: DiagramBuilder, scenario: Scenario, parts: dict) -> list
             fault, scenario.seed))
         systems.append(system)
         for name in FAULT_PORTS[fault.kind]:
-            source = current.get(name) or _port(parts, name, 0)
+            source = current.get(name) or _source(parts, name)
             if source is None:
                 raise ValueError(f"faults[{i}] ({fault.kind}): this trial has no {name} port")
             builder.Connect(source, system.GetInputPort(name))
             current[name] = system.GetOutputPort(name)
-    for name in faulted_ports(scenario):
+    for name, port in current.items():  # a port its sink does not read stays unconnected
         sink = parts[PORT_ENDS[name][1]]
-        if name in current and sink.HasInputPort(name):
-            builder.Connect(current[name], sink.GetInputPort(name))
-        elif sink.HasInputPort(name):  # touched by far_cortex only: nothing
-            builder.Connect(_port(parts, name, 0), sink.GetInputPort(name))
+        if sink.HasInputPort(name):
+            builder.Connect(port, sink.GetInputPort(name))
     return systems
 
 
-def _port(parts: dict, name: str, end: int) -> OutputPort | None:
-    part = parts[PORT_ENDS[name][end]]
+def _source(parts: dict, name: str) -> OutputPort | None:
+    part = parts[PORT_ENDS[name][0]]
     return part.GetOutputPort(name) if part.HasOutputPort(name) else None

@@ -88,14 +88,11 @@ REASONS = ("depth_limit", "feed_lead", "joint_limit", "tool_speed", "lateral", "
  R_NON_FINITE, R_UR5_STALE, R_FT_STALE, R_NOT_RUNNING, R_GAZE_STALE) = range(len(REASONS))
 N_REASONS = len(REASONS)
 LIMITING = REASONS[:R_LATERAL]
-FEED_STOPPING = REASONS[R_LATERAL:R_NON_FINITE]
-SAFE_STATE = REASONS[R_NON_FINITE:]
 
 # The packed input of SupervisorLaw, in order (name, size): the controller's port names.
 INPUTS = (("omega.x_T", 3), ("omega.xdot_T", 3), ("ur5.q_measured", 6), ("f_sensor_T", 3),
           ("ft.saturated", 1), ("ur5.status", 5), ("ft.status", 6), ("gaze.status", 3),
           ("gaze.sample", 15), ("reset", 1), ("robot_limits", 2))
-STATUS_SIZES = {"ur5.status": 5, "ft.status": 6, "gaze.status": 3}
 # What a simulated device reports: fresh, running, one good message, commands taken.
 FRESH = {"ur5.status": [0.0, 7.0, 1.0, 0.0, 0.0], "ft.status": [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
          "gaze.status": [0.0, 1.0, 0.0]}
@@ -257,12 +254,12 @@ def _supervise(s, u, t, prm, R_TW, p_TWo):
     return out
 
 
-def supervisor_parameters(safety: SafetyConfig, hardware: HardwareConfig, period: float,
-                          target_depth: float, k_scale: float, watch_gaze: bool) -> np.ndarray:
-    """The parameter vector of ``_supervise``."""
+def supervisor_parameters(safety: SafetyConfig, hardware: HardwareConfig, target_depth: float,
+                          k_scale: float, watch_gaze: bool) -> np.ndarray:
+    """The parameter vector of ``_supervise`` (its period is ``safety.period``)."""
     prm = np.empty(19)
-    prm[P_PERIOD], prm[P_D_MAX], prm[P_K_SCALE] = period, target_depth + safety.depth_margin, \
-        k_scale
+    prm[P_PERIOD], prm[P_D_MAX], prm[P_K_SCALE] = safety.period, \
+        target_depth + safety.depth_margin, k_scale
     prm[P_LATERAL], prm[P_THRUST], prm[P_FILTER] = safety.lateral_limit, safety.thrust_limit, \
         safety.thrust_filter_time
     prm[P_BT_MIN], prm[P_BT_DROP] = safety.breakthrough_min_thrust, safety.breakthrough_drop
@@ -393,8 +390,7 @@ class SafetySupervisor(Diagram):
         """``period``: the gates' (the haptic law's, 1 ms); the rules run every
         ``safety.period``."""
         super().__init__()
-        prm = supervisor_parameters(safety, hardware, safety.period, target_depth, k_scale,
-                                    watch_gaze)
+        prm = supervisor_parameters(safety, hardware, target_depth, k_scale, watch_gaze)
         builder = DiagramBuilder()
         inputs = builder.AddNamedSystem("inputs", Multiplexer([n for _, n in INPUTS]))
         self.law = builder.AddNamedSystem("law", SupervisorLaw(prm, X_WT))
