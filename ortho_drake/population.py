@@ -29,6 +29,10 @@ import numpy as np
 from ortho_drake.scenario import Scenario, Spread, validate
 
 SETTINGS = ("robot", "human", "shared")
+# The participant's fields, each drawn from the population spread of the same name.
+DRAWN = ("hand.preferred_speed", "hand.grip_stiffness", "hand.reaction_delay",
+         "hand.force_limit", "hand.tremor_rms", "gaze.fixation_median",
+         "gaze.offtask_glance_rate", "gaze.disengagement")
 
 
 def _draw(rng: np.random.Generator, spread: Spread) -> float:
@@ -46,14 +50,9 @@ def participant(scenario: Scenario, index: int) -> Scenario:
     rng = np.random.default_rng([scenario.seed, index])
     p = scenario.population
     s = copy.deepcopy(scenario)
-    s.hand.preferred_speed = _draw(rng, p.preferred_speed)
-    s.hand.grip_stiffness = _draw(rng, p.grip_stiffness)
-    s.hand.reaction_delay = _draw(rng, p.reaction_delay)
-    s.hand.force_limit = _draw(rng, p.force_limit)
-    s.hand.tremor_rms = _draw(rng, p.tremor_rms)
-    s.gaze.fixation_median = _draw(rng, p.fixation_median)
-    s.gaze.offtask_glance_rate = _draw(rng, p.offtask_glance_rate)
-    s.gaze.disengagement = _draw(rng, p.disengagement)
+    for field in DRAWN:  # in this order: it is the order of the generator's draws
+        section, name = field.split(".")
+        setattr(getattr(s, section), name, _draw(rng, getattr(p, name)))
     return validate(s)
 
 

@@ -938,3 +938,33 @@ def load_scenario(filename: str | Path | None = None, scenario_name: str | None 
 def dump_scenario(scenario: Scenario) -> str:
     """The scenario as YAML text that :func:`load_scenario` reads back to an equal Scenario."""
     return yaml_dump_typed(scenario)
+
+
+def with_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
+    """``scenario`` with the dotted fields of ``overrides`` (e.g. ``{"attention.alpha0": 0.2}``)
+    set, checked like a scenario file (unknown field, wrong type, out of range: ScenarioError
+    naming it)."""
+    tree: dict = {}
+    for field, value in overrides.items():
+        *sections, name = field.split(".")
+        node = tree
+        for section in sections:
+            node = node.setdefault(section, {})
+            if not isinstance(node, dict):
+                raise ScenarioError(f"{field}: {section} is set as a value and as a section")
+        node[name] = value
+    _check_fields_are_leaves(tree, Scenario, "")
+    _check_yaml_against_schema(tree, _schema_for_check(Scenario), "")
+    text = yaml.safe_dump(tree, default_flow_style=True)
+    return validate(yaml_load_typed(schema=Scenario, data=text, defaults=scenario))
+
+
+def _check_fields_are_leaves(tree: dict, schema: Any, path: str) -> None:
+    hints = typing.get_type_hints(schema)
+    for key, value in tree.items():
+        hint = hints.get(key)  # unknown keys: the schema check names them
+        if dc.is_dataclass(hint):
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{path}{key}: a section, not a field (its fields: "
+                                    f"{sorted(f.name for f in dc.fields(hint))})")
+            _check_fields_are_leaves(value, hint, f"{path}{key}.")
