@@ -239,7 +239,7 @@ def study_throughput() -> dict:
     with tempfile.TemporaryDirectory() as d:
         for workers in (1, 2):
             t0 = time.perf_counter()
-            rows = run_trials(s, 2, Path(d) / str(workers), workers=workers)
+            rows = run_trials(s, 2, Path(d) / str(workers), workers=workers).rows
             out[f"{workers}_worker_trials_per_min"] = len(rows) / (time.perf_counter() - t0) * 60
     out["speedup_2_over_1"] = out["2_worker_trials_per_min"] / out["1_worker_trials_per_min"]
     return out

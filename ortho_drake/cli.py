@@ -27,6 +27,9 @@ EXAMPLES = """examples:
   ortho-drake simulate --setting shared --meshcat       # live in Meshcat, at real time
   ortho-drake simulate --setting shared --record replay.html
   ortho-drake study -n 12 --scenario_text "{attention: {alpha0: 0.2, T: 3.0}}"
+  ortho-drake study -n 30 --scheduler tcp://127.0.0.1:8786   # on a running Dask scheduler
+  ortho-drake sweep --vary attention.alpha0=0.05,0.1,0.2 --vary attention.T=1,2,4 --settings shared
+  ortho-drake sweep --spec my_sweep.yaml -n 6
   ortho-drake faults                                    # the fault campaign, every setting
   ortho-drake faults --only ft_dropout_0.5s,far_cortex_20mm --settings robot
   ortho-drake simulate --scenario_text "{faults: [{kind: ft_spike, start: 20, size: 100}]}"
@@ -45,12 +48,14 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     """The exceptions that are the user's mistakes, not the program's."""
     from ortho_drake.drivers.omega_sdk import HardwareUnavailableError
     from ortho_drake.resources import MissingFileError
+    from ortho_drake.results import ResultsError
     from ortho_drake.study import StudyError
     from ortho_drake.systems.gaze_replay import GazeCsvError
     from ortho_drake.ur5_ik import UnreachablePlanError
+    from ortho_drake.workers import SchedulerError
 
     return (ScenarioError, GazeCsvError, StudyError, UnreachablePlanError, MissingFileError,
-            UsageError, HardwareUnavailableError)
+            UsageError, HardwareUnavailableError, ResultsError, SchedulerError)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -115,11 +120,28 @@ def _parser() -> argparse.ArgumentParser:
                            epilog=EXAMPLES)
     study.add_argument("-n", "--participants", type=int, default=3,
                        help="number of virtual participants (default 3, as the paper)")
-    study.add_argument("--workers", type=int, default=None,
-                       help="parallel worker processes (default: one per core)")
+    _where_trials_run(study)
     study.add_argument("--replay", metavar="P:SETTING", default=None,
                        help="also write a Meshcat replay of one trial, e.g. 0:shared "
                             "(OUT/replay_p0_shared.html)")
+    sweep = sub.add_parser(
+        "sweep", parents=[_common("out/sweep")], formatter_class=formatter,
+        help="the study at every point of a grid of scenario overrides",
+        description="Runs the study's participants x settings at every point of a sweep: a "
+                    "YAML spec (--spec: grid: {field: [values]}, points: [{field: value}], "
+                    "participants:, settings:) and/or --vary FIELD=V1,V2,... (added to the "
+                    "grid). Every point is checked before any trial runs. Writes OUT/trials.csv "
+                    "(a row per trial, every varied field a column), OUT/sweep_summary.json and "
+                    "OUT/fig_sweep_<field>.png, and prints each metric per point.",
+        epilog=EXAMPLES)
+    sweep.add_argument("--spec", type=Path, default=None, help="the sweep spec (YAML)")
+    sweep.add_argument("--vary", action="append", default=[], metavar="FIELD=V1,V2,...",
+                       help="a dotted scenario field and its values (repeatable: a grid)")
+    sweep.add_argument("-n", "--participants", type=int, default=None,
+                       help="participants per point (default: the spec's, else 3)")
+    sweep.add_argument("--settings", default=None,
+                       help="comma-separated settings (default: the spec's, else all three)")
+    _where_trials_run(sweep)
     emulate = sub.add_parser(
         "emulate", parents=[_common("out")], formatter_class=formatter,
         help="the simulated arm, bone and F/T sensor behind the real devices' messages",
@@ -152,6 +174,19 @@ def _parser() -> argparse.ArgumentParser:
                                "clears the faults whose cause is gone, and the arm may move "
                                "again.")
     return parser
+
+
+def _where_trials_run(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes of the local Dask cluster (default: one per "
+                             "core; 1: in this process)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run the trials on the Dask scheduler at ADDRESS (e.g. "
+                             "tcp://10.0.0.5:8786; default: $DASK_SCHEDULER_ADDRESS, else a "
+                             "local cluster)")
+    parser.add_argument("--fresh", action="store_true",
+                        help="run every trial again (default: skip the trials already in "
+                             "OUT/trials.csv)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -330,13 +365,38 @@ def _study(args: argparse.Namespace) -> int:
     if scenario.gaze_replay:
         print(f"ortho-drake: note: every shared trial replays {scenario.gaze_replay!r} instead "
               "of the participants' simulated gaze", file=sys.stderr)
-    summary = run_study(scenario, args.participants, args.out, args.workers,
-                        progress=wanted(args.quiet), replay=args.replay)
+    summary, batch = run_study(scenario, args.participants, args.out, args.workers,
+                               progress=wanted(args.quiet), replay=args.replay,
+                               scheduler=args.scheduler, fresh=args.fresh)
     print(format_table(summary))
+    _print_batch(batch, args.out)
     print(f"outputs: {args.out}/ (trials.csv, summary.json, fig_metrics.png, fig_overview.png, "
           "trials/*.npz)")
     if args.replay is not None:
         print(f"replay: {replay_path(args.out, *parse_replay(args.replay, args.participants))}")
+    return 0
+
+
+def _print_batch(batch, out: Path) -> None:
+    print(f"trials: {len(batch.rows)} ({batch.ran} run now, {batch.skipped} already in "
+          f"{out / 'trials.csv'})")
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from ortho_drake.progress import wanted
+    from ortho_drake.sweep import format_sweep, load_spec, run_sweep
+
+    scenario = _scenario(args)
+    settings = (tuple(n.strip() for n in args.settings.split(",")) if args.settings is not None
+                else None)
+    spec = load_spec(args.spec, args.vary, args.participants, settings)
+    _writable_dir(args.out, "--out")
+    summary, batch = run_sweep(scenario, spec, args.out, args.workers, args.scheduler,
+                               progress=wanted(args.quiet), fresh=args.fresh)
+    print(format_sweep(summary))
+    _print_batch(batch, args.out)
+    print(f"outputs: {args.out}/ (trials.csv, sweep_summary.json, fig_sweep_*.png, "
+          "trials/*.npz)")
     return 0
 
 
@@ -398,6 +458,7 @@ def _reset(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
+            "sweep": _sweep,
             "faults": _faults, "emulate": _emulate, "reset": _reset}
 
 

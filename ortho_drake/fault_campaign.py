@@ -34,7 +34,7 @@ from ortho_drake.progress import bar
 from ortho_drake.scenario import FaultConfig, Scenario, ScenarioError, dump_scenario, validate
 from ortho_drake.study import StudyError, check_output
 from ortho_drake.systems.safety import MODES, REASONS
-from ortho_drake.workers import run_parallel
+from ortho_drake.workers import run_tasks
 
 SETTINGS = ("robot", "human", "shared")
 START = 20.0  # s: by default the faults begin mid-hole (about 6 mm deep in every setting)
@@ -177,7 +177,10 @@ def run_campaign(scenario: Scenario, out_dir: Path, faults: tuple[str, ...] | No
             for setting in settings]
     with bar(len(jobs), f"fault campaign ({min(workers, len(jobs))} workers)", "trials",
              progress) as shown:
-        rows = run_parallel(_run_one, jobs, workers, lambda: shown.update(1))
+        rows = []
+        for row in run_tasks(_run_one, jobs, workers):
+            rows.append(row)
+            shown.update(1)
     order = {(job[1], job[2]): i for i, job in enumerate(jobs)}
     rows.sort(key=lambda r: order[(r["fault"], r["setting"])])
     with open(out_dir / "faults.csv", "w", newline="") as f:

@@ -2,32 +2,31 @@
 
 Each participant (``population.participant``) does full robot control (w = 1), full human
 control (w = 0) and attention-based shared control in a randomized, seeded order, drilling the
-30 mm pilot hole with a 20 s distraction (``ProtocolConfig``). Trials run in parallel over the
-machine's cores, each worker building its own Diagram; every trial has its own seed, so a
-parallel run gives exactly the serial run's numbers.
+30 mm pilot hole with a 20 s distraction (``ProtocolConfig``). Trials run as Dask tasks
+(``batch.run_batch``: a LocalCluster over the machine's cores, or a running scheduler), each
+worker building its own Diagram; every trial has its own seed, so a parallel run gives exactly
+the serial run's numbers, and a rerun into the same folder skips the trials already done.
 
-Output folder: ``trials.csv`` (metrics per trial), ``summary.json`` (mean and SD per setting,
-paired differences of shared control against each baseline with a Wilcoxon signed-rank p-value
-when P >= 6), ``trials/p<i>_<setting>.npz`` (the logged signals), ``fig_metrics.png`` (like the
-paper's Fig. 6) and ``fig_overview.png`` (participant 0's shared trial, like Fig. 7).
+Output folder: ``trials.csv`` (one row per trial, written as each finishes: ``results.py``),
+``trials/p<i>_<setting>.npz`` (the logged signals), ``summary.json`` (mean and SD per setting,
+paired differences of shared control against each baseline: ``summarize``),
+``fig_metrics.png`` (like the paper's Fig. 6) and ``fig_overview.png`` (participant 0's shared
+trial, like Fig. 7).
 """
 
 from __future__ import annotations
 
-import csv
 import json
-import os
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
-from ortho_drake.logs import write_npz
-from ortho_drake.metrics import METRICS, trial_metrics
+from ortho_drake.batch import Batch, TrialJob, run_batch
+from ortho_drake.metrics import METRICS
 from ortho_drake.population import SETTINGS, setting_order, trial_scenario
-from ortho_drake.progress import bar
-from ortho_drake.scenario import Scenario, dump_scenario, load_scenario
+from ortho_drake.scenario import Scenario
 from ortho_drake.statistics import holm, paired_comparison
-from ortho_drake.workers import run_parallel
 
 # Settings by wall time per trial with the default scenario (shared: the gaze pipeline; human:
 # the longest completion time; robot: the shortest).
@@ -36,22 +35,6 @@ SLOWEST_FIRST = ("shared", "human", "robot")
 
 class StudyError(ValueError):
     """A study cannot run as asked; the message says which argument and why."""
-
-
-def _run_one(job: tuple[str, int, int, str, str, bool]) -> dict:
-    """Worker: one trial. Returns its metrics row (the logs are written to disk)."""
-    from ortho_drake.trial import run_trial
-
-    text, index, order, setting, out_dir, force_w1 = job
-    base = load_scenario(scenario_text=text)
-    s = trial_scenario(base, index, setting)
-    if force_w1 and setting == "shared":
-        s.setting = "robot"  # the attention model disabled: w forced to 1
-    logs, _ = run_trial(s)
-    write_npz(Path(out_dir) / "trials" / f"p{index}_{setting}.npz", logs)
-    row = {"participant": index, "setting": setting, "order": order, "seed": s.seed}
-    row.update(trial_metrics(logs))
-    return row
 
 
 def check_output(out_dir: Path) -> None:
@@ -65,32 +48,44 @@ def check_output(out_dir: Path) -> None:
         raise StudyError(f"output folder {str(out_dir)!r} is not writable: {e}") from None
 
 
+def study_jobs(scenario: Scenario, participants: int, force_w1: bool = False,
+               settings: tuple[str, ...] = SETTINGS) -> list[TrialJob]:
+    """The study's trials, longest first (so the workers do not end waiting on one long
+    trial; the order changes nothing else). ``force_w1``: the shared setting with the
+    attention model disabled (w forced to 1)."""
+    jobs = []
+    for i in range(participants):
+        for k, setting in enumerate(setting_order(scenario, i)):
+            if setting not in settings:
+                continue
+            s = trial_scenario(scenario, i, setting)
+            if force_w1 and setting == "shared":
+                s.setting = "robot"  # the attention model disabled: w forced to 1
+            jobs.append(TrialJob.of({"participant": i, "setting": setting, "order": k}, s,
+                                    f"trials/p{i}_{setting}.npz"))
+    jobs.sort(key=lambda job: SLOWEST_FIRST.index(dict(job.labels)["setting"]))
+    return jobs
+
+
 def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: int | None = None,
                progress: bool = False, force_w1: bool = False,
-               settings: tuple[str, ...] = SETTINGS) -> list[dict]:
-    """Runs P x 3 trials (in parallel over ``workers`` processes; ``progress`` draws a bar on
-    stderr); returns the metric rows in (participant, setting) order. ``settings`` restricts
-    the settings run; ``force_w1`` runs the shared setting with the attention model disabled
-    (w forced to 1)."""
+               settings: tuple[str, ...] = SETTINGS, scheduler: str | None = None,
+               fresh: bool = False) -> Batch:
+    """Runs P x 3 trials as Dask tasks (``workers.run_tasks``: a LocalCluster of ``workers``
+    processes, or the scheduler at ``scheduler``; ``progress`` draws a bar on stderr), skipping
+    those already in ``out_dir`` (unless ``fresh``); the batch's rows are in (participant,
+    setting) order. ``settings`` restricts the settings run; ``force_w1`` runs the shared
+    setting with the attention model disabled (w forced to 1)."""
     if participants < 1:
         raise StudyError(f"participants = {participants}: the study needs at least 1")
-    if workers is None:
-        workers = os.cpu_count() or 1
-    if workers < 1:
+    if workers is not None and workers < 1:
         raise StudyError(f"workers = {workers}: must be at least 1")
     out_dir = Path(out_dir)
     check_output(out_dir)
-    text = dump_scenario(scenario)
-    jobs = [(text, i, k, setting, str(out_dir), force_w1) for i in range(participants)
-            for k, setting in enumerate(setting_order(scenario, i)) if setting in settings]
-    # Longest trials first, so the pool does not end waiting on one long trial (the order
-    # changes nothing else: every trial has its own seed and rows are sorted below).
-    jobs.sort(key=lambda job: SLOWEST_FIRST.index(job[3]))
-    # The bar is drawn before the first trial starts and counts trials as they finish.
-    with bar(len(jobs), f"study ({min(workers, len(jobs))} workers)", "trials",
-             progress) as shown:
-        rows = run_parallel(_run_one, jobs, workers, lambda: shown.update(1))
-    return sorted(rows, key=lambda r: (r["participant"], SETTINGS.index(r["setting"])))
+    batch = run_batch(study_jobs(scenario, participants, force_w1, settings), out_dir,
+                      scenario, workers, scheduler, progress, fresh, "study")
+    batch.rows.sort(key=lambda r: (r["participant"], SETTINGS.index(r["setting"])))
+    return batch
 
 
 def summarize(rows: list[dict]) -> dict:
@@ -155,15 +150,10 @@ def json_safe(value):
 
 
 def write_outputs(rows: list[dict], out_dir: Path) -> dict:
-    """trials.csv, summary.json and the two figures; returns the summary."""
+    """summary.json and the two figures (trials.csv is the batch's); returns the summary."""
     from ortho_drake.plots import metrics_figure, overview_figure
 
     out_dir = Path(out_dir)
-    with open(out_dir / "trials.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        for r in rows:
-            writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
     summary = summarize(rows)
     (out_dir / "summary.json").write_text(
         json.dumps(json_safe(summary), indent=2, sort_keys=True, allow_nan=False) + "\n")
@@ -193,16 +183,24 @@ def replay_path(out_dir: Path, index: int, setting: str) -> Path:
     return Path(out_dir) / f"replay_p{index}_{setting}.html"
 
 
+class StudyRun(NamedTuple):
+    summary: dict
+    batch: Batch
+
+
 def run_study(scenario: Scenario, participants: int = 3, out_dir: Path = Path("out/study"),
               workers: int | None = None, progress: bool = False,
-              replay: str | None = None) -> dict:
-    """Runs the study and writes every output; returns the summary. ``replay`` =
-    ``"P:SETTING"`` also writes that trial's Meshcat replay (``replay_pP_SETTING.html``)."""
+              replay: str | None = None, scheduler: str | None = None,
+              fresh: bool = False) -> StudyRun:
+    """Runs the study (the trials not yet in ``out_dir``; all with ``fresh``) and writes every
+    output; returns the summary and the batch. ``replay`` = ``"P:SETTING"`` also writes that
+    trial's Meshcat replay (``replay_pP_SETTING.html``)."""
     chosen = parse_replay(replay, participants) if replay is not None else None
-    rows = run_trials(scenario, participants, out_dir, workers, progress)
-    summary = write_outputs(rows, out_dir)
+    batch = run_trials(scenario, participants, out_dir, workers, progress,
+                       scheduler=scheduler, fresh=fresh)
+    summary = write_outputs(batch.rows, out_dir)
     if chosen is not None:
         from ortho_drake.replay import write_replay
 
         write_replay(trial_scenario(scenario, *chosen), replay_path(out_dir, *chosen))
-    return summary
+    return StudyRun(summary, batch)

@@ -1,41 +1,77 @@
-"""Trials in parallel worker processes: each worker builds its own Diagram, and every trial is
-deterministic from its own scenario and seed, so the order in which they finish changes
-nothing but the order of the results."""
+"""Where trials run: in this process, on a Dask ``LocalCluster`` sized to the machine, or on
+any running Dask scheduler (``dask scheduler`` + ``dask worker``, or a SLURM/PBS cluster from
+``dask-jobqueue``).
+
+Each job is one task; every trial is deterministic from its own scenario and seed, so where and
+in which order tasks run changes nothing but the order in which their results arrive. Dask's
+nanny starts each worker process with one BLAS/OpenMP thread (its default
+``distributed.nanny.pre-spawn-environ``), which is what trials want: their linear algebra is on
+3x3 to 6x6 matrices, and idle BLAS threads spinning took the other worker's core (on 2 cores, 2
+workers ran 1.37x one worker with them and 1.69x without). If a worker dies, the scheduler runs
+its task again on another (up to ``distributed.scheduler.allowed-failures`` times).
+"""
 
 from __future__ import annotations
 
-import multiprocessing
-from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import os
+from collections.abc import Callable, Iterable, Iterator
 
-from threadpoolctl import threadpool_limits
+import dask
 
-
-def one_blas_thread() -> None:
-    """A trial's linear algebra is on 3x3 to 6x6 matrices, which BLAS threads never speed up;
-    their spinning takes the cores the other workers need (on 2 cores, 2 workers ran 1.37x one
-    worker with them and 1.69x without)."""
-    threadpool_limits(1)
+# How long to try reaching a named scheduler before saying it cannot be reached, s.
+CONNECT_TIMEOUT = 10.0
 
 
-def run_parallel(function: Callable, jobs: Iterable, workers: int,
-                 done: Callable[[], None] | None = None) -> list:
-    """``function(job)`` for every job, in this process with one worker (or one job), else in
-    ``workers`` spawned processes; ``done()`` is called as each finishes. Returns the results
-    in the order they finished."""
+class SchedulerError(RuntimeError):
+    """The Dask scheduler named by ``--scheduler`` (or DASK_SCHEDULER_ADDRESS) cannot be
+    reached; the message says which address and why."""
+
+
+def scheduler_address(scheduler: str | None) -> str | None:
+    """The scheduler to use: ``scheduler`` if given, else Dask's ``scheduler-address`` setting
+    (the environment's ``DASK_SCHEDULER_ADDRESS``), else None (a LocalCluster)."""
+    return scheduler or dask.config.get("scheduler-address", None) or None
+
+
+def run_tasks(function: Callable, jobs: Iterable, workers: int | None = None,
+              scheduler: str | None = None, timeout: float | None = None) -> Iterator:
+    """Yields ``function(job)`` for every job as each finishes.
+
+    On the scheduler at ``scheduler`` (see :func:`scheduler_address`) if there is one; else in
+    this process for ``workers`` = 1 or a single job; else on a LocalCluster of ``workers``
+    processes (default: one per core) with one thread each. ``function`` must be importable by
+    the workers (a module-level function of an installed package). Closing the generator (or an
+    exception in the caller's loop) cancels what is still queued and shuts a LocalCluster
+    down."""
     jobs = list(jobs)
-    results = []
-    if workers == 1 or len(jobs) == 1:
+    address = scheduler_address(scheduler)
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if address is None and (workers == 1 or len(jobs) <= 1):
         for job in jobs:
-            results.append(function(job))
-            if done is not None:
-                done()
-        return results
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context,
-                             initializer=one_blas_thread) as ex:
-        for future in as_completed([ex.submit(function, job) for job in jobs]):
-            results.append(future.result())
-            if done is not None:
-                done()
-    return results
+            yield function(job)
+        return
+
+    from distributed import Client, LocalCluster, as_completed
+
+    if address is None:
+        cluster = LocalCluster(n_workers=min(workers, len(jobs)), threads_per_worker=1,
+                               processes=True, dashboard_address="127.0.0.1:0")
+        client = Client(cluster)
+    else:
+        cluster = None
+        try:
+            client = Client(address, timeout=timeout or CONNECT_TIMEOUT)
+        except (OSError, TimeoutError) as e:
+            raise SchedulerError(f"--scheduler {address!r}: cannot connect to a Dask scheduler "
+                                 f"there ({e})") from None
+    try:
+        # pure=False: every job is its own task even if two are equal (the caller keys them).
+        futures = [client.submit(function, job, pure=False) for job in jobs]
+        for future in as_completed(futures):
+            yield future.result()
+            future.release()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

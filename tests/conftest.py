@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,22 @@ from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 from ortho_drake.scenario import Scenario, load_scenario
 from ortho_drake.systems.haptic_plant import HapticPlant
 from ortho_drake.systems.shared_impedance import SharedImpedanceController
+
+# A short study for the reproducibility checks: a 6 mm hole, fast feeds, a 3 s distraction.
+SHORT = ("{haptic: {v_drill: 0.003}, protocol: {target_depth: 0.006, distraction_depth: 0.002, "
+         "distraction_duration: 3.0}, population: {preferred_speed: {mean: 0.0045, sd: 0.0005, "
+         "lo: 0.003, hi: 0.006}}}")
+
+
+@pytest.fixture(scope="session")
+def short_serial(tmp_path_factory) -> Path:
+    """The short study of one participant, run serially in this process: the reference the
+    parallel, killed-worker and resumed runs are compared with."""
+    from ortho_drake.study import run_study
+
+    out = tmp_path_factory.mktemp("short_serial")
+    run_study(load_scenario(scenario_text=SHORT), 1, out, workers=1)
+    return out
 
 
 @pytest.fixture

@@ -112,7 +112,37 @@ def _cases(tmp_path):
             "faults[0].size = 0.02 m: the far cortex must end past the entry cortex"),
         "campaign: --start": (["faults", "--start", "500"],
                               "--start = 500.0: must be in [0, protocol.duration = 120.0) s"),
+        "sweep: unknown field": (["sweep", "--vary", "attention.alpha00=0.1,0.2"],
+                                 "sweep point 0 (attention.alpha00 = 0.1): attention.alpha00: "
+                                 "unknown key (known: ['T', 'alpha0', 'alpha1', 'ema_time'])"),
+        "sweep: value out of range": (["sweep", "--vary", "attention.alpha0=0.1,1.5"],
+                                      "sweep point 1 (attention.alpha0 = 1.5): attention.alpha0 "
+                                      "= 1.5: must be <= 1.0"),
+        "sweep: a drawn field": (["sweep", "--vary", "hand.preferred_speed=0.001,0.002"],
+                                 "hand.preferred_speed is drawn for each participant from "
+                                 "population.preferred_speed; vary its mean or sd instead"),
+        "sweep: bad --vary": (["sweep", "--vary", "attention.alpha0"],
+                              "--vary 'attention.alpha0': expected FIELD=V1,V2,..."),
+        "sweep: spec": (["sweep", "--spec", _spec(tmp_path, "gird: {attention.T: [1, 2]}")],
+                        "unknown key 'gird' (known: ['grid', 'points', 'participants', "
+                        "'settings'])"),
+        "another scenario's folder": (["study", "--out", _other_study(tmp_path)],
+                                      "holds trials of another base scenario (its scenario.yaml "
+                                      "differs from this run's); give another --out, or --fresh"),
     }
+
+
+def _spec(tmp_path, text: str) -> str:
+    path = tmp_path / "spec.yaml"
+    path.write_text(text)
+    return str(path)
+
+
+def _other_study(tmp_path) -> str:
+    folder = tmp_path / "other_study"
+    folder.mkdir()
+    (folder / "scenario.yaml").write_text("seed: 7\n")
+    return str(folder)
 
 
 CASES = ("yaml syntax", "unknown key", "out of range", "missing scenario file",
@@ -123,7 +153,9 @@ CASES = ("yaml syntax", "unknown key", "out of range", "missing scenario file",
          "study replay", "haptic demo with gaze", "one world, half real",
          "emulate a simulated world", "omega.3 without its SDK", "unknown fault kind",
          "fault size out of range", "faults with real devices", "campaign: unknown fault",
-         "campaign: breach past the plan", "campaign: --start")
+         "campaign: breach past the plan", "campaign: --start", "sweep: unknown field",
+         "sweep: value out of range", "sweep: a drawn field", "sweep: bad --vary",
+         "sweep: spec", "another scenario's folder")
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -134,6 +166,15 @@ def test_each_mistake_is_exit_2_with_a_named_message_and_no_traceback(
     err = capsys.readouterr().err
     assert message in err
     assert "Traceback" not in err and len(err.strip().splitlines()) <= 2
+
+
+def test_an_unreachable_scheduler_is_named(capsys, monkeypatch, tmp_path, no_simulation):
+    monkeypatch.setattr("ortho_drake.workers.CONNECT_TIMEOUT", 1.0)
+    # Nothing listens on port 9 of the loopback: the connection is refused, nothing leaves.
+    assert main(["study", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--scheduler 'tcp://127.0.0.1:9': cannot connect to a Dask scheduler there" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_debug_shows_the_traceback(capsys, no_simulation):
@@ -196,20 +237,20 @@ def test_simulate_shows_progress_in_simulated_time_on_a_terminal(tmp_path, capsy
 
 
 def test_study_shows_progress_before_its_first_trial_ends(tmp_path, capsys, monkeypatch):
-    from test_study import SHORT
+    from conftest import SHORT
 
-    import ortho_drake.study as study
+    import ortho_drake.batch as batch
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     seen = []
-    run_one = study._run_one
+    run_job = batch.run_job
 
     def spy(job):  # what stderr held when the first trial had run (serial run: in order)
-        row = run_one(job)
+        result = run_job(job)
         seen.append(capsys.readouterr().err)
-        return row
+        return result
 
-    monkeypatch.setattr(study, "_run_one", spy)
+    monkeypatch.setattr(batch, "run_job", spy)
     assert main(["study", "-n", "1", "--workers", "1", "--out", str(tmp_path),
                  "--scenario_text", SHORT]) == 0
     assert "study (1 workers):" in seen[0] and "0/3 trials" in seen[0]

@@ -1,24 +1,23 @@
 """The simulated user study: population, metrics, the paper's ordering, reproducibility,
 figures, bad input."""
 
+import csv
+import shutil
 from pathlib import Path
 
 import matplotlib.colors
 import numpy as np
 import pytest
+from conftest import SHORT
 
 from ortho_drake.cli import main
 from ortho_drake.metrics import trial_metrics
 from ortho_drake.plots import metrics_figure, overview_figure
 from ortho_drake.population import SETTINGS, participant, setting_order, trial_scenario
 from ortho_drake.replay import write_replay
-from ortho_drake.scenario import ScenarioError, load_scenario
+from ortho_drake.results import ResultsTable
+from ortho_drake.scenario import ScenarioError, dump_scenario, load_scenario
 from ortho_drake.study import StudyError, run_study, run_trials, summarize
-
-# A short study for the reproducibility checks: a 6 mm hole, fast feeds, a 3 s distraction.
-SHORT = ("{haptic: {v_drill: 0.003}, protocol: {target_depth: 0.006, distraction_depth: 0.002, "
-         "distraction_duration: 3.0}, population: {preferred_speed: {mean: 0.0045, sd: 0.0005, "
-         "lo: 0.003, hi: 0.006}}}")
 
 
 def test_participants_are_seeded_and_differ():
@@ -58,7 +57,7 @@ def paper_study(tmp_path_factory):
     """The default study: the paper's parameters, default population, 3 participants."""
     out = tmp_path_factory.mktemp("study")
     s = load_scenario()
-    rows = run_trials(s, 3, out, workers=2)
+    rows = run_trials(s, 3, out, workers=2).rows
     return s, rows, out
 
 
@@ -98,7 +97,8 @@ def test_no_safety_rule_fires_in_the_default_study(paper_study):
 def test_without_attention_the_distraction_movement_comes_back(paper_study):
     s, rows, out = paper_study
     # Participant 0 only: one more full trial is enough to show it and keeps CI short.
-    forced = run_trials(s, 1, out / "forced", workers=1, force_w1=True, settings=("shared",))
+    forced = run_trials(s, 1, out / "forced", workers=1, force_w1=True,
+                        settings=("shared",)).rows
     by = {(r["participant"], r["setting"]): r for r in rows}
     for r in forced:
         p = r["participant"]
@@ -107,21 +107,32 @@ def test_without_attention_the_distraction_movement_comes_back(paper_study):
             by[p, "robot"]["distraction_displacement_m"], rel=0.3)
 
 
-def test_parallel_and_serial_runs_write_identical_files(tmp_path):
-    s = load_scenario(scenario_text=SHORT)
-    run_study(s, 1, tmp_path / "serial", workers=1)
-    run_study(s, 1, tmp_path / "parallel", workers=2)
-    files = sorted(p.relative_to(tmp_path / "serial") for p in (tmp_path / "serial").rglob("*")
-                   if p.is_file())
+def _table(path: Path) -> list[dict]:
+    """trials.csv without the wall time (the one column that depends on the machine)."""
+    with open(path, newline="") as f:
+        return [{k: v for k, v in row.items() if k != "wall_s"} for row in csv.DictReader(f)]
+
+
+def test_a_local_cluster_writes_what_the_serial_run_writes(short_serial, tmp_path):
+    serial = short_serial
+    _, batch = run_study(load_scenario(scenario_text=SHORT), 1, tmp_path, workers=2)
+    assert batch.ran == 3 and batch.skipped == 0
+    files = sorted(p.relative_to(serial) for p in serial.rglob("*") if p.is_file())
     assert Path("trials.csv") in files and Path("summary.json") in files
     assert len([f for f in files if f.suffix == ".npz"]) == 3
     for f in files:
-        assert (tmp_path / "serial" / f).read_bytes() == (tmp_path / "parallel" / f).read_bytes(), f
+        if f.name == "trials.csv":
+            assert _table(serial / f) == _table(tmp_path / f)
+        else:
+            assert (serial / f).read_bytes() == (tmp_path / f).read_bytes(), f
 
 
-def test_figures_have_units_legends_and_shaded_phases_and_a_replay_is_written(tmp_path):
+def test_figures_have_units_legends_and_shaded_phases_and_a_replay_is_written(short_serial,
+                                                                             tmp_path):
     s = load_scenario(scenario_text=SHORT)
-    run_study(s, 1, tmp_path, workers=2, replay="0:shared")
+    shutil.copytree(short_serial, tmp_path, dirs_exist_ok=True)
+    _, batch = run_study(s, 1, tmp_path, workers=2, replay="0:shared")
+    assert batch.ran == 0  # the trials were found done in the folder: only the replay runs
     html = (tmp_path / "replay_p0_shared.html").read_text()
     assert "animation" in html and len(html) > 100_000
     # The replay shows the study's trial: drawing it changes no simulated value.
@@ -129,9 +140,7 @@ def test_figures_have_units_legends_and_shaded_phases_and_a_replay_is_written(tm
     with np.load(tmp_path / "trials" / "p0_shared.npz") as logs:
         np.testing.assert_array_equal(replayed["p_tip_T"], logs["p_tip_T"])
         np.testing.assert_array_equal(replayed["w"], logs["w"])
-    import csv
-    rows = [{k: (float(v) if k not in ("setting",) else v) for k, v in r.items()}
-            for r in csv.DictReader(open(tmp_path / "trials.csv"))]
+    rows = list(ResultsTable(tmp_path, dump_scenario(s)).rows.values())
     fig = metrics_figure(rows, tmp_path / "m.png")
     # Every metric of the table in a panel of its own, on its own scale, coloured by setting.
     panels = [ax for ax in fig.axes if ax.get_title()]

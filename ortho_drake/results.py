@@ -1,0 +1,145 @@
+"""A batch of trials' results, written as each trial finishes, so an interrupted run resumes.
+
+The output folder holds ``trials.csv`` — a tidy table, one row per trial: its key, the project
+version, every varied field (a sweep's), participant, setting, order, seed, the metrics, the
+simulated and the wall time, and the path of its logs — and ``trials/<name>.npz`` beside it.
+A row is appended only after its logs are on disk, so a row always means a complete trial.
+
+A trial's key is a hash of its full scenario (after the participant's draws, with its own seed)
+and the project version: a rerun with the same arguments finds every finished trial by its key
+and skips it; a changed field, seed or version makes a different trial. ``scenario.yaml``
+records the base scenario the folder's trials came from; a run with another base scenario into
+the same folder is refused rather than mixing the two.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import numpy as np
+
+from ortho_drake.logs import write_npz
+from ortho_drake.metrics import METRICS
+
+TABLE = "trials.csv"
+BASE = "scenario.yaml"
+# How each column reads back: text, integers, floats; any other column is a varied field,
+# written as JSON (empty where a trial did not vary it: read as None).
+TEXT = ("key", "version", "setting", "log")
+INTEGER = ("participant", "order", "seed")
+FLOAT = (*METRICS, "sim_time_s", "wall_s")
+
+
+def project_version() -> str:
+    try:
+        return version("ortho-drake")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "unknown"
+
+
+def trial_key(scenario_text: str) -> str:
+    """The trial's key: SHA-256 of its scenario YAML and the project version (hex)."""
+    return hashlib.sha256(f"{project_version()}\n{scenario_text}".encode()).hexdigest()
+
+
+class ResultsError(ValueError):
+    """The output folder cannot take this run's results; the message says why."""
+
+
+def _cell(column: str, value) -> str:
+    if column not in (*TEXT, *INTEGER, *FLOAT):
+        return json.dumps(value)
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _parse(column: str, text: str):
+    if column in TEXT:
+        return text
+    if column in INTEGER:
+        return int(text)
+    if column in FLOAT:
+        return float(text)
+    return json.loads(text) if text != "" else None
+
+
+class ResultsTable:
+    """The trials already in ``out_dir`` (by key), and the writer of new ones."""
+
+    def __init__(self, out_dir: Path, base_text: str, fresh: bool = False):
+        self.out_dir = Path(out_dir)
+        self.path = self.out_dir / TABLE
+        base = self.out_dir / BASE
+        if fresh:
+            for stale in (self.path, base):
+                stale.unlink(missing_ok=True)
+        if base.exists() and base.read_text() != base_text:
+            raise ResultsError(
+                f"--out {str(self.out_dir)!r} holds trials of another base scenario (its "
+                f"{BASE} differs from this run's); give another --out, or --fresh to replace "
+                "them")
+        self.rows: dict[str, dict] = {}
+        if self.path.exists():
+            with open(self.path, newline="") as f:
+                for row in csv.DictReader(f):
+                    try:
+                        parsed = {k: _parse(k, v) for k, v in row.items()}
+                    except (ValueError, TypeError) as e:
+                        raise ResultsError(f"{self.path}: row of trial {row.get('key')!r} "
+                                           f"cannot be read ({e}); --fresh to start over") from None
+                    self.rows[parsed["key"]] = parsed
+        base.write_text(base_text)
+
+    def done(self, key: str) -> bool:
+        return key in self.rows
+
+    def add(self, row: dict, logs: dict[str, np.ndarray]) -> None:
+        """Writes the trial's logs to ``row["log"]`` (a path in the folder), then appends its
+        row. A new column (e.g. a field varied in a later sweep into the same folder) rewrites
+        the table with it."""
+        log = self.out_dir / row["log"]
+        partial = log.with_name(log.name + ".partial")
+        write_npz(partial, logs)
+        os.replace(partial, log)  # a log is never seen half written
+        self.rows[row["key"]] = row
+        columns = self._columns()
+        if self.path.exists() and self._header() == columns:
+            with open(self.path, "a", newline="") as f:
+                csv.writer(f).writerow(self._cells(row, columns))
+                f.flush()
+                os.fsync(f.fileno())
+        else:
+            self.rewrite(list(self.rows.values()))
+
+    def rewrite(self, rows: list[dict]) -> None:
+        """The table with every known trial, ``rows`` first in their order (the run's trials,
+        sorted), then any other trial the folder held."""
+        keys = {r["key"] for r in rows}
+        ordered = list(rows) + [r for k, r in self.rows.items() if k not in keys]
+        columns = self._columns()
+        partial = self.path.with_name(TABLE + ".partial")
+        with open(partial, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(columns)
+            for row in ordered:
+                writer.writerow(self._cells(row, columns))
+        os.replace(partial, self.path)
+
+    def _columns(self) -> list[str]:
+        columns: list[str] = []
+        for row in self.rows.values():
+            columns += [c for c in row if c not in columns]
+        return columns
+
+    def _header(self) -> list[str]:
+        with open(self.path, newline="") as f:
+            return next(csv.reader(f), [])
+
+    def _cells(self, row: dict, columns: list[str]) -> list[str]:
+        return [_cell(c, row[c]) if c in row else "" for c in columns]
