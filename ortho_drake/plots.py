@@ -108,3 +108,53 @@ def overview_figure(logs: dict[str, np.ndarray], path: Path, title: str) -> plt.
     fig.tight_layout()
     fig.savefig(path, dpi=110, metadata={"Software": None})
     return fig
+
+
+def sweep_figure(summary: dict, field: str, path: Path) -> plt.Figure:
+    """One panel per metric: its mean against ``field`` with the bootstrap 95 % interval of
+    the mean, a line per setting (colour) and per combination of the other varied fields'
+    values (marker and line style)."""
+    fields = summary["fields"]
+    others = [f for f in fields if f != field]
+    groups: dict = {}
+    for entry in summary["points"]:
+        rest = tuple(entry["point"][f] for f in others)
+        groups.setdefault(rest, []).append(entry)
+    markers, styles = "os^vDP*X", ("-", "--", ":", "-.")
+    fig, grid = plt.subplots(2, 4, figsize=(13, 6.2))
+    axes = grid.ravel()
+    for ax, (key, scale, title) in zip(axes, METRIC_PANELS, strict=False):
+        for setting in summary["settings"]:
+            for g, entries in enumerate(groups.values()):
+                entries = sorted(entries, key=lambda e: e["point"][field])
+                x = [e["point"][field] for e in entries]
+                stats = [e["settings"][setting][key] for e in entries]
+                y = np.array([s["mean"] * scale for s in stats])
+                ci = np.array([[v if v is not None else np.nan for v in s["mean_ci95"]]
+                               for s in stats], dtype=float) * scale
+                ax.errorbar(x, y, yerr=[y - ci[:, 0], ci[:, 1] - y], color=COLORS[setting],
+                            marker=markers[g % len(markers)], ls=styles[g % len(styles)],
+                            ms=4, lw=1, capsize=3, alpha=0.85)
+        ax.set_title(title, fontsize=9.5)
+        ax.set_xlabel(field, fontsize=8.5)
+        ax.grid(alpha=0.3)
+    legend = axes[-1]
+    legend.axis("off")
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=COLORS[s], lw=2, label=SETTING_LABELS[s])
+               for s in summary["settings"]]
+    if others:
+        handles += [Line2D([], [], color="0.3", marker=markers[g % len(markers)],
+                           ls=styles[g % len(styles)], ms=4,
+                           label=", ".join(f"{f} = {v}" for f, v in zip(others, rest,
+                                                                         strict=True)))
+                    for g, rest in enumerate(groups)]
+    legend.legend(handles=handles, loc="center", fontsize=8.5, frameon=False,
+                  title="mean, 95 % interval")
+    fig.suptitle(f"Sweep of {field}, {summary['participants']} participants per point",
+                 fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, metadata={"Software": None})
+    plt.close(fig)
+    return fig

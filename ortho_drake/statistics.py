@@ -57,6 +57,26 @@ def paired_comparison(d: np.ndarray, seed: int = 0) -> dict[str, float]:
     return out
 
 
+def mean_interval(values: np.ndarray, seed: int = 0) -> dict[str, float]:
+    """Mean, SD and a bootstrap 95 % interval of the mean (percentile method, seeded) of one
+    metric over participants: a sweep's error bars. The interval is the value itself when
+    every participant has the same value, NaN with fewer than 2."""
+    v = np.asarray(values, dtype=float)
+    out = {"n": int(v.size), "mean": float(np.mean(v)),
+           "sd": float(np.std(v, ddof=1)) if v.size > 1 else 0.0,
+           "mean_ci95": [float("nan"), float("nan")]}
+    if v.size < 2 or not np.all(np.isfinite(v)):
+        return out
+    if np.ptp(v) == 0.0:
+        out["mean_ci95"] = [out["mean"], out["mean"]]
+        return out
+    interval = bootstrap((v,), np.mean, n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=0.95,
+                         method="percentile", rng=np.random.default_rng(seed)
+                         ).confidence_interval
+    out["mean_ci95"] = [float(interval.low), float(interval.high)]
+    return out
+
+
 def holm(p_values: list[float]) -> list[float]:
     """Holm-Bonferroni adjusted p-values, in the given order (NaNs stay NaN and do not count
     among the comparisons)."""

@@ -11,7 +11,7 @@ import pytest
 from scipy.stats import wilcoxon
 
 from ortho_drake.metrics import METRICS
-from ortho_drake.statistics import holm, paired_comparison, rank_biserial
+from ortho_drake.statistics import holm, mean_interval, paired_comparison, rank_biserial
 from ortho_drake.study import SETTINGS, format_table, json_safe, summarize
 
 
@@ -73,3 +73,20 @@ def test_summary_carries_every_statistic_and_writes_strict_json():
     text = json.dumps(json_safe(constant), allow_nan=False)  # strict JSON: NaN as null
     assert json.loads(text)["shared_minus"]["robot"][METRICS[0]]["wilcoxon_p"] is None
     assert " p=" not in format_table(few)  # the printed table shows p from 6 participants on
+
+
+def test_mean_interval_covers_the_mean_and_narrows_with_participants():
+    rng = np.random.default_rng(3)
+    small, large = rng.normal(5.0, 1.0, 6), rng.normal(5.0, 1.0, 60)
+    a, b = mean_interval(small), mean_interval(large)
+    for v, out in ((small, a), (large, b)):
+        lo, hi = out["mean_ci95"]
+        assert lo < out["mean"] < hi and out["mean"] == pytest.approx(np.mean(v))
+        assert out["sd"] == pytest.approx(np.std(v, ddof=1)) and out["n"] == len(v)
+    # The 95 % interval of a mean is about +-1.96 SD / sqrt(n) wide (normal data, n = 60).
+    assert b["mean_ci95"][1] - b["mean_ci95"][0] == pytest.approx(
+        2 * 1.96 * np.std(large, ddof=1) / np.sqrt(60), rel=0.2)
+    assert b["mean_ci95"][1] - b["mean_ci95"][0] < a["mean_ci95"][1] - a["mean_ci95"][0]
+    assert mean_interval(small) == a  # seeded
+    assert mean_interval(np.full(4, 2.0))["mean_ci95"] == [2.0, 2.0]
+    assert all(math.isnan(x) for x in mean_interval(np.array([1.0]))["mean_ci95"])
