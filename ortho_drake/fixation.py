@@ -133,14 +133,34 @@ class OnlineFixationSegmenter:
         self.refits += 1
 
 
+# Olsen 2012 ("The Tobii I-VT fixation filter", Tobii Technology): the filter's default
+# velocity threshold, deg/s.
+IVT_THRESHOLD = 30.0
+
+
+class IvtSegmenter(OnlineFixationSegmenter):
+    """The I-VT baseline (Salvucci & Goldberg 2000, "Identifying fixations and saccades in
+    eye-tracking protocols", ETRA): a saccade above a fixed speed threshold. The same speed,
+    validity and gap handling as the GMM segmenter, so the two differ only in the classifier."""
+
+    def __init__(self, config: SegmenterConfig, seed: int = 0,
+                 threshold: float = IVT_THRESHOLD):
+        super().__init__(config, seed)
+        self.threshold = threshold
+
+    def _classify(self, t: float, speed: float) -> int:
+        return SACCADE if speed > self.threshold else FIXATION
+
+
 def segment_fixations(timestamps, directions, valid=None, config: SegmenterConfig | None = None,
-                      seed: int = 0, eye_positions=None) -> np.ndarray:
+                      seed: int = 0, eye_positions=None, method: str = "gmm") -> np.ndarray:
     """Classes (FIXATION 0, SACCADE 1, INVALID -1) of a recorded gaze sequence.
 
     ``timestamps`` (N, s, strictly increasing); ``directions`` (N x 3) gaze directions, or gaze
     points if ``eye_positions`` (N x 3, the eye in the same frame) is given; ``valid`` (N, bool,
     default all). Runs the same online algorithm and refit schedule as the FixationSegmenter
-    system. Returns an int array; ``== FIXATION`` is the fixation mask.
+    system (``method="ivt"``: the I-VT baseline instead of the GMM). Returns an int array;
+    ``== FIXATION`` is the fixation mask.
     """
     t = np.asarray(timestamps, dtype=float)
     d = np.asarray(directions, dtype=float)
@@ -149,7 +169,10 @@ def segment_fixations(timestamps, directions, valid=None, config: SegmenterConfi
     if eye_positions is not None:
         d = d - np.asarray(eye_positions, dtype=float)
     ok = np.ones(len(t), bool) if valid is None else np.asarray(valid, dtype=bool)
-    seg = OnlineFixationSegmenter(config or SegmenterConfig(), seed)
+    if method not in ("gmm", "ivt"):
+        raise ValueError(f"method = {method!r}: must be 'gmm' or 'ivt'")
+    kind = OnlineFixationSegmenter if method == "gmm" else IvtSegmenter
+    seg = kind(config or SegmenterConfig(), seed)
     return np.array([seg.push(float(t[i]), d[i], bool(ok[i])) for i in range(len(t))], int)
 
 
