@@ -44,6 +44,8 @@ def run_tasks(function: Callable, jobs: Iterable, workers: int | None = None,
     exception in the caller's loop) cancels what is still queued and shuts a LocalCluster
     down."""
     jobs = list(jobs)
+    if not jobs:  # nothing to run (a resumed batch that is complete): no cluster to reach
+        return
     address = scheduler_address(scheduler)
     if workers is None:
         workers = os.cpu_count() or 1

@@ -128,6 +128,8 @@ def test_the_scheduler_comes_from_the_option_or_dask_config(monkeypatch):
         assert scheduler_address(None) == "tcp://127.0.0.1:8786"
     with dask.config.set({"scheduler-address": None}):
         assert scheduler_address(None) is None
+    # A resumed batch with nothing left to run reaches no scheduler.
+    assert list(run_tasks(abs, [], scheduler="tcp://127.0.0.1:9", timeout=1.0)) == []
     # Nothing listens there (loopback only): a clear error, not a hang.
     with pytest.raises(SchedulerError, match="'tcp://127.0.0.1:9': cannot connect"):
         list(run_tasks(abs, [1, 2], scheduler="tcp://127.0.0.1:9", timeout=1.0))
