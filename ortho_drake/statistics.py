@@ -40,9 +40,17 @@ def rank_biserial(d: np.ndarray) -> float:
 def paired_comparison(d: np.ndarray, seed: int = 0) -> dict[str, float]:
     """Mean, SD and median of the differences, the Wilcoxon p-value, the rank-biserial
     correlation and the bootstrap 95 % interval of the median; the tests need at least 2
-    non-zero differences (else NaN)."""
+    non-zero differences (else NaN). A NaN difference (a metric undefined for one of the pair:
+    the completion time of a hole not finished in the protocol's time) drops the pair; ``n``
+    counts the pairs used, ``dropped`` the others."""
     d = np.asarray(d, dtype=float)
-    out = {"n": int(d.size), "mean": float(np.mean(d)),
+    dropped = int(np.count_nonzero(np.isnan(d)))
+    d = d[~np.isnan(d)]
+    if d.size == 0:
+        return {"n": 0, "dropped": dropped, "mean": float("nan"), "sd": float("nan"),
+                "median": float("nan"), "wilcoxon_p": float("nan"),
+                "rank_biserial": float("nan"), "median_ci95": [float("nan"), float("nan")]}
+    out = {"n": int(d.size), "dropped": dropped, "mean": float(np.mean(d)),
            "sd": float(np.std(d, ddof=1)) if d.size > 1 else 0.0,
            "median": float(np.median(d)), "wilcoxon_p": float("nan"),
            "rank_biserial": rank_biserial(d), "median_ci95": [float("nan"), float("nan")]}
@@ -60,9 +68,15 @@ def paired_comparison(d: np.ndarray, seed: int = 0) -> dict[str, float]:
 def mean_interval(values: np.ndarray, seed: int = 0) -> dict[str, float]:
     """Mean, SD and a bootstrap 95 % interval of the mean (percentile method, seeded) of one
     metric over participants: a sweep's error bars. The interval is the value itself when
-    every participant has the same value, NaN with fewer than 2."""
+    every participant has the same value, NaN with fewer than 2. NaN values (undefined for
+    that trial) are left out: ``n`` counts the values used, ``dropped`` the others."""
     v = np.asarray(values, dtype=float)
-    out = {"n": int(v.size), "mean": float(np.mean(v)),
+    dropped = int(np.count_nonzero(np.isnan(v)))
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        return {"n": 0, "dropped": dropped, "mean": float("nan"), "sd": float("nan"),
+                "mean_ci95": [float("nan"), float("nan")]}
+    out = {"n": int(v.size), "dropped": dropped, "mean": float(np.mean(v)),
            "sd": float(np.std(v, ddof=1)) if v.size > 1 else 0.0,
            "mean_ci95": [float("nan"), float("nan")]}
     if v.size < 2 or not np.all(np.isfinite(v)):

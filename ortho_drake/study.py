@@ -88,6 +88,12 @@ def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: in
     return batch
 
 
+def _mean_sd(v: np.ndarray) -> dict:
+    v = v[~np.isnan(v)]
+    return {"n": int(v.size), "mean": float(np.mean(v)) if v.size else float("nan"),
+            "sd": float(np.std(v, ddof=1)) if v.size > 1 else 0.0}
+
+
 def summarize(rows: list[dict]) -> dict:
     """Mean and SD per setting; paired differences of shared control vs the baselines
     (``statistics.paired_comparison``: Wilcoxon p, rank-biserial r, bootstrap interval of the
@@ -97,9 +103,9 @@ def summarize(rows: list[dict]) -> dict:
     summary: dict = {"participants": len(participants), "settings": {}, "shared_minus": {}}
     for setting in SETTINGS:
         vals = {m: np.array([by[p, setting][m] for p in participants]) for m in METRICS}
-        summary["settings"][setting] = {
-            m: {"mean": float(np.mean(v)), "sd": float(np.std(v, ddof=1)) if len(v) > 1
-                else 0.0} for m, v in vals.items()}
+        # A hole not finished in protocol.duration has no completion time (NaN): the mean and
+        # SD are over the trials that have the metric, and "n" says how many.
+        summary["settings"][setting] = {m: _mean_sd(v) for m, v in vals.items()}
     for other in ("robot", "human"):
         entry = {m: paired_comparison(np.array([by[p, "shared"][m] - by[p, other][m]
                                                 for p in participants]))
@@ -135,6 +141,12 @@ def format_table(summary: dict) -> str:
         lines.append(f"{label + ' (' + unit + ')':36s}" + "".join(f"{c:>18s}" for c in cells))
     lines.append(f"(mean ± SD over {summary['participants']} participants; paired differences "
                  "with a Wilcoxon signed-rank p-value from 6 participants on)")
+    n = summary["participants"]
+    unfinished = {s: n - summary["settings"][s]["completion_time_s"]["n"] for s in SETTINGS}
+    if any(unfinished.values()):
+        lines.append("(holes not finished within protocol.duration: " + ", ".join(
+            f"{s} {k} of {n}" for s, k in unfinished.items()) + "; their completion time is "
+            "left out of the mean and their pairs out of the paired comparison)")
     return "\n".join(lines)
 
 

@@ -90,3 +90,30 @@ def test_mean_interval_covers_the_mean_and_narrows_with_participants():
     assert mean_interval(small) == a  # seeded
     assert mean_interval(np.full(4, 2.0))["mean_ci95"] == [2.0, 2.0]
     assert all(math.isnan(x) for x in mean_interval(np.array([1.0]))["mean_ci95"])
+
+
+def test_an_unfinished_hole_drops_out_of_the_completion_time_and_its_pairs():
+    rng = np.random.default_rng(4)
+    rows = []
+    for p in range(8):
+        for k, setting in enumerate(SETTINGS):
+            row = {"participant": p, "setting": setting, "order": k, "seed": p}
+            row.update({m: float(rng.normal(k + 1, 0.1)) for m in METRICS})
+            rows.append(row)
+    slow = next(r for r in rows if r["participant"] == 3 and r["setting"] == "human")
+    slow["completion_time_s"] = float("nan")  # not finished within protocol.duration
+    summary = summarize(rows)
+    human = summary["settings"]["human"]["completion_time_s"]
+    finished = [r["completion_time_s"] for r in rows if r["setting"] == "human" and r is not slow]
+    assert human["n"] == 7 and human["mean"] == pytest.approx(np.mean(finished))
+    pair = summary["shared_minus"]["human"]["completion_time_s"]
+    assert (pair["n"], pair["dropped"]) == (7, 1) and np.isfinite(pair["wilcoxon_p"])
+    assert summary["shared_minus"]["robot"]["completion_time_s"]["dropped"] == 0
+    table = format_table(summary)
+    assert "nan" not in table
+    assert "not finished within protocol.duration: robot 0 of 8, human 1 of 8, shared 0 of 8" \
+        in table
+    assert "not finished" not in format_table(summarize([{**r, "completion_time_s": 1.0 + i}
+                                                         for i, r in enumerate(rows)]))
+    interval = mean_interval(np.array([1.0, np.nan, 3.0, 2.0]))
+    assert (interval["n"], interval["dropped"], interval["mean"]) == (3, 1, 2.0)
