@@ -128,6 +128,9 @@ def sweep_figure(summary: dict, field: str, path: Path) -> plt.Figure:
             for g, entries in enumerate(groups.values()):
                 entries = sorted(entries, key=lambda e: e["point"][field])
                 x = [e["point"][field] for e in entries]
+                if all(isinstance(v, int | float) for v in x) and len(x) > 1:
+                    # Side by side, not on top of each other: a small offset per group.
+                    x = np.array(x, float) + (g - (len(groups) - 1) / 2) * 0.012 * np.ptp(x)
                 stats = [e["settings"][setting][key] for e in entries]
                 y = np.array([s["mean"] * scale for s in stats])
                 ci = np.array([[v if v is not None else np.nan for v in s["mean_ci95"]]

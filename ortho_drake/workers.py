@@ -57,8 +57,11 @@ def run_tasks(function: Callable, jobs: Iterable, workers: int | None = None,
     from distributed import Client, LocalCluster, as_completed
 
     if address is None:
-        cluster = LocalCluster(n_workers=min(workers, len(jobs)), threads_per_worker=1,
-                               processes=True, dashboard_address="127.0.0.1:0")
+        # Without the statistical profiler: it samples the task thread's stack every 10 ms
+        # under the GIL, for a dashboard a local run does not show.
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(n_workers=min(workers, len(jobs)), threads_per_worker=1,
+                                   processes=True, dashboard_address="127.0.0.1:0")
         client = Client(cluster)
     else:
         cluster = None
