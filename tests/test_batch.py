@@ -73,8 +73,9 @@ def test_an_interrupted_run_resumes_with_only_the_missing_trials(short_serial, t
         raise KeyboardInterrupt  # what Ctrl-C does between two trials
 
     monkeypatch.setattr(ResultsTable, "add", interrupted_after_the_first)
+    two = ("robot", "shared")  # two of the three trials: the shortest batch with a missing one
     with pytest.raises(KeyboardInterrupt):
-        run_trials(s, 1, tmp_path, workers=1)
+        run_trials(s, 1, tmp_path, workers=1, settings=two)
     monkeypatch.setattr(ResultsTable, "add", add)
     first = _rows(tmp_path / "trials.csv")
     assert [r["key"] for r in first] == written  # one trial, its row and its logs
@@ -90,16 +91,16 @@ def test_an_interrupted_run_resumes_with_only_the_missing_trials(short_serial, t
         yield from run_tasks_(function, jobs, *args, **kwargs)
 
     monkeypatch.setattr("ortho_drake.batch.run_tasks", counting)
-    batch = run_trials(s, 1, tmp_path, workers=1)
-    assert (batch.ran, batch.skipped) == (2, 1)
-    assert len(ran) == 2 and written[0] not in ran  # only the missing trials ran
+    batch = run_trials(s, 1, tmp_path, workers=1, settings=two)
+    assert (batch.ran, batch.skipped) == (1, 1)
+    assert len(ran) == 1 and written[0] not in ran  # only the missing trial ran
     table = _rows(tmp_path / "trials.csv")
-    assert len(table) == 3
+    assert len(table) == 2
     assert next(r for r in table if r["key"] == written[0]) == first[0]  # kept, not rerun
-    _same_trials(table, _rows(short_serial / "trials.csv"))
+    _same_trials(table, [r for r in _rows(short_serial / "trials.csv") if r["setting"] in two])
     # Once complete, a rerun runs nothing; fresh forgets what the folder held.
     ran.clear()
-    assert run_trials(s, 1, tmp_path, workers=1).ran == 0 and ran == []
+    assert run_trials(s, 1, tmp_path, workers=1, settings=two).ran == 0 and ran == []
     assert ResultsTable(tmp_path, dump_scenario(s), fresh=True).rows == {}
 
 

@@ -23,6 +23,18 @@ HARDWARE = (f"hardware: {{ur5: {{driver: lcm, lcm_url: '{URL}', status_timeout: 
             "ft: {driver: netft, address: 127.0.0.1, port: 49152, timeout: 0.1}}")
 
 
+def _wait_for(channel: str) -> str:
+    """A Python one-liner that returns once a message arrives on ``channel`` (60 s at most):
+    the script waits for the processes themselves, not for fixed times that a slow machine
+    overruns."""
+    return (f"import lcm; l = lcm.LCM('{URL}'); got = []; "
+            f"l.subscribe('{channel}', lambda c, d: got.append(1)); "
+            "[l.handle_timeout(100) for _ in range(600) if not got]")
+
+
+WAIT_FOR_COMMAND = _wait_for("UR_ROBOT_COMMAND")
+
+
 def _namespace_available() -> bool:
     if os.geteuid() != 0 or not shutil.which("unshare") or not shutil.which("ip"):
         return False
@@ -32,7 +44,10 @@ def _namespace_available() -> bool:
 @pytest.mark.skipif(not _namespace_available(),
                     reason="needs root, unshare and ip to make a private network namespace")
 def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
-    text = f"{{setting: robot, {HARDWARE}}}"  # the default 30 mm hole
+    # A 12 mm hole (through the entry cortex into cancellous bone): the loop's behaviour,
+    # in real time, in less than half the default 30 mm hole's minute.
+    hole = "protocol: {target_depth: 0.012, distraction_depth: 0.006}"
+    text = f"{{setting: robot, {hole}, {HARDWARE}}}"
     python = sys.executable
     script = textwrap.dedent(f"""
         set -e
@@ -41,7 +56,7 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
         {python} -m ortho_drake.cli emulate --scenario_text "{text}" \
             > {tmp_path}/emulator.log 2>&1 &
         EMULATOR=$!
-        sleep 3
+        {python} -c "{_wait_for('UR_ROBOT_STATUS')}"
         {python} -m ortho_drake.cli simulate --quiet --scenario_text "{text}" --out {tmp_path}/hw \\
             > {tmp_path}/hardware.log 2>&1 || STATUS=$?
         kill $EMULATOR
@@ -54,7 +69,7 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
     assert result.returncode == 0, (result.stderr, logs)
     hardware = json.loads((tmp_path / "hw" / "summary.json").read_text())
     # The same trial, all simulated (the world's truth gives the depth there).
-    _, sim = run_trial(load_scenario(scenario_text="{setting: robot}"))
+    _, sim = run_trial(load_scenario(scenario_text=f"{{setting: robot, {hole}}}"))
     # The hole is finished on both at nearly the same time: the hardware loop adds the
     # messages' latency (8 ms status, 8 ms commands) and the real-time pacing's jitter. The
     # depth reached is the measured tip's on hardware and the cut front's in simulation.
@@ -69,9 +84,6 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
     assert np.isnan(hardware["peak_thrust_N"]) and np.isnan(hardware["max_lateral_m"])
 
 
-WAIT_FOR_COMMAND = (f"import lcm; l = lcm.LCM('{URL}'); got = []; "
-                    "l.subscribe('UR_ROBOT_COMMAND', lambda c, d: got.append(1)); "
-                    "[l.handle_timeout(100) for _ in range(600) if not got]")
 
 
 @pytest.mark.skipif(not _namespace_available(),
@@ -99,7 +111,8 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
         sleep 1
         {emulate} > {tmp_path}/emulator2.log 2>&1 &
         EMULATOR=$!
-        sleep 8
+        {python} -c "{_wait_for('UR_ROBOT_STATUS')}"
+        sleep 2
         {python} -m ortho_drake.cli reset --scenario_text "{text}" > {tmp_path}/reset.log 2>&1
         wait $HARDWARE
         STATUS=$?
