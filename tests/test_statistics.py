@@ -52,14 +52,21 @@ def test_holm_by_hand():
     assert holm([0.6, 0.7]) == [1.0, 1.0]
 
 
-def test_summary_carries_every_statistic_and_writes_strict_json():
-    rng = np.random.default_rng(2)
+def _rows(seed: int, offset: float) -> list[dict]:
+    """8 participants whose every metric is about offset + the setting's index (robot 0,
+    human 1, shared 2), with a little noise."""
+    rng = np.random.default_rng(seed)
     rows = []
     for p in range(8):
         for k, setting in enumerate(SETTINGS):
             row = {"participant": p, "setting": setting, "order": k, "seed": p}
-            row.update({m: float(rng.normal(k, 0.1)) for m in METRICS})
+            row.update({m: float(rng.normal(k + offset, 0.1)) for m in METRICS})
             rows.append(row)
+    return rows
+
+
+def test_summary_carries_every_statistic_and_writes_strict_json():
+    rows = _rows(seed=2, offset=0.0)
     summary = summarize(rows)
     entry = summary["shared_minus"]["robot"][METRICS[0]]
     assert {"wilcoxon_p", "holm_p", "rank_biserial", "median_ci95"} <= set(entry)
@@ -93,13 +100,7 @@ def test_mean_interval_covers_the_mean_and_narrows_with_participants():
 
 
 def test_an_unfinished_hole_drops_out_of_the_completion_time_and_its_pairs():
-    rng = np.random.default_rng(4)
-    rows = []
-    for p in range(8):
-        for k, setting in enumerate(SETTINGS):
-            row = {"participant": p, "setting": setting, "order": k, "seed": p}
-            row.update({m: float(rng.normal(k + 1, 0.1)) for m in METRICS})
-            rows.append(row)
+    rows = _rows(seed=4, offset=1.0)
     slow = next(r for r in rows if r["participant"] == 3 and r["setting"] == "human")
     slow["completion_time_s"] = float("nan")  # not finished within protocol.duration
     summary = summarize(rows)
