@@ -176,8 +176,15 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _at_least_one(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value}: must be at least 1")
+    return value
+
+
 def _where_trials_run(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--workers", type=int, default=None,
+    parser.add_argument("--workers", type=_at_least_one, default=None,
                         help="worker processes of the local Dask cluster (default: one per "
                              "core; 1: in this process)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",

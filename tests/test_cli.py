@@ -168,6 +168,15 @@ def test_each_mistake_is_exit_2_with_a_named_message_and_no_traceback(
     assert "Traceback" not in err and len(err.strip().splitlines()) <= 2
 
 
+@pytest.mark.parametrize("command", ["study", "sweep"])
+def test_zero_workers_is_refused_by_study_and_sweep(command, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        main([command, "--workers", "0", "--vary", "attention.T=1,2"][:3 if command == "study"
+                                                                        else 5])
+    assert stopped.value.code == 2
+    assert "argument --workers: 0: must be at least 1" in capsys.readouterr().err
+
+
 def test_an_unreachable_scheduler_is_named(capsys, monkeypatch, tmp_path, no_simulation):
     monkeypatch.setattr("ortho_drake.workers.CONNECT_TIMEOUT", 1.0)
     # Nothing listens on port 9 of the loopback: the connection is refused, nothing leaves.
