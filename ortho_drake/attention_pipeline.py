@@ -63,7 +63,9 @@ def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None 
     from ortho_drake.systems.gaze_replay import GazeReplaySource
     from ortho_drake.systems.surgeon_gaze import SurgeonGaze
 
-    period = log_period or 0.5 / scenario.eye_tracker.rate
+    # At the poll period the log sees every classified sample, also those the segmenter's
+    # filters release together (one per poll).
+    period = log_period or 1.0 / scenario.segmenter.poll_rate
     builder = DiagramBuilder()
     scene = GazeScene(scenario.scene, task_geometry(scenario))
     pipeline = builder.AddNamedSystem("attention", AttentionPipeline(scenario, scene))

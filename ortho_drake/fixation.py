@@ -1,15 +1,18 @@
 """Online fixation segmentation and the attention level: plain algorithms, usable offline.
 
 Both Drake systems in ``systems/attention.py`` run these classes, and :func:`segment_fixations`
-runs the same ``OnlineFixationSegmenter`` over a recorded sequence, so a researcher's offline
+runs the same ``FixationPipeline`` over a recorded sequence, so a researcher's offline
 mask equals what the Diagram computed.
 
 Segmentation (paper Sec. III.B.1, after Tafaj et al.): a two-component
 ``sklearn.mixture.GaussianMixture`` models the gaze speed; samples of the component with the
 larger mean are saccades, the others fixations. Decisions, documented:
 
-- Speed: the angular speed of the gaze direction in the room, i.e. the angle between successive
-  gaze rays over the time between them (deg/s). A gaze point lies on its ray, so this is the
+- Speed: the angular speed of the gaze direction in the room, i.e. the angle between a gaze
+  ray and the newest earlier valid one at least ``speed_window`` (33 ms) older, over the time
+  between them (deg/s); at 30 Hz that is the previous sample, at 90-120 Hz three or four
+  samples back (over one interval there the speed is mostly tracker noise: the README's kappa
+  table, "no speed window"). A gaze point lies on its ray, so this is the
   speed of the gaze point as seen from the eye. The 3-D point speed is not used: it jumps when
   the hit object changes depth (an edge of the vertebra against the wall behind it) and grows
   with distance, while the angular speed does neither.
@@ -34,6 +37,13 @@ larger mean are saccades, the others fixations. Decisions, documented:
 - Timestamps must increase strictly: a duplicate or backwards timestamp raises ValueError naming
   the sample. A zero-length or non-finite direction of a sample marked valid raises too.
 
+Around the classifier, ``FixationPipeline`` runs the event filters of real-data pipelines
+(``fixation_filters.py``, Olsen 2012): gap fill-in and a moving median before, merging adjacent
+fixations and discarding short ones after, each with an off switch in ``SegmenterConfig``.
+They label a sample only once its class is final, a little later than it came
+(``FixationPipeline.delays``); the README measures what each step is worth on eye data from
+published statistics (``fixation_evaluation.py``) and what the delay does to w.
+
 Attention level (paper eq. 1): alpha(t) = sum over gaze points p_i in [t - T, t] that are
 fixations on surgery objects of (time(p_i) - time(p_{i-1})) / T, p_{i-1} the previous gaze
 point (valid sample), counted only if that interval is at most ``max_gap`` (a blink inside a
@@ -47,14 +57,22 @@ before t - T; alpha is clipped to 1 for that.
 from __future__ import annotations
 
 import collections
+import dataclasses as dc
 import math
 
 import numpy as np
 from sklearn.mixture import GaussianMixture
 
+from ortho_drake.fixation_filters import (
+    FIXATION,
+    INVALID,
+    SACCADE,
+    GapFill,
+    MergeAndDiscard,
+    MovingMedian,
+    Sample,
+)
 from ortho_drake.scenario import AttentionConfig, SegmenterConfig
-
-FIXATION, SACCADE, INVALID = 0, 1, -1
 
 
 class OnlineFixationSegmenter:
@@ -72,6 +90,7 @@ class OnlineFixationSegmenter:
         self.last_t: float | None = None
         self.last_valid_t: float | None = None
         self.last_dir: np.ndarray | None = None
+        self.recent: collections.deque[tuple[float, np.ndarray]] = collections.deque()
         self.refits = 0
 
     def push(self, t: float, direction, valid: bool) -> int:
@@ -93,9 +112,19 @@ class OnlineFixationSegmenter:
         d = d / norm
         self.last_dir, self.last_valid_t = d, t
         if prev_dir is None or t - prev_t > self.config.max_gap:
+            self.recent.clear()
+            self.recent.append((t, d))
             return INVALID
-        angle = math.degrees(math.acos(max(-1.0, min(1.0, float(d @ prev_dir)))))
-        speed = angle / (t - prev_t)
+        # The speed over the newest earlier valid sample at least speed_window older (or the
+        # oldest since tracking resumed): at 90-120 Hz one sample interval is mostly noise.
+        recent = self.recent
+        # (1 us of slack: 33 ms apart must count as 33 ms in floating point.)
+        while len(recent) >= 2 and t - recent[1][0] >= self.config.speed_window - 1e-6:
+            recent.popleft()
+        ref_t, ref_dir = recent[0]
+        recent.append((t, d))
+        angle = math.degrees(math.acos(max(-1.0, min(1.0, float(d @ ref_dir)))))
+        speed = angle / (t - ref_t)
         return self._classify(t, speed)
 
     def _classify(self, t: float, speed: float) -> int:
@@ -152,15 +181,89 @@ class IvtSegmenter(OnlineFixationSegmenter):
         return SACCADE if speed > self.threshold else FIXATION
 
 
+# Each event filter's off switch, by step (the SegmenterConfig values that turn it off).
+FILTERS_OFF = {"speed window": dict(speed_window=0.0), "gap fill-in": dict(gap_fill=0.0),
+               "median": dict(median_window=1), "merge": dict(merge_time=0.0),
+               "discard": dict(min_fixation=0.0)}
+
+
+def without_filters(config: SegmenterConfig) -> SegmenterConfig:
+    """``config`` with every event filter off: the paper's segmenter on raw samples."""
+    return dc.replace(config, **{k: v for off in FILTERS_OFF.values() for k, v in off.items()})
+
+
+class FixationPipeline:
+    """Gaze samples to final classes: gap fill-in, moving median, the classifier (the GMM
+    segmenter or I-VT), merging and discarding (fixation_filters.py), in that order (Olsen
+    2012). ``push`` takes a sample and returns the samples whose class is now final, in time
+    order (none, one, or several at the end of a held stretch); ``flush`` the rest. With every
+    filter off a sample comes back at once with the classifier's class."""
+
+    def __init__(self, config: SegmenterConfig, seed: int = 0, method: str = "gmm"):
+        if method not in ("gmm", "ivt"):
+            raise ValueError(f"method = {method!r}: must be 'gmm' or 'ivt'")
+        self.classifier = (OnlineFixationSegmenter if method == "gmm" else IvtSegmenter)(
+            config, seed)
+        self.before = [GapFill(config.gap_fill), MovingMedian(config.median_window)]
+        self.after = MergeAndDiscard(config.merge_time, config.merge_angle, config.min_fixation)
+        self.config = config
+        self.last_t: float | None = None
+
+    def delays(self, period: float) -> dict[str, float]:
+        """Upper bounds of how long after a sample comes in its class is final, s, for samples
+        ``period`` s apart: ``saccade`` for a sample after a fixation (the start of a
+        distraction: merging waits merge_time for the fixation to resume), ``fixation`` for
+        the first sample of a fixation (it must last min_fixation), ``any`` for every sample
+        (a fixation too short to keep, a gap filled in). The median adds half its window."""
+        c = self.config
+        median = (c.median_window // 2) * period
+        gap = c.gap_fill + period if c.gap_fill > 0.0 else 0.0
+        return dict(saccade=median + c.merge_time,
+                    fixation=median + max(c.min_fixation - period, 0.0),
+                    any=gap + median + c.min_fixation + c.merge_time)
+
+    def push(self, t: float, direction, valid: bool, label: int = -1) -> list[Sample]:
+        # Checked here, where the sample comes in, not when a filter lets it through.
+        if not math.isfinite(t):
+            raise ValueError(f"gaze sample at t = {t}: the timestamp is not finite")
+        if self.last_t is not None and t <= self.last_t:
+            raise ValueError(f"gaze sample at t = {t!r} s: timestamps must increase "
+                             f"(previous {self.last_t!r} s)")
+        self.last_t = t
+        d = None
+        if valid:
+            d = np.asarray(direction, dtype=float)
+            norm = float(np.linalg.norm(d))
+            if not math.isfinite(norm) or norm == 0.0:
+                raise ValueError(f"gaze sample at t = {t!r} s is marked valid but its "
+                                 f"direction {d} has no length or is not finite")
+            d = d / norm
+        return self._through([Sample(t, d, bool(valid), int(label))], flush=False)
+
+    def flush(self) -> list[Sample]:
+        return self._through([], flush=True)
+
+    def _through(self, samples: list[Sample], flush: bool) -> list[Sample]:
+        for stage in self.before:
+            samples = [o for s in samples for o in stage.push(s)]
+            if flush:
+                samples += stage.flush()
+        for s in samples:
+            s.cls = self.classifier.push(s.t, s.direction, s.valid)
+        out = [o for s in samples for o in self.after.push(s)]
+        return out + self.after.flush() if flush else out
+
+
 def segment_fixations(timestamps, directions, valid=None, config: SegmenterConfig | None = None,
                       seed: int = 0, eye_positions=None, method: str = "gmm") -> np.ndarray:
     """Classes (FIXATION 0, SACCADE 1, INVALID -1) of a recorded gaze sequence.
 
     ``timestamps`` (N, s, strictly increasing); ``directions`` (N x 3) gaze directions, or gaze
     points if ``eye_positions`` (N x 3, the eye in the same frame) is given; ``valid`` (N, bool,
-    default all). Runs the same online algorithm and refit schedule as the FixationSegmenter
-    system (``method="ivt"``: the I-VT baseline instead of the GMM). Returns an int array;
-    ``== FIXATION`` is the fixation mask.
+    default all). Runs the same ``FixationPipeline`` (event filters, online algorithm and refit
+    schedule) as the FixationSegmenter system (``method="ivt"``: the I-VT baseline instead of
+    the GMM). Returns an int array, one class per sample; ``== FIXATION`` is the fixation
+    mask. Gap fill-in gives filled samples a class of their own: the mask counts them.
     """
     t = np.asarray(timestamps, dtype=float)
     d = np.asarray(directions, dtype=float)
@@ -169,11 +272,10 @@ def segment_fixations(timestamps, directions, valid=None, config: SegmenterConfi
     if eye_positions is not None:
         d = d - np.asarray(eye_positions, dtype=float)
     ok = np.ones(len(t), bool) if valid is None else np.asarray(valid, dtype=bool)
-    if method not in ("gmm", "ivt"):
-        raise ValueError(f"method = {method!r}: must be 'gmm' or 'ivt'")
-    kind = OnlineFixationSegmenter if method == "gmm" else IvtSegmenter
-    seg = kind(config or SegmenterConfig(), seed)
-    return np.array([seg.push(float(t[i]), d[i], bool(ok[i])) for i in range(len(t))], int)
+    pipeline = FixationPipeline(config or SegmenterConfig(), seed, method)
+    out = [s for i in range(len(t)) for s in pipeline.push(float(t[i]), d[i], bool(ok[i]))]
+    out += pipeline.flush()
+    return np.array([s.cls for s in out], int)
 
 
 class AttentionLevel:

@@ -108,6 +108,23 @@ class SegmenterConfig:
     # Rate at which the pipeline polls for new gaze samples, Hz (above the headset's rate);
     # its period is a whole number of milliseconds, at least 2 (events on the 1 ms grid).
     poll_rate: float = _num(250.0, "Hz", lo=0.0, lo_open=True, hi=500.0)
+    # The speed of a sample is taken over the newest earlier valid sample at least this much
+    # older, s (0: the previous sample; 30 Hz samples are 33 ms apart either way; at 60-120 Hz
+    # one interval is mostly tracker noise: README, "Fixations on other eyes").
+    speed_window: float = _num(0.033, "s", lo=0.0, hi=0.2)
+    # Event filters around the classifier (fixation_filters.py, after Olsen 2012), each off
+    # at 0 (median: 1); they delay the decision (README). Longest tracking loss filled in by
+    # interpolation, s (Olsen: 75 ms).
+    gap_fill: float = _num(0.075, "s", lo=0.0)
+    # Moving median of the gaze direction over this many samples, odd (Olsen: 3; off in
+    # Tobii's defaults, on here: it is worth 0.1 in kappa at 0.3 deg noise).
+    median_window: int = 3
+    # Fixations at most merge_time apart, s, and merge_angle apart, deg, are merged (Olsen:
+    # 75 ms, 0.5 deg).
+    merge_time: float = _num(0.075, "s", lo=0.0)
+    merge_angle: float = _num(0.5, "deg", lo=0.0)
+    # Fixations shorter than this are discarded (become saccade), s (Olsen: 60 ms).
+    min_fixation: float = _num(0.06, "s", lo=0.0)
 
 
 @dc.dataclass
@@ -730,6 +747,13 @@ def validate(s: Scenario) -> Scenario:
                 f"population.{f.name} = {spread}: needs sd >= 0 and lo <= mean <= hi")
     if s.segmenter.min_samples < 2:
         raise ScenarioError(f"segmenter.min_samples = {s.segmenter.min_samples}: must be >= 2")
+    if s.segmenter.median_window < 1 or s.segmenter.median_window % 2 == 0:
+        raise ScenarioError(f"segmenter.median_window = {s.segmenter.median_window}: must be "
+                            "an odd number of samples >= 1 (1: no median)")
+    if s.segmenter.gap_fill > s.segmenter.max_gap:
+        raise ScenarioError(f"segmenter.gap_fill = {s.segmenter.gap_fill} s must be <= "
+                            f"segmenter.max_gap = {s.segmenter.max_gap} s (a longer loss is "
+                            "lost tracking, not a gap)")
     poll_ms = 1000.0 / s.segmenter.poll_rate
     if abs(poll_ms - round(poll_ms)) > 1e-9 or round(poll_ms) < 2:
         raise ScenarioError(

@@ -150,7 +150,9 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
              if parts[part].HasOutputPort(port)}
     if not controller.diagram.HasOutputPort("gaze"):  # no attention: the eyes are not logged
         ports = {name: port for name, port in ports.items() if name not in ATTENTION_LOGS}
-    # Gaze-rate signals are logged at the scenario's log period too (10 ms < 1/90 s).
+    # Gaze-rate signals are logged at the scenario's log period too (10 ms < 1/90 s), so the
+    # log holds every headset sample; the classified samples the segmenter's filters release
+    # together (one per 4 ms poll) only partly: run_gaze_only logs each.
     loggers = add_loggers(builder, ports, scenario.log_period) if log else None
     if meshcat is not None:
         from ortho_drake.visualization import add_meshcat

@@ -6,8 +6,9 @@ import pytest
 
 from ortho_drake.eye_movements import BLINK, DT, FIXATION, SACCADE, pink_noise, record, simulate_eye
 from ortho_drake.fixation import FIXATION as FIX
-from ortho_drake.fixation import INVALID, IVT_THRESHOLD, segment_fixations
+from ortho_drake.fixation import INVALID, IVT_THRESHOLD, segment_fixations, without_filters
 from ortho_drake.fixation import SACCADE as SAC
+from ortho_drake.scenario import SegmenterConfig
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -69,6 +70,8 @@ def test_recordings_sample_one_eye_at_every_rate_with_truth_and_validity():
 
 
 def test_ivt_splits_at_its_threshold_with_the_gmm_segmenters_validity_rules():
+    # The classifier alone (no event filters: gap fill-in would fill the blink sample).
+    raw = without_filters(SegmenterConfig())
     rate = 100.0
     t = np.arange(40) / rate
     speed = np.where(np.arange(40) < 20, 0.5 * IVT_THRESHOLD, 2.0 * IVT_THRESHOLD)
@@ -76,7 +79,7 @@ def test_ivt_splits_at_its_threshold_with_the_gmm_segmenters_validity_rules():
     directions = np.column_stack([np.cos(angle), np.sin(angle), np.zeros(40)])
     valid = np.ones(40, bool)
     valid[10] = False
-    labels = segment_fixations(t, directions, valid, method="ivt")
+    labels = segment_fixations(t, directions, valid, raw, method="ivt")
     assert labels[0] == INVALID and labels[10] == INVALID  # no speed yet; a blink sample
     assert np.all(labels[1:10] == FIX) and np.all(labels[11:20] == FIX)
     assert np.all(labels[21:] == SAC)

@@ -6,23 +6,40 @@ clock (30, 60 or 90 Hz, or a replay's irregular timestamps) and never run on the
 The estimator polls half a poll period (rounded down to whole milliseconds) after the
 segmenter, so it sees each classified sample in the same poll cycle. The GMM refit happens
 inside the segmenter's sample event when due (every ``refit_interval`` of sample time).
+
+The segmenter's event filters (``fixation_filters.py``) give a sample's class only once it is
+final, so ``classified`` carries samples a little after they came (at most
+``FixationPipeline.max_delay``), sometimes several at once: the segmenter queues them and puts
+out one per poll, and since it polls faster than any headset samples the queue stays short.
 """
 
 from __future__ import annotations
+
+import collections
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.fixation import INVALID, AttentionLevel, OnlineFixationSegmenter
+from ortho_drake.fixation import INVALID, AttentionLevel, FixationPipeline
 from ortho_drake.scenario import AttentionConfig, SegmenterConfig
 from ortho_drake.scene import is_surgery
 from ortho_drake.systems.shared_state import SharedHandle
 
 
+class _Queued:
+    """The pipeline and the samples it has finished that are not out yet."""
+
+    def __init__(self, pipeline: FixationPipeline):
+        self.pipeline = pipeline
+        self.queue: collections.deque = collections.deque()
+        self.last_in = -np.inf  # timestamp of the last gaze sample taken in
+
+
 class FixationSegmenter(LeafSystem):
     """Input ``gaze`` (9, from GazeRayCaster). Output ``classified`` (4): [timestamp, class
-    (0 fixation, 1 saccade, -1 invalid), label, valid] of the last sample processed."""
+    (0 fixation, 1 saccade, -1 invalid), label, valid] of the last sample whose class is final
+    (valid is 1 for samples gap fill-in filled)."""
 
     def __init__(self, config: SegmenterConfig, seed: int = 0):
         super().__init__()
@@ -37,17 +54,19 @@ class FixationSegmenter(LeafSystem):
 
     def _reset(self, context, state):
         state.get_mutable_abstract_state(self._algo).set_value(
-            SharedHandle(OnlineFixationSegmenter(self.config, self.seed)))
+            SharedHandle(_Queued(FixationPipeline(self.config, self.seed))))
 
     def _poll(self, context, state):
         gaze = self._gaze.Eval(context)
-        last_t = context.get_discrete_state(self._out).value()[0]
-        if not gaze[0] > last_t:
-            return
         algo = state.get_abstract_state(self._algo).get_value().obj
-        label = algo.push(float(gaze[0]), gaze[6:9], gaze[1] > 0.5)
-        state.get_mutable_discrete_state(self._out).set_value(
-            np.array([gaze[0], label, gaze[2], gaze[1]]))
+        if gaze[0] > algo.last_in:
+            algo.last_in = float(gaze[0])
+            algo.queue.extend(algo.pipeline.push(float(gaze[0]), gaze[6:9], gaze[1] > 0.5,
+                                                 int(gaze[2])))
+        if algo.queue:
+            s = algo.queue.popleft()
+            state.get_mutable_discrete_state(self._out).set_value(
+                np.array([s.t, s.cls, s.label, float(s.valid)]))
 
 
 class AttentionEstimator(LeafSystem):
