@@ -75,6 +75,24 @@ from ortho_drake.fixation_filters import (
 from ortho_drake.scenario import AttentionConfig, SegmenterConfig
 
 
+def checked_sample(t: float, last_t: float | None, direction, valid: bool) -> np.ndarray | None:
+    """The unit gaze direction of a sample (None if invalid); ValueError naming the sample if
+    its timestamp is not finite or does not increase, or a valid one has no direction."""
+    if not math.isfinite(t):
+        raise ValueError(f"gaze sample at t = {t}: the timestamp is not finite")
+    if last_t is not None and t <= last_t:
+        raise ValueError(f"gaze sample at t = {t!r} s: timestamps must increase "
+                         f"(previous {last_t!r} s)")
+    if not valid:
+        return None
+    d = np.asarray(direction, dtype=float)
+    norm = float(np.linalg.norm(d))
+    if not math.isfinite(norm) or norm == 0.0:
+        raise ValueError(f"gaze sample at t = {t!r} s is marked valid but its direction "
+                         f"{d} has no length or is not finite")
+    return d / norm
+
+
 class OnlineFixationSegmenter:
     """Classifies gaze samples one at a time (see the module docstring)."""
 
@@ -95,21 +113,11 @@ class OnlineFixationSegmenter:
 
     def push(self, t: float, direction, valid: bool) -> int:
         """The class of the sample at time t with gaze direction (3, any length > 0)."""
-        if not math.isfinite(t):
-            raise ValueError(f"gaze sample at t = {t}: the timestamp is not finite")
-        if self.last_t is not None and t <= self.last_t:
-            raise ValueError(f"gaze sample at t = {t!r} s: timestamps must increase "
-                             f"(previous {self.last_t!r} s)")
+        d = checked_sample(t, self.last_t, direction, valid)
         self.last_t = t
-        if not valid:
+        if d is None:
             return INVALID
         prev_t, prev_dir = self.last_valid_t, self.last_dir
-        d = np.asarray(direction, dtype=float)
-        norm = float(np.linalg.norm(d))
-        if not math.isfinite(norm) or norm == 0.0:
-            raise ValueError(f"gaze sample at t = {t!r} s is marked valid but its direction "
-                             f"{d} has no length or is not finite")
-        d = d / norm
         self.last_dir, self.last_valid_t = d, t
         if prev_dir is None or t - prev_t > self.config.max_gap:
             self.recent.clear()
@@ -224,20 +232,8 @@ class FixationPipeline:
 
     def push(self, t: float, direction, valid: bool, label: int = -1) -> list[Sample]:
         # Checked here, where the sample comes in, not when a filter lets it through.
-        if not math.isfinite(t):
-            raise ValueError(f"gaze sample at t = {t}: the timestamp is not finite")
-        if self.last_t is not None and t <= self.last_t:
-            raise ValueError(f"gaze sample at t = {t!r} s: timestamps must increase "
-                             f"(previous {self.last_t!r} s)")
+        d = checked_sample(t, self.last_t, direction, valid)
         self.last_t = t
-        d = None
-        if valid:
-            d = np.asarray(direction, dtype=float)
-            norm = float(np.linalg.norm(d))
-            if not math.isfinite(norm) or norm == 0.0:
-                raise ValueError(f"gaze sample at t = {t!r} s is marked valid but its "
-                                 f"direction {d} has no length or is not finite")
-            d = d / norm
         return self._through([Sample(t, d, bool(valid), int(label))], flush=False)
 
     def flush(self) -> list[Sample]:

@@ -102,6 +102,12 @@ def test_unknown_keys_and_wrong_types_name_the_field(text, match):
      r"distraction_start \+ distraction_duration = 130\.0 s ends after the task"),
     ("{protocol: {distraction_depth: 0.03}}", r"protocol\.distraction_depth = 0\.03 m is not"),
     ("{segmenter: {poll_rate: 20.0}}", r"segmenter\.poll_rate = 20\.0 Hz must be >="),
+    ("{segmenter: {median_window: 4}}", r"segmenter\.median_window = 4: must be an odd"),
+    ("{segmenter: {median_window: 0}}", r"segmenter\.median_window = 0: must be an odd"),
+    ("{segmenter: {gap_fill: 0.5}}", r"segmenter\.gap_fill = 0\.5 s must be <= "
+                                     r"segmenter\.max_gap = 0\.3 s"),
+    ("{segmenter: {speed_window: 0.5}}", r"segmenter\.speed_window = 0\.5: must be <= 0\.2"),
+    ("{segmenter: {min_fixation: -0.01}}", r"segmenter\.min_fixation = -0\.01: must be >= 0"),
     ("{segmenter: {min_samples: 1}}", r"segmenter\.min_samples = 1: must be >= 2"),
     ("{eye_tracker: {rate: 0.0}}", r"eye_tracker\.rate = 0\.0: must be > 0"),
     ("{gaze: {target_weights: [0, 0, 0]}}", r"gaze\.target_weights = .*must not all be 0"),
