@@ -13,13 +13,16 @@ from ortho_drake.fixation import (
     FIXATION,
     INVALID,
     SACCADE,
+    AttentionLevel,
     FixationPipeline,
     OnlineFixationSegmenter,
+    allocation_weight,
     without_filters,
 )
 from ortho_drake.fixation_evaluation import RATES, kappa
 from ortho_drake.fixation_filters import GapFill, MergeAndDiscard, MovingMedian, Sample
 from ortho_drake.scenario import SegmenterConfig, load_scenario
+from ortho_drake.scene import is_surgery
 
 P = 1.0 / 30.0  # the HoloLens 2's sample period
 
@@ -143,6 +146,25 @@ def test_gmm_pipeline_is_not_worse_than_ivt_at_any_rate():
     # ... and the filters are what makes it hold at 60-120 Hz: without them I-VT wins at 120.
     raw = without_filters(SegmenterConfig())
     assert kappa(120.0, 0.1, "gmm", raw, 60.0) < kappa(120.0, 0.1, "ivt", raw, 60.0)
+
+
+@pytest.mark.parametrize("rate", [30.0, 90.0])
+def test_the_delay_alone_slows_w_by_at_most_the_stated_bound(rate):
+    # The online w against w from the same final classes at the samples' own times: the
+    # difference is the delay alone, whatever the filters did to the classes.
+    s = load_scenario(scenario_text=f"{{seed: 1, eye_tracker: {{rate: {rate}}}, protocol: "
+                                    "{distraction_onset: time, distraction_start: 5.0, "
+                                    "distraction_duration: 5.0}}")
+    logs = run_gaze_only(s, 8.0)
+    t, w = logs["t_w"], logs["w"][:, 0]
+    level, c = AttentionLevel(s.attention, s.segmenter.max_gap), logs["classified"]
+    undelayed = np.array([allocation_weight(level.push(
+        ti, valid > 0.5, cls == FIXATION and is_surgery(int(label)))[1], s.attention.alpha0,
+        s.attention.alpha1) for ti, cls, label, valid in c])
+    online = t[(t > 5.0) & (w < 0.5)][0]
+    at_once = c[(c[:, 0] > 5.0) & (undelayed < 0.5), 0][0]
+    stated = FixationPipeline(s.segmenter).delays(1.0 / rate)["saccade"]
+    assert 0.0 < online - at_once <= stated, (online, at_once, stated)
 
 
 def _fall(scenario, start: float) -> float:
