@@ -1,0 +1,136 @@
+"""CT volumes (ortho_drake/ct.py), the lumbar phantom (ortho_drake/phantom.py) and its bone
+surface (ortho_drake/bone_mesh.py)."""
+
+import math
+
+import nibabel
+import numpy as np
+import pydicom
+import pytest
+from pydicom.dataset import Dataset, FileMetaDataset
+from pydicom.uid import ExplicitVRLittleEndian, generate_uid
+
+from ortho_drake import phantom
+from ortho_drake.bone_mesh import bone_surface
+from ortho_drake.ct import CtError, CtVolume, density, load_ct, write_nifti
+
+
+@pytest.fixture(scope="module")
+def ct():
+    return phantom.lumbar_phantom()
+
+
+@pytest.fixture(scope="module")
+def mesh(ct):
+    return bone_surface(ct, 100.0)
+
+
+def test_phantom_surface_is_closed_and_of_lumbar_size(mesh):
+    assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0.0
+    assert len(mesh.faces) <= 40000
+    lo, hi = mesh.bounds / phantom.MM
+    # Body 34 mm deep in front, spinous process 68.5 mm behind the body's centre, transverse
+    # processes 42 mm to either side, body 27 mm high (within the blur, 1 mm).
+    np.testing.assert_allclose([lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]],
+                               [-42.0, 42.0, -68.5, 17.0, -13.5, 13.5], atol=1.5)
+    # 48 x 34 x 27 mm body (pi a b h) plus the posterior elements; a sanity band, cm^3.
+    assert math.pi * 24 * 17 * 27 * 1e-3 < mesh.volume * 1e6 < 2.0 * math.pi * 24 * 17 * 27e-3
+
+
+def test_pedicle_has_the_published_width(ct):
+    # Across the left pedicle's isthmus, perpendicular to its axis, in the axial plane: 9 mm
+    # between the edges at half the cortex's height over soft tissue (the blur's midpoint).
+    p, d = phantom.pedicle_axis(-1.0)
+    across = np.array([d[1], -d[0], 0.0])
+    s = np.arange(-10.0, 10.0, 0.05) * phantom.MM
+    half = 0.5 * (phantom.HU_CORTICAL + phantom.HU_SOFT)
+    bone = ct.sample(p[None, :] + s[:, None] * across[None, :]) >= half
+    width = (s[bone].max() - s[bone].min()) / phantom.MM  # outer edge to outer edge
+    assert width == pytest.approx(2 * phantom.PEDICLE_HALF[0], abs=0.3)
+
+
+def test_density_along_the_plan_is_cortex_cancellous_cortex_where_the_geometry_says(ct):
+    entry, d = phantom.default_plan()
+    s = np.arange(0.0, 70.0, 0.1)
+    rho = density(ct.sample(entry[None, :] + s[:, None] * phantom.MM * d[None, :]))
+    # Where the line leaves the body's ellipse anteriorly (solve |(x/a, y/b)| = 1).
+    a, b = phantom.BODY_HALF[:2]
+    e, u = entry[:2] / phantom.MM, d[:2]
+    qa = (u[0] / a) ** 2 + (u[1] / b) ** 2
+    qb = 2 * (e[0] * u[0] / a ** 2 + e[1] * u[1] / b ** 2)
+    qc = (e[0] / a) ** 2 + (e[1] / b) ** 2 - 1.0
+    exit_s = (-qb + math.sqrt(qb * qb - 4 * qa * qc)) / (2 * qa)
+    cortex = rho > 0.6  # g/cm^3: above cancellous (0.2), below cortical (1.5)
+    entry_cortex = s[cortex & (s < 5.0)]
+    far_cortex = s[cortex & (s > 5.0)]
+    assert entry_cortex.min() < 0.5 and entry_cortex.max() < 2.0  # the 1 mm shell at entry
+    assert far_cortex.min() == pytest.approx(exit_s - 1.0, abs=0.6)
+    assert far_cortex.max() == pytest.approx(exit_s, abs=0.6)
+    between = (s > 3.0) & (s < exit_s - 2.5)
+    np.testing.assert_allclose(rho[between], 0.2, atol=0.01)  # cancellous all the way
+    assert np.all(rho[s > exit_s + 1.5] < 0.05)  # soft tissue beyond (40 HU)
+
+
+def test_nifti_round_trip_keeps_hu_and_affine(ct, tmp_path):
+    path = write_nifti(ct, tmp_path / "phantom.nii.gz")
+    back = load_ct(path)
+    np.testing.assert_allclose(back.affine, ct.affine, atol=1e-12)
+    np.testing.assert_array_equal(back.hu, np.round(ct.hu))
+    assert back.spacing == pytest.approx([0.5e-3] * 3)
+
+
+def _write_dicom_series(folder, hu, spacing_rc, slice_step, origin):
+    uid = generate_uid()
+    for k in [2, 0, 3, 1]:  # out of order on disk: the loader sorts by position
+        meta = FileMetaDataset()
+        meta.TransferSyntaxUID = ExplicitVRLittleEndian
+        meta.MediaStorageSOPClassUID = pydicom.uid.CTImageStorage
+        meta.MediaStorageSOPInstanceUID = generate_uid()
+        ds = Dataset()
+        ds.file_meta = meta
+        ds.SeriesInstanceUID = uid
+        ds.SOPInstanceUID = meta.MediaStorageSOPInstanceUID
+        ds.Modality = "CT"
+        ds.Rows, ds.Columns = hu.shape[1], hu.shape[0]
+        ds.PixelSpacing = list(spacing_rc)
+        ds.ImageOrientationPatient = [1, 0, 0, 0, 1, 0]
+        ds.ImagePositionPatient = [origin[0], origin[1], origin[2] + k * slice_step]
+        ds.RescaleSlope, ds.RescaleIntercept = 1, -1024
+        ds.BitsAllocated, ds.BitsStored, ds.HighBit = 16, 16, 15
+        ds.PixelRepresentation, ds.SamplesPerPixel = 1, 1
+        ds.PhotometricInterpretation = "MONOCHROME2"
+        ds.PixelData = (hu[:, :, k].T + 1024).astype(np.int16).tobytes()
+        ds.save_as(folder / f"slice{k}.dcm", enforce_file_format=True)
+
+
+def test_dicom_series_loads_in_ras_metres(tmp_path):
+    hu = np.arange(6 * 5 * 4, dtype=np.float32).reshape(6, 5, 4) * 10.0 - 500.0
+    _write_dicom_series(tmp_path, hu, (0.8, 0.7), 1.5, (10.0, 20.0, 30.0))
+    (tmp_path / "README.txt").write_text("not a slice")
+    ct = load_ct(tmp_path)
+    np.testing.assert_array_equal(ct.hu, hu)
+    # LPS (mm) -> RAS (m): x and y negated. Columns step 0.7 mm, rows 0.8 mm, slices 1.5 mm.
+    expected = np.array([[-0.7e-3, 0, 0, -10e-3], [0, -0.8e-3, 0, -20e-3],
+                         [0, 0, 1.5e-3, 30e-3], [0, 0, 0, 1]])
+    np.testing.assert_allclose(ct.affine, expected, atol=1e-12)
+
+
+def test_bad_ct_input_says_what_and_where(tmp_path):
+    with pytest.raises(CtError, match=r"CT '.*nope.nii': no such file or folder"):
+        load_ct(tmp_path / "nope.nii")
+    text = tmp_path / "notes.nii"
+    text.write_text("hello")
+    with pytest.raises(CtError, match=r"not a NIfTI file nibabel can read"):
+        load_ct(text)
+    flat = tmp_path / "slice.nii"
+    nibabel.save(nibabel.Nifti1Image(np.zeros((8, 8), np.int16), np.eye(4)), str(flat))
+    with pytest.raises(CtError, match=r"a 3-D volume is needed, the file holds shape \(8, 8\)"):
+        load_ct(flat)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(CtError, match=r"CT folder '.*empty': no DICOM image slices in it"):
+        load_ct(empty)
+    soft = CtVolume(np.full((4, 4, 4), 40.0, np.float32), np.eye(4))
+    with pytest.raises(CtError, match=r"CT: no voxel at or above the bone threshold 300 HU "
+                                      r"\(the volume's HU range 40 to 40\)"):
+        bone_surface(soft, 300.0)
