@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
+import trimesh
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from ortho_drake.scenario import PatientConfig, Scenario
@@ -39,14 +40,22 @@ def plan_rotation(d_V) -> RotationMatrix:
 
 
 def vertebra_pose(patient: PatientConfig) -> RigidTransform:
-    """X_WV from the scenario."""
+    """X_WV from the scenario: the fiducials' registration if given, else p_WV and rpy_WV."""
+    if patient.fiducials_V:
+        from ortho_drake.registration import register_fiducials
+
+        return register_fiducials(patient.fiducials_V, patient.fiducials_W).X_WV
     return RigidTransform(RollPitchYaw(patient.rpy_WV), np.asarray(patient.p_WV, dtype=float))
+
+
+def plan_frame(patient: PatientConfig) -> RigidTransform:
+    """X_VT: the task frame (entry point, +z along the plan) in the vertebra frame."""
+    return RigidTransform(plan_rotation(patient.d_V), np.asarray(patient.p_VE, dtype=float))
 
 
 def task_frame(patient: PatientConfig) -> RigidTransform:
     """X_WT: the robot-side task frame (entry point, +z along the plan) in the robot base."""
-    X_VT = RigidTransform(plan_rotation(patient.d_V), np.asarray(patient.p_VE, dtype=float))
-    return vertebra_pose(patient) @ X_VT
+    return vertebra_pose(patient) @ plan_frame(patient)
 
 
 @dc.dataclass(frozen=True, eq=False)
@@ -64,6 +73,8 @@ class TaskGeometry:
     X_RTh: RigidTransform     # haptic task frame (handle home, AR scene) in the room
     q0: np.ndarray            # rad: the UR5's initial configuration
     R_WD0: RotationMatrix     # the drill tip's rotation at q0 (axis on the plan)
+    X_VT: RigidTransform = RigidTransform()  # the task frame in the vertebra (CT) frame
+    surface_V: trimesh.Trimesh | None = None  # the CT's bone surface in V, if a CT is given
 
     @property
     def z_stop(self) -> float:
@@ -78,10 +89,11 @@ class TaskGeometry:
 def task_geometry(scenario: Scenario) -> TaskGeometry:
     """The scenario's geometry; solves the UR5's initial inverse kinematics (raises
     ``UnreachablePlanError`` naming the entry point when it has no elbow-up solution)."""
+    from ortho_drake.patient import bone_layers, surface_V
     from ortho_drake.ur5_ik import solve_initial_configuration, tip_rotation
 
     p = scenario.patient
-    X_WT = task_frame(p)
+    X_WT, X_VT = task_frame(p), plan_frame(p)
     q0 = solve_initial_configuration(X_WT, scenario.robot.q_nominal)
     X_RH = RigidTransform(RollPitchYaw(scenario.scene.rpy_RH),
                           np.asarray(scenario.scene.p_RH, dtype=float))
@@ -89,6 +101,7 @@ def task_geometry(scenario: Scenario) -> TaskGeometry:
         X_WV=vertebra_pose(p), X_WT=X_WT, R_VT=plan_rotation(p.d_V),
         d_V=tuple(float(v) for v in p.d_V), k_scale=scenario.map.k_scale,
         plan_length=scenario.protocol.target_depth,
-        bone_length=sum(layer.thickness for layer in p.layers),
+        bone_length=sum(layer.thickness for layer in bone_layers(
+            p, scenario.protocol.target_depth)),
         X_RH=X_RH, X_RTh=X_RH @ RigidTransform(np.asarray(scenario.device.p_HTo, dtype=float)),
-        q0=q0, R_WD0=tip_rotation(q0))
+        q0=q0, R_WD0=tip_rotation(q0), X_VT=X_VT, surface_V=surface_V(p))

@@ -18,9 +18,13 @@ right, +y anterior, +z superior. The parts, with dimensions of a mid-lumbar (L3)
   thinner in reality, 0.4-0.5 mm, which a 0.5 mm voxel cannot resolve) around cancellous
   bone, and soft tissue around it all; the canal holds soft tissue too.
 
-HU: cortical 1500, cancellous 200, soft tissue 40, then a Gaussian blur of 0.6 voxel for the
-scanner's point spread (the cortex keeps its peak above 1000 HU). The default plan goes down
-the left pedicle's axis: entry where the axis leaves the bone posteriorly, target 30 mm in.
+HU: cortical 480, cancellous 240, soft tissue 40, then a Gaussian blur of 0.6 voxel for the
+scanner's point spread. The bone's HU are density-equivalent, not what a scanner shows of real
+bone (about 1500 and 200): under the default calibration (``ct.density``, 1e-3 g/cm^3 per HU)
+they are the densities of the paper's synthetic vertebra, 30 and 15 pcf polyurethane foam
+(0.48 and 0.24 g/cm^3, ASTM F1839), so drilling the phantom meets the forces the drill-bone
+law was set for. The default plan goes down the left pedicle's axis: entry where the axis
+leaves the bone posteriorly, target 30 mm in.
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ LAMINA_Y = (-40.5, -34.0)  # mm
 SPINOUS = dict(half_x=3.0, y=(-68.5, -40.5), half_z=8.0)
 TRANSVERSE = dict(x=(18.0, 42.0), y=(-39.0, -32.0), half_z=5.0)  # behind the isthmus
 CORTEX = 1.0  # mm
-HU_CORTICAL, HU_CANCELLOUS, HU_SOFT = 1500.0, 200.0, 40.0
+HU_CORTICAL, HU_CANCELLOUS, HU_SOFT = 480.0, 240.0, 40.0
 EXTENT = ((-48.0, 48.0), (-72.0, 22.0), (-18.0, 18.0))  # the volume, mm
 
 

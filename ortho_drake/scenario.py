@@ -245,6 +245,23 @@ class PatientConfig:
     tilt_stiffness: float = _num(1.0, "N*m/rad", lo=0.0)
     # Depth over which the lateral support builds up after entry, m.
     engage_depth: float = _num(0.005, "m", lo=0.0, lo_open=True)
+    # The patient's CT: "" none (the layers above and a stylised vertebra), "phantom" (the
+    # built-in lumbar vertebra, ortho_drake/phantom.py), or a NIfTI file (.nii, .nii.gz) or a
+    # folder of one DICOM series. With a CT, p_VE and d_V are in the CT's frame (RAS, m), the
+    # drill-bone force follows its density along the plan instead of the layers, and the AR
+    # scene and Meshcat show its bone surface.
+    ct: str = ""
+    # Voxels at or above this are bone (the mask, the surface, the plan check), HU.
+    bone_threshold: float = 150.0
+    # HU -> apparent density: rho = density_slope * HU + density_intercept (g/cm^3, >= 0).
+    density_slope: float = _num(1e-3, "g/cm^3/HU", lo=0.0, lo_open=True)
+    density_intercept: float = 0.0
+    # Radius of the pilot drill, m (the plan check's clearance, the density around the tip).
+    drill_radius: float = _num(1.25e-3, "m", lo=0.0, lo_open=True)
+    # Paired fiducials, in V (the CT) and measured in W, m: if given (3 or more, not on one
+    # line), X_WV is their least-squares rigid fit and p_WV, rpy_WV are not used.
+    fiducials_V: list[list[float]] = dc.field(default_factory=list)
+    fiducials_W: list[list[float]] = dc.field(default_factory=list)
 
 
 @dc.dataclass
@@ -771,13 +788,27 @@ def validate(s: Scenario) -> Scenario:
     if len(s.robot.q_nominal) != 6:
         raise ScenarioError(f"robot.q_nominal = {s.robot.q_nominal!r}: must have 6 elements")
     p = s.patient
+    if p.fiducials_V or p.fiducials_W:
+        from ortho_drake.registration import RegistrationError, register_fiducials
+
+        try:
+            register_fiducials(p.fiducials_V, p.fiducials_W)
+        except RegistrationError as e:
+            raise ScenarioError(f"patient: {e}") from None
     if not p.layers:
         raise ScenarioError("patient.layers: at least one bone layer is needed")
     for i, layer in enumerate(p.layers):
         _validate_fields(layer, f"patient.layers[{i}].")
     if math.hypot(*p.d_V) == 0.0:
         raise ScenarioError(f"patient.d_V = {p.d_V!r}: the planned direction has zero length")
-    path = sum(layer.thickness for layer in p.layers)
+    if p.ct:
+        from ortho_drake.patient import PatientError, bone_layers
+
+        try:
+            layers = bone_layers(p, s.protocol.target_depth)
+        except PatientError as e:
+            raise ScenarioError(f"patient.ct = {p.ct!r}: {e}") from None
+    path = sum(layer.thickness for layer in (layers if p.ct else p.layers))
     if s.protocol.target_depth > path:
         raise ScenarioError(
             f"protocol.target_depth = {s.protocol.target_depth!r} m is beyond the bone along the "

@@ -58,8 +58,14 @@ def _cylinder_between(p0, p1, radius: float, sections: int = 48) -> trimesh.Trim
 
 
 def vertebra_mesh(geometry: TaskGeometry, k_scale: float) -> trimesh.Trimesh:
-    """A stylised lumbar vertebra in task-frame coordinates (entry at the origin, plan along
-    +z), k_scale times real size. Real dimensions (m): body Ø40 x 25, pedicle Ø8, processes."""
+    """The vertebra in task-frame coordinates (entry at the origin, plan along +z), k_scale
+    times real size: the CT's bone surface when the scenario has a CT, else a stylised lumbar
+    vertebra (body Ø40 x 25 mm, pedicle Ø8 mm, processes)."""
+    if geometry.surface_V is not None:
+        mesh = geometry.surface_V.copy()
+        mesh.apply_transform(geometry.X_VT.inverse().GetAsMatrix4())
+        mesh.apply_scale(k_scale)
+        return mesh
     R_TV = geometry.R_VT.inverse()  # real vertebra axes seen from the task frame
     parts = []
     # Pedicle along the planned path, the body beyond it (both in the task frame).

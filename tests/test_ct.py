@@ -60,14 +60,14 @@ def test_density_along_the_plan_is_cortex_cancellous_cortex_where_the_geometry_s
     qb = 2 * (e[0] * u[0] / a ** 2 + e[1] * u[1] / b ** 2)
     qc = (e[0] / a) ** 2 + (e[1] / b) ** 2 - 1.0
     exit_s = (-qb + math.sqrt(qb * qb - 4 * qa * qc)) / (2 * qa)
-    cortex = rho > 0.6  # g/cm^3: above cancellous (0.2), below cortical (1.5)
+    cortex = rho > 0.36  # g/cm^3: between cancellous (0.24) and cortical (0.48)
     entry_cortex = s[cortex & (s < 5.0)]
     far_cortex = s[cortex & (s > 5.0)]
     assert entry_cortex.min() < 0.5 and entry_cortex.max() < 2.0  # the 1 mm shell at entry
     assert far_cortex.min() == pytest.approx(exit_s - 1.0, abs=0.6)
     assert far_cortex.max() == pytest.approx(exit_s, abs=0.6)
     between = (s > 3.0) & (s < exit_s - 2.5)
-    np.testing.assert_allclose(rho[between], 0.2, atol=0.01)  # cancellous all the way
+    np.testing.assert_allclose(rho[between], 0.24, atol=0.01)  # cancellous all the way
     assert np.all(rho[s > exit_s + 1.5] < 0.05)  # soft tissue beyond (40 HU)
 
 

@@ -1,7 +1,8 @@
 """The drill-bone interaction along the planned path.
 
 The bone is a stack of layers along the robot-side task frame's z (entry cortical shell,
-cancellous core, far cortex; ``PatientConfig.layers``). Every ``period`` the system reads the
+cancellous core, far cortex; ``PatientConfig.layers``, or with a CT its density profile along
+the plan in thin layers, ``ortho_drake/patient.py``). Every ``period`` the system reads the
 arm's joint state, takes the drill tip's pose and velocity from the compiled kinematics of the
 arm (``ortho_drake/ur5_fk.py``, the DH table the shipped model is built from), and computes,
 at the tip:
@@ -38,7 +39,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer
 
-from ortho_drake.scenario import PatientConfig
+from ortho_drake.scenario import BoneLayer, PatientConfig
 from ortho_drake.ur5_fk import tip_generalized_force, tip_state
 
 # The one state group, in order (name, size); each is an output port of DrillBoneForce.
@@ -136,13 +137,15 @@ class DrillBoneLaw(LeafSystem):
     """The update of :class:`DrillBoneForce`: input ``x`` (12, the arm's [q, v]), state output
     ``state`` (``STATE``, 21), one compiled step every ``period``."""
 
-    def __init__(self, patient: PatientConfig, X_WT: RigidTransform, period: float):
+    def __init__(self, patient: PatientConfig, X_WT: RigidTransform, period: float,
+                 layers: list[BoneLayer] | None = None):
         super().__init__()
         X_TW = X_WT.inverse()
         self._R_TW = X_TW.rotation().matrix().copy()
         self._p_TWo = X_TW.translation().copy()
-        self._tops = layer_tops(patient)
-        self._densities = np.array([layer.density for layer in patient.layers], dtype=float)
+        layers = patient.layers if layers is None else layers
+        self._tops = np.cumsum([layer.thickness for layer in layers])
+        self._densities = np.array([layer.density for layer in layers], dtype=float)
         prm = np.empty(10)
         prm[[K_C, D_C, C, EXP_A, EXP_B, F0]] = (
             patient.contact_stiffness, patient.contact_damping, *_law(patient))
@@ -174,14 +177,17 @@ class DrillBoneForce(Diagram):
     cut), ``layer`` (1, index, -1 outside), ``lateral_offset`` (1, m, tip distance from the
     planned axis), ``feed`` (1, mm/s, the cutting speed), ``p_tip_T`` (3, m, the tip in the
     task frame ``X_WT``, the plan). All are held between updates (every ``period``).
+    ``layers``: the bone along the plan (``patient.bone_layers``: a CT's profile), by default
+    ``patient.layers``.
     """
 
-    def __init__(self, patient: PatientConfig, X_WT: RigidTransform, period: float):
+    def __init__(self, patient: PatientConfig, X_WT: RigidTransform, period: float,
+                 layers: list[BoneLayer] | None = None):
         super().__init__()
         self.patient = patient
         self.X_WT = X_WT
         builder = DiagramBuilder()
-        self.law = builder.AddNamedSystem("law", DrillBoneLaw(patient, X_WT, period))
+        self.law = builder.AddNamedSystem("law", DrillBoneLaw(patient, X_WT, period, layers))
         split = builder.AddNamedSystem("split", Demultiplexer([size for _, size in STATE]))
         builder.Connect(self.law.get_output_port(), split.get_input_port())
         builder.ExportInput(self.law.get_input_port(), "x")

@@ -1,0 +1,99 @@
+"""The patient from a CT in a scenario (ortho_drake/patient.py): the bone along the plan, the
+registration, the scene's vertebra, and a trial drilling the phantom."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from ortho_drake import phantom
+from ortho_drake.ct import write_nifti
+from ortho_drake.geometry import task_geometry, vertebra_pose
+from ortho_drake.patient import bone_layers, surface_V
+from ortho_drake.scenario import ScenarioError, load_scenario
+from ortho_drake.scene import vertebra_mesh
+from ortho_drake.trial import run_trial
+
+SCENARIOS = "diagrams/scenarios.yaml"
+
+
+def _phantom(text="{}"):
+    return load_scenario(SCENARIOS, "phantom_left_pedicle", text)
+
+
+def test_the_bone_along_the_plan_follows_the_ct():
+    s = _phantom()
+    layers = bone_layers(s.patient, s.protocol.target_depth)
+    names = [layer.name for layer in layers]
+    rho = np.array([layer.density for layer in layers])
+    depth = (np.arange(len(layers)) + 0.5) * 0.25  # mm, each layer's middle
+    # Cortex at the entry, cancellous through pedicle and body, the body's anterior cortex
+    # last (the plan's line leaves the bone there: nothing after it).
+    assert "cortical" in names[:6] and names[-3:].count("cortical") >= 1
+    inner = (depth > 3.0) & (depth < depth[-1] - 3.0)
+    assert set(np.array(names)[inner]) == {"cancellous"}
+    np.testing.assert_allclose(rho[inner], phantom.HU_CANCELLOUS * 1e-3, atol=0.02)
+    assert rho[:6].max() > 0.36 and rho[-6:].max() > 0.36
+    assert task_geometry(s).bone_length == pytest.approx(depth[-1] * 1e-3 + 0.125e-3)
+    # Without a CT: the layers of the scenario.
+    default = load_scenario()
+    assert bone_layers(default.patient, 0.03) == default.patient.layers
+
+
+def test_a_users_nifti_goes_in_through_the_scenario_like_the_phantom(tmp_path):
+    path = write_nifti(phantom.lumbar_phantom(), tmp_path / "l3.nii.gz")
+    s = _phantom(f"{{patient: {{ct: '{path}'}}}}")
+    mine, built_in = bone_layers(s.patient, 0.03), bone_layers(_phantom().patient, 0.03)
+    assert len(mine) == len(built_in)  # the file holds the phantom's HU, rounded to integers
+    np.testing.assert_allclose([x.density for x in mine], [x.density for x in built_in],
+                               atol=2e-3)
+
+
+def test_fiducials_give_the_vertebra_pose():
+    X = RigidTransform(RollPitchYaw(-1.5707963, 0.0, 0.35), [0.43776, 0.12648, 0.00831])
+    fid_V = [[0.0, 0.0, 0.0], [0.03, 0.0, 0.0], [0.0, 0.04, 0.0], [0.0, 0.0, 0.02]]
+    fid_W = [[float(v) for v in X @ np.array(p)] for p in fid_V]
+    s = _phantom(f"{{patient: {{fiducials_V: {fid_V}, fiducials_W: {fid_W}}}}}")
+    assert np.max(np.abs(vertebra_pose(s.patient).GetAsMatrix4() - X.GetAsMatrix4())) < 1e-9
+    with pytest.raises(ScenarioError, match=r"patient: fiducials_V are collinear"):
+        _phantom("{patient: {fiducials_V: [[0, 0, 0], [0.01, 0, 0], [0.02, 0, 0]], "
+                 "fiducials_W: [[0, 0, 0], [0.01, 0, 0], [0.02, 0, 0]]}}")
+    with pytest.raises(ScenarioError, match=r"patient: 2 fiducials: a rigid registration "
+                                            r"needs at least 3"):
+        _phantom("{patient: {fiducials_V: [[0, 0, 0], [0.01, 0, 0]], "
+                 "fiducials_W: [[0, 0, 0], [0.01, 0, 0]]}}")
+
+
+def test_bad_ct_and_plans_fail_at_load_with_what_and_where():
+    with pytest.raises(ScenarioError, match=r"patient.ct = 'no.nii': CT 'no.nii': no such "
+                                            "file or folder"):
+        _phantom("{patient: {ct: no.nii}}")
+    with pytest.raises(ScenarioError, match=r"patient.ct = 'phantom': the drill breaches the "
+                                            r"cortex .* mm along the plan, at \("):
+        _phantom("{patient: {d_V: [0.38, 0.92, 0.0]}}")  # 10 deg lateral of the pedicle axis
+    with pytest.raises(ScenarioError, match=r"patient.ct = 'phantom': the plan's entry point "
+                                            r"\(100.0, 0.0, 0.0\) mm is outside the CT volume"):
+        _phantom("{patient: {p_VE: [0.1, 0.0, 0.0]}}")
+
+
+def test_the_scene_shows_the_cts_bone_in_the_task_frame():
+    s = _phantom()
+    g = task_geometry(s)
+    ar = vertebra_mesh(g, 2.0)
+    surface = surface_V(s.patient)
+    assert len(ar.faces) == len(surface.faces) and ar.is_watertight
+    # The entry point is on the surface: in the task frame at the origin, scaled by k (the
+    # surface's vertices are at most a 1 mm marching step apart).
+    assert np.min(np.linalg.norm(ar.vertices, axis=1)) < 2.0 * 1e-3
+    assert ar.volume == pytest.approx(surface.volume * 8.0, rel=1e-9)
+
+
+def test_drilling_the_phantom_thrust_peaks_at_the_cortex_and_falls_in_cancellous_bone():
+    s = _phantom("{protocol: {duration: 6.0, distraction_duration: 0.0}}")
+    logs, _ = run_trial(s)
+    depth, thrust = 1e3 * logs["depth"][:, 0], logs["thrust"][:, 0]
+    cortex = (depth > 0.0) & (depth < 1.5)
+    cancellous = (depth > 2.2) & (depth < 3.2)
+    assert cancellous.sum() > 50  # the drill got there
+    peak = thrust[cortex].max()
+    assert 1e3 * logs["depth"][np.argmax(np.where(cortex, thrust, 0.0)), 0] < 1.5
+    assert np.median(thrust[cancellous]) < 0.75 * peak
