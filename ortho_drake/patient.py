@@ -19,6 +19,7 @@ import numpy as np
 import trimesh
 
 from ortho_drake.ct import CtError, CtVolume, density, load_ct
+from ortho_drake.geometry import plan_rotation
 from ortho_drake.plan_check import PlanError, check_plan
 from ortho_drake.scenario import BoneLayer, PatientConfig
 
@@ -73,10 +74,7 @@ def _ct_layers(source, p_VE, d_V, plan_length, radius, threshold, slope, interce
     s = np.arange(0.5 * STEP, 0.5, STEP)
     axis = entry[None, :] + s[:, None] * d[None, :]
     s, axis = s[ct.contains(axis)], axis[ct.contains(axis)]
-    u = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = u - (u @ d) * d
-    u /= np.linalg.norm(u)
-    v = np.cross(d, u)
+    u, v = plan_rotation(d).matrix()[:, :2].T  # the axes across the plan
     offsets = [np.zeros(3)]
     for r, n in ((0.5 * radius, 6), (radius, 12)):
         for a in np.linspace(0.0, 2.0 * np.pi, n, endpoint=False):

@@ -20,6 +20,7 @@ import dataclasses as dc
 import numpy as np
 
 from ortho_drake.ct import CtVolume
+from ortho_drake.geometry import plan_rotation
 
 
 class PlanError(ValueError):
@@ -53,10 +54,7 @@ def check_plan(ct: CtVolume, entry_V, direction_V, depth: float, radius: float,
                             f"(corners {_mm(lo)} and {_mm(hi)} mm)")
     s = np.arange(0.0, depth + 0.5 * step, step)
     axis = entry[None, :] + s[:, None] * d[None, :]
-    u = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = u - (u @ d) * d
-    u /= np.linalg.norm(u)
-    v = np.cross(d, u)
+    u, v = plan_rotation(d).matrix()[:, :2].T  # the axes across the plan
     angles = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
     rays = np.cos(angles)[:, None] * u + np.sin(angles)[:, None] * v  # 24 x 3
     r = np.arange(0.0, reach + 0.5e-4, 1e-4)  # along each ray, m

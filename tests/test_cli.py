@@ -126,6 +126,16 @@ def _cases(tmp_path):
         "sweep: spec": (["sweep", "--spec", _spec(tmp_path, "gird: {attention.T: [1, 2]}")],
                         "unknown key 'gird' (known: ['grid', 'points', 'participants', "
                         "'settings'])"),
+        "ct: missing file": (["simulate", "--scenario_text", "{patient: {ct: no.nii}}"],
+                             "patient.ct = 'no.nii': CT 'no.nii': no such file or folder"),
+        "ct: plan breaches the pedicle": (
+            ["simulate", "--scenario_file", "diagrams/scenarios.yaml", "--scenario_name",
+             "phantom_left_pedicle", "--scenario_text", "{patient: {d_V: [0.38, 0.92, 0.0]}}"],
+            "patient.ct = 'phantom': the drill breaches the cortex"),
+        "fiducials: collinear": (["simulate", "--scenario_text",
+                                  "{patient: {fiducials_V: [[0, 0, 0], [0.01, 0, 0], [0.02, 0, "
+                                  "0]], fiducials_W: [[0, 0, 0], [0.01, 0, 0], [0.02, 0, 0]]}}"],
+                                 "patient: fiducials_V are collinear"),
         "another scenario's folder": (["study", "--out", _other_study(tmp_path)],
                                       "holds trials of another base scenario (its scenario.yaml "
                                       "differs from this run's); give another --out, or --fresh"),
@@ -155,7 +165,8 @@ CASES = ("yaml syntax", "unknown key", "out of range", "missing scenario file",
          "fault size out of range", "faults with real devices", "campaign: unknown fault",
          "campaign: breach past the plan", "campaign: --start", "sweep: unknown field",
          "sweep: value out of range", "sweep: a drawn field", "sweep: bad --vary",
-         "sweep: spec", "another scenario's folder")
+         "sweep: spec", "ct: missing file", "ct: plan breaches the pedicle",
+         "fiducials: collinear", "another scenario's folder")
 
 
 @pytest.mark.parametrize("case", CASES)
