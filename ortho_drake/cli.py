@@ -33,6 +33,7 @@ EXAMPLES = """examples:
   ortho-drake faults                                    # the fault campaign, every setting
   ortho-drake faults --only ft_dropout_0.5s,far_cortex_20mm --settings robot
   ortho-drake simulate --scenario_text "{faults: [{kind: ft_spike, start: 20, size: 100}]}"
+  ortho-drake patient --scenario_file diagrams/scenarios.yaml --scenario_name phantom_left_pedicle
   ortho-drake haptic-demo --scenario_file diagrams/scenarios.yaml --scenario_name haptic_schedule
   ortho-drake emulate --scenario_file diagrams/scenarios.yaml --scenario_name emulated_hardware
 
@@ -167,6 +168,13 @@ def _parser() -> argparse.ArgumentParser:
                         help="parallel worker processes (default: one per core)")
     faults.add_argument("--start", type=float, default=20.0,
                         help="simulated time at which the faults begin, s (default 20: mid-hole)")
+    sub.add_parser("patient", parents=[_common("out/patient")], formatter_class=formatter,
+                   help="check the scenario's patient: CT, plan, registration",
+                   description="Loads the scenario's CT and checks its plan (the smallest "
+                               "clearance between the drill and the outer cortex), reports "
+                               "the fiducial registration error, and writes into --out the "
+                               "bone surface (bone_surface.stl, in the CT's frame, m) and, for "
+                               "the built-in phantom, its volume (phantom.nii.gz).")
     sub.add_parser("reset", parents=[_common("out")], formatter_class=formatter,
                    help="clear a hardware run's latched safe state",
                    description="Sends the operator's reset to a running hardware trial (on the "
@@ -464,9 +472,47 @@ def _reset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _patient(args: argparse.Namespace) -> int:
+    from ortho_drake.ct import write_nifti
+    from ortho_drake.patient import bone_layers, patient_ct, surface_V
+    from ortho_drake.plan_check import check_plan
+    from ortho_drake.registration import register_fiducials
+
+    scenario = _scenario(args)  # loading it reads the CT and checks the plan
+    _writable_dir(args.out, "--out")
+    p, depth = scenario.patient, scenario.protocol.target_depth
+    if p.fiducials_V:
+        r = register_fiducials(p.fiducials_V, p.fiducials_W)
+        print(f"registration: {len(p.fiducials_V)} fiducials, FRE {r.fre * 1e3:.3f} mm "
+              f"(largest residual {r.residuals.max() * 1e3:.3f} mm)")
+    ct = patient_ct(p)
+    if ct is None:
+        print("no CT (patient.ct is empty): the bone is patient.layers, the AR vertebra a "
+              "stylised one")
+        return 0
+    report = check_plan(ct, p.p_VE, p.d_V, depth, p.drill_radius, p.bone_threshold)
+    print(f"CT {p.ct}: {' x '.join(map(str, ct.hu.shape))} voxels of "
+          f"{' x '.join(f'{v * 1e3:.3g}' for v in ct.spacing)} mm")
+    print(f"plan: {depth * 1e3:.1f} mm with a {p.drill_radius * 2e3:.3g} mm drill; smallest "
+          f"clearance to the outer cortex {report.clearance * 1e3:.2f} mm, "
+          f"{report.depth * 1e3:.1f} mm along the plan")
+    layers = bone_layers(p, depth)
+    names = sorted({layer.name for layer in layers})
+    print(f"bone along the plan: {sum(x.thickness for x in layers) * 1e3:.1f} mm ("
+          + ", ".join(f"{n} {sum(x.thickness for x in layers if x.name == n) * 1e3:.1f} mm"
+                      for n in names) + ")")
+    mesh = surface_V(p)
+    mesh.export(args.out / "bone_surface.stl")
+    print(f"bone surface: {len(mesh.faces)} triangles, closed: {mesh.is_watertight} -> "
+          f"{args.out / 'bone_surface.stl'}")
+    if p.ct == "phantom":
+        print(f"volume: {write_nifti(ct, args.out / 'phantom.nii.gz')}")
+    return 0
+
+
 COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
-            "sweep": _sweep,
-            "faults": _faults, "emulate": _emulate, "reset": _reset}
+            "sweep": _sweep, "faults": _faults, "emulate": _emulate, "reset": _reset,
+            "patient": _patient}
 
 
 def main(argv: list[str] | None = None) -> int:

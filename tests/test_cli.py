@@ -300,3 +300,17 @@ def test_progress_chunks_change_no_simulated_value():
     assert times == [1.0, 2.0, 2.5]
     for key in plain:
         np.testing.assert_array_equal(plain[key], chunked[key], err_msg=key)
+
+
+def test_patient_reports_the_plan_and_writes_the_surface_and_phantom(tmp_path, capsys):
+    assert main(["patient", "--scenario_file", "diagrams/scenarios.yaml", "--scenario_name",
+                 "phantom_left_pedicle", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "smallest clearance to the outer cortex 2." in out and "closed: True" in out
+    import nibabel
+    import trimesh
+
+    assert trimesh.load(tmp_path / "bone_surface.stl").is_watertight
+    assert nibabel.load(str(tmp_path / "phantom.nii.gz")).shape == (193, 189, 73)
+    assert main(["patient", "--out", str(tmp_path / "none")]) == 0
+    assert "no CT (patient.ct is empty)" in capsys.readouterr().out

@@ -22,7 +22,7 @@ def ct():
 
 @pytest.fixture(scope="module")
 def mesh(ct):
-    return bone_surface(ct, 100.0)
+    return bone_surface(ct, 150.0)  # the scenario default
 
 
 def test_phantom_surface_is_closed_and_of_lumbar_size(mesh):
