@@ -148,13 +148,18 @@ def test_gmm_pipeline_is_not_worse_than_ivt_at_any_rate():
     assert kappa(120.0, 0.1, "gmm", raw, 60.0) < kappa(120.0, 0.1, "ivt", raw, 60.0)
 
 
+def _distracted_at_5s(seed: int, rate: float):
+    """The surgeon at home, looking away from 5 s to 10 s, through a headset at ``rate``."""
+    return load_scenario(scenario_text=f"{{seed: {seed}, eye_tracker: {{rate: {rate}}}, "
+                                       "protocol: {distraction_onset: time, distraction_start: "
+                                       "5.0, distraction_duration: 5.0}}")
+
+
 @pytest.mark.parametrize("rate", [30.0, 90.0])
 def test_the_delay_alone_slows_w_by_at_most_the_stated_bound(rate):
     # The online w against w from the same final classes at the samples' own times: the
     # difference is the delay alone, whatever the filters did to the classes.
-    s = load_scenario(scenario_text=f"{{seed: 1, eye_tracker: {{rate: {rate}}}, protocol: "
-                                    "{distraction_onset: time, distraction_start: 5.0, "
-                                    "distraction_duration: 5.0}}")
+    s = _distracted_at_5s(seed=1, rate=rate)
     logs = run_gaze_only(s, 8.0)
     t, w = logs["t_w"], logs["w"][:, 0]
     level, c = AttentionLevel(s.attention, s.segmenter.max_gap), logs["classified"]
@@ -175,8 +180,7 @@ def _fall(scenario, start: float) -> float:
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_w_answers_a_distraction_late_by_at_most_the_stated_delay(seed):
-    s = load_scenario(scenario_text=f"{{seed: {seed}, protocol: {{distraction_onset: time, "
-                                    "distraction_start: 5.0, distraction_duration: 5.0}}")
+    s = _distracted_at_5s(seed, 30.0)
     stated = FixationPipeline(s.segmenter).delays(1.0 / s.eye_tracker.rate)["saccade"]
     filtered = _fall(s, 5.0)
     unfiltered = _fall(dc.replace(s, segmenter=without_filters(s.segmenter)), 5.0)
