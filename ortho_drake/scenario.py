@@ -863,6 +863,10 @@ def _validate_fault(fault: FaultConfig, path: str, s: Scenario) -> None:
     if fault.kind in FAULT_SIZES:
         lo, hi, unit = FAULT_SIZES[fault.kind]
         _check_bound(f"{path}.size", fault.size, dict(lo=lo, hi=hi, unit=unit))
+    if fault.kind == "far_cortex" and s.patient.ct:
+        raise ScenarioError(f"{path}.kind = 'far_cortex' with patient.ct = {s.patient.ct!r}: "
+                            "the fault rewrites patient.layers, which a CT replaces; move "
+                            "the plan in the CT instead")
     if fault.kind == "far_cortex":
         first = s.patient.layers[0].thickness
         if not first < fault.size < s.protocol.target_depth:

@@ -70,6 +70,9 @@ def test_bad_ct_and_plans_fail_at_load_with_what_and_where():
     with pytest.raises(ScenarioError, match=r"patient.ct = 'phantom': the drill breaches the "
                                             r"cortex .* mm along the plan, at \("):
         _phantom("{patient: {d_V: [0.38, 0.92, 0.0]}}")  # 10 deg lateral of the pedicle axis
+    with pytest.raises(ScenarioError, match=r"faults\[0\].kind = 'far_cortex' with "
+                                            r"patient.ct = 'phantom': the fault rewrites"):
+        _phantom("{faults: [{kind: far_cortex, size: 0.02}]}")
     with pytest.raises(ScenarioError, match=r"patient.ct = 'phantom': the plan's entry point "
                                             r"\(100.0, 0.0, 0.0\) mm is outside the CT volume"):
         _phantom("{patient: {p_VE: [0.1, 0.0, 0.0]}}")
