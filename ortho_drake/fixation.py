@@ -106,8 +106,8 @@ class OnlineFixationSegmenter:
         self.single_cluster = True
         self.next_refit = 0.0
         self.last_t: float | None = None
-        self.last_valid_t: float | None = None
-        self.last_dir: np.ndarray | None = None
+        # The valid samples (time, unit direction) since tracking last resumed, the newest
+        # last, trimmed to what the speed window needs.
         self.recent: collections.deque[tuple[float, np.ndarray]] = collections.deque()
         self.refits = 0
 
@@ -117,15 +117,13 @@ class OnlineFixationSegmenter:
         self.last_t = t
         if d is None:
             return INVALID
-        prev_t, prev_dir = self.last_valid_t, self.last_dir
-        self.last_dir, self.last_valid_t = d, t
-        if prev_dir is None or t - prev_t > self.config.max_gap:
-            self.recent.clear()
-            self.recent.append((t, d))
+        recent = self.recent
+        if not recent or t - recent[-1][0] > self.config.max_gap:
+            recent.clear()
+            recent.append((t, d))
             return INVALID
         # The speed over the newest earlier valid sample at least speed_window older (or the
         # oldest since tracking resumed): at 90-120 Hz one sample interval is mostly noise.
-        recent = self.recent
         # (1 us of slack: 33 ms apart must count as 33 ms in floating point.)
         while len(recent) >= 2 and t - recent[1][0] >= self.config.speed_window - 1e-6:
             recent.popleft()

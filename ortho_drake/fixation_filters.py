@@ -16,7 +16,7 @@ Real eye-tracking pipelines do not classify raw samples: Olsen, "The Tobii I-VT 
 Each stage here takes samples in time order and gives back the samples whose result is final,
 in the same order, so the online Drake system and the offline ``segment_fixations`` run the same
 code. A stage holds a sample only as long as a later sample can still change it, which is the
-delay each adds to the online decision (``fixation.FixationPipeline.max_delay``):
+delay each adds to the online decision (``fixation.FixationPipeline.delays``):
 
 - gap fill-in holds the invalid samples of a loss until the loss ends or exceeds ``max_gap``;
 - the median holds every sample ``window // 2`` samples (it needs the samples after it);

@@ -73,7 +73,7 @@ def _ct_layers(source, p_VE, d_V, plan_length, radius, threshold, slope, interce
     # Sample as far as the volume reaches along the axis.
     s = np.arange(0.5 * STEP, 0.5, STEP)
     axis = entry[None, :] + s[:, None] * d[None, :]
-    s, axis = s[ct.contains(axis)], axis[ct.contains(axis)]
+    axis = axis[ct.contains(axis)]
     u, v = plan_rotation(d).matrix()[:, :2].T  # the axes across the plan
     offsets = [np.zeros(3)]
     for r, n in ((0.5 * radius, 6), (radius, 12)):
@@ -82,7 +82,7 @@ def _ct_layers(source, p_VE, d_V, plan_length, radius, threshold, slope, interce
     points = axis[:, None, :] + np.array(offsets)[None, :, :]
     hu = ct.sample(points.reshape(-1, 3)).reshape(points.shape[:2])
     rho = density(hu, slope, intercept).mean(axis=1)
-    bone = np.flatnonzero(ct.sample(axis) >= threshold)
+    bone = np.flatnonzero(hu[:, 0] >= threshold)  # on the axis (the first offset)
     last = bone[-1] + 1  # through the last bone on the axis; beyond it, broken through
     layers = []
     for i in range(last):

@@ -801,6 +801,7 @@ def validate(s: Scenario) -> Scenario:
         _validate_fields(layer, f"patient.layers[{i}].")
     if math.hypot(*p.d_V) == 0.0:
         raise ScenarioError(f"patient.d_V = {p.d_V!r}: the planned direction has zero length")
+    layers = p.layers
     if p.ct:
         from ortho_drake.patient import PatientError, bone_layers
 
@@ -808,7 +809,7 @@ def validate(s: Scenario) -> Scenario:
             layers = bone_layers(p, s.protocol.target_depth)
         except PatientError as e:
             raise ScenarioError(f"patient.ct = {p.ct!r}: {e}") from None
-    path = sum(layer.thickness for layer in (layers if p.ct else p.layers))
+    path = sum(layer.thickness for layer in layers)
     if s.protocol.target_depth > path:
         raise ScenarioError(
             f"protocol.target_depth = {s.protocol.target_depth!r} m is beyond the bone along the "

@@ -9,7 +9,7 @@ inside the segmenter's sample event when due (every ``refit_interval`` of sample
 
 The segmenter's event filters (``fixation_filters.py``) give a sample's class only once it is
 final, so ``classified`` carries samples a little after they came (at most
-``FixationPipeline.max_delay``), sometimes several at once: the segmenter queues them and puts
+``FixationPipeline.delays``), sometimes several at once: the segmenter queues them and puts
 out one per poll, and since it polls faster than any headset samples the queue stays short.
 """
 

@@ -90,14 +90,14 @@ def feed_for_thrust(patient: PatientConfig, thrust: float, density: float) -> fl
     return _feed_for_thrust(float(thrust), float(density), *_law(patient))
 
 
-def layer_tops(patient: PatientConfig) -> np.ndarray:
+def layer_tops(layers: list[BoneLayer]) -> np.ndarray:
     """The depth (m) at which each layer ends, from the entry."""
-    return np.cumsum([layer.thickness for layer in patient.layers])
+    return np.cumsum([layer.thickness for layer in layers])
 
 
 def layer_at(patient: PatientConfig, depth: float) -> int:
     """Index of the layer at a depth along the plan; -1 before the entry or past the bone."""
-    return _layer_at(float(depth), layer_tops(patient))
+    return _layer_at(float(depth), layer_tops(patient.layers))
 
 
 @njit(cache=True)
@@ -144,7 +144,7 @@ class DrillBoneLaw(LeafSystem):
         self._R_TW = X_TW.rotation().matrix().copy()
         self._p_TWo = X_TW.translation().copy()
         layers = patient.layers if layers is None else layers
-        self._tops = np.cumsum([layer.thickness for layer in layers])
+        self._tops = layer_tops(layers)
         self._densities = np.array([layer.density for layer in layers], dtype=float)
         prm = np.empty(10)
         prm[[K_C, D_C, C, EXP_A, EXP_B, F0]] = (
