@@ -25,7 +25,7 @@ import numpy as np
 import trimesh
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from ortho_drake.scenario import BoneLayer, PatientConfig, Scenario
+from ortho_drake.scenario import PatientConfig, Scenario
 
 
 def plan_rotation(d_V) -> RotationMatrix:
@@ -68,18 +68,13 @@ class TaskGeometry:
     d_V: tuple[float, float, float]  # the planned direction in V (as given)
     k_scale: float            # AR scale: handle motion / drill motion (eq. 3)
     plan_length: float        # m: depth of the planned hole along +z of T
-    layers: tuple[BoneLayer, ...]  # the bone along the plan (patient.bone_layers)
+    bone_length: float        # m: bone along the plan (all layers)
     X_RH: RigidTransform      # haptic device base in the room
     X_RTh: RigidTransform     # haptic task frame (handle home, AR scene) in the room
     q0: np.ndarray            # rad: the UR5's initial configuration
     R_WD0: RotationMatrix     # the drill tip's rotation at q0 (axis on the plan)
     X_VT: RigidTransform = RigidTransform()  # the task frame in the vertebra (CT) frame
     surface_V: trimesh.Trimesh | None = None  # the CT's bone surface in V, if a CT is given
-
-    @property
-    def bone_length(self) -> float:
-        """The bone along the plan, m (all layers)."""
-        return sum(layer.thickness for layer in self.layers)
 
     @property
     def z_stop(self) -> float:
@@ -106,6 +101,7 @@ def task_geometry(scenario: Scenario) -> TaskGeometry:
         X_WV=vertebra_pose(p), X_WT=X_WT, R_VT=plan_rotation(p.d_V),
         d_V=tuple(float(v) for v in p.d_V), k_scale=scenario.map.k_scale,
         plan_length=scenario.protocol.target_depth,
-        layers=tuple(bone_layers(p, scenario.protocol.target_depth)),
+        bone_length=sum(layer.thickness for layer in bone_layers(
+            p, scenario.protocol.target_depth)),
         X_RH=X_RH, X_RTh=X_RH @ RigidTransform(np.asarray(scenario.device.p_HTo, dtype=float)),
         q0=q0, R_WD0=tip_rotation(q0), X_VT=X_VT, surface_V=surface_V(p))

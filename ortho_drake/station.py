@@ -62,6 +62,7 @@ from ortho_drake.drivers.raw_lcm import add_raw_receiver
 from ortho_drake.drivers.ur5_lcm import add_ur5_lcm_driver
 from ortho_drake.geometry import TaskGeometry, task_geometry
 from ortho_drake.models.ur5 import EFFORT_LIMITS, add_ur5, kinematic_ur5
+from ortho_drake.patient import bone_layers
 from ortho_drake.scenario import Scenario
 from ortho_drake.systems.drill_bone import DrillBoneForce
 from ortho_drake.systems.eye_tracker import EyeTracker
@@ -217,7 +218,9 @@ def add_simulated_world(builder: DiagramBuilder, scenario: Scenario,
     plant, instance = ur5.plant, ur5.instance
     # The bone: the drill-bone interaction on the tool (the world, so its state is truth).
     bone = builder.AddNamedSystem("drill_bone", DrillBoneForce(
-        scenario.patient, geometry.X_WT, scenario.robot.time_step, list(geometry.layers)))
+        scenario.patient, geometry.X_WT, scenario.robot.time_step,
+        # From this scenario, not the geometry's: a far_cortex fault rewrites the world's bone.
+        bone_layers(scenario.patient, scenario.protocol.target_depth)))
     builder.Connect(plant.get_state_output_port(instance), bone.GetInputPort("x"))
     builder.Connect(bone.GetOutputPort("generalized_force"),
                     plant.get_applied_generalized_force_input_port())
