@@ -21,8 +21,8 @@ larger mean are saccades, the others fixations. Decisions, documented:
   and missed the saccades; on speed, the narrow fixation component and the wide saccade
   component separate at every headset rate: tests/test_attention.py measures it.)
 - Refit schedule: at the first sample at or after each multiple of ``refit_interval`` (in
-  sample time), on the samples of the last ``history`` seconds, warm-started from the previous
-  fit; classification of a sample uses
+  sample time), on the samples of the last ``history`` seconds, a fresh fit started at the
+  speeds' 25th and 95th percentiles; classification of a sample uses
   the model fitted so far (a refit at a sample happens before it is classified).
 - A sample is a saccade if the saccade component is the more probable one and its speed is
   above the fixation component's mean: the saccade component is much wider, and without the
@@ -73,6 +73,8 @@ from ortho_drake.fixation_filters import (
     Sample,
 )
 from ortho_drake.scenario import AttentionConfig, SegmenterConfig
+
+GMM_REG_COVAR = 1.0  # (deg/s)^2 added to each component's variance: none narrower than 1 deg/s
 
 
 def checked_sample(t: float, last_t: float | None, direction, valid: bool) -> np.ndarray | None:
@@ -153,11 +155,15 @@ class OnlineFixationSegmenter:
     def _refit(self) -> None:
         cfg = self.config
         data = np.array([x for _, x in self.history])[:, None]
-        if self.model is None:
-            gmm = GaussianMixture(n_components=2, random_state=self.seed, n_init=1,
-                                  means_init=[[data.min()], [data.max()]], warm_start=True)
-        else:
+        if self.model is not None and not self.single_cluster:
             gmm = self.model  # warm start from the last fit: a few EM iterations suffice
+        else:
+            # Fresh, started at the fixation bulk and the saccade tail. (Started on the
+            # extremes, or warm-started from such a fit, a component can collapse onto one
+            # sample and stay there after it leaves the history: one cluster for good.)
+            start = np.percentile(data[:, 0], [25.0, 95.0])[:, None]
+            gmm = GaussianMixture(n_components=2, random_state=self.seed, n_init=1,
+                                  means_init=start, reg_covar=GMM_REG_COVAR, warm_start=True)
         gmm.fit(data)
         means = gmm.means_[:, 0]
         self.model = gmm

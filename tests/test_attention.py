@@ -16,6 +16,7 @@ from ortho_drake.fixation import (
 )
 from ortho_drake.gaze_behavior import TRUTH_FIXATION
 from ortho_drake.scenario import AttentionConfig, SegmenterConfig, load_scenario
+from ortho_drake.scene import label_id
 from ortho_drake.systems.weight import AllocationWeight
 
 
@@ -70,7 +71,11 @@ def test_alpha_matches_the_truth_share_of_fixation_time_on_surgery(weights, dise
     logs = run_gaze_only(s, 40.0)
     tr = logs["truth"]
     dt = np.diff(tr[:, 0], prepend=tr[0, 0])
-    on = (tr[:, 1] == TRUTH_FIXATION) & (tr[:, 3] == 1.0)
+    # The AR drill is shown 16 mm across, 1.5 deg at the eye: at the headset's 1.5 deg RMS
+    # accuracy its fixations land on the haptic device behind it, off the field, as they would
+    # on a real headset; the share counts the vertebra and the path.
+    seen = np.isin(tr[:, 2], [label_id("vertebra"), label_id("path")])
+    on = (tr[:, 1] == TRUTH_FIXATION) & (tr[:, 3] == 1.0) & seen
     steady = tr[:, 0] > 5.0
     share = np.sum(dt[steady & on]) / np.sum(dt[steady])
     alpha = logs["alpha_raw"][logs["t_alpha_raw"] > 5.0, 0]
@@ -146,3 +151,30 @@ def test_gmm_refits_on_schedule_and_detects_a_single_cluster():
         seg.push(k / 30.0, d, True)
     assert seg.refits == 9  # at 1 s (30 samples there), 2 s, ..., 9 s: each >= min_samples
     assert seg.single_cluster  # one cluster: classified by the fallback threshold
+    # Saccades begin: the next fresh fit finds the two clusters.
+    for k in range(301, 601):
+        d = d + (rng.normal(0, 0.1, 3) if k % 9 == 0 else rng.normal(0, 0.002, 3))
+        seg.push(k / 30.0, d, True)
+    assert not seg.single_cluster
+
+
+def test_the_gmm_finds_two_clusters_on_the_surgeons_gaze_and_keeps_them():
+    # A fit started on the extremes put a component on the one fastest sample, with zero
+    # variance; warm-started, it stayed there (weight -> 0 once the sample left the history)
+    # and the segmenter fell back to its fixed threshold for the rest of the trial.
+    s = load_scenario(scenario_text="{gaze: {offtask_glance_rate: 0.0}, protocol: {"
+                      "distraction_onset: time, distraction_start: 10.0, "
+                      "distraction_duration: 12.0}}")
+    g = run_gaze_only(s, 25.0)["gaze"]
+    seg = OnlineFixationSegmenter(s.segmenter, s.seed)
+    fits = []
+    for row in g:
+        refits = seg.refits
+        seg.push(float(row[0]), row[6:9], row[1] > 0.5)
+        if seg.refits > refits:
+            fits.append((seg.single_cluster, seg.fixation_mean,
+                         float(seg.model.means_.max()), float(seg.model.weights_.min())))
+    assert len(fits) >= 22  # once a second from the first 30 samples on
+    for single, fixation_mean, saccade_mean, weight in fits:
+        assert not single and 3.0 < fixation_mean < 20.0 and saccade_mean > 80.0
+        assert weight > 0.05
