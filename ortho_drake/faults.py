@@ -26,7 +26,7 @@ simulation. Outside the fault's window [start, start + duration) every port pass
   ``period``.
 - ``hand_release``: the hand lets go (no force of the participant on the handle).
 - ``far_cortex``: the bone's far cortex ends at depth ``size``, before the planned depth, with
-  nothing behind it (a breach); see :func:`world_scenario`.
+  nothing behind it (a breach), in the layers or in a CT's profile; see :func:`world_scenario`.
 """
 
 from __future__ import annotations
@@ -64,24 +64,50 @@ PORT_ENDS = {"gaze.sample": ("station", "controller"), "gaze.status": ("station"
              "participant.f_hand_T": ("participant", "station")}
 
 
+def entry_cortex(layers: list[BoneLayer]) -> tuple[float, float, float]:
+    """The entry cortex of a bone profile: (depth where it ends, thickness, m; density,
+    g/cm^3). It is the first run of layers named "cortical" (a CT's profile names its layers
+    so, ``patient.py``; what lies before it is soft tissue), or the first layer if none is."""
+    top, start, end, density = 0.0, None, None, 0.0
+    for layer in layers:
+        if layer.name == "cortical":
+            start = top if start is None else start
+            density = max(density, layer.density)
+        elif start is not None:
+            break
+        top += layer.thickness
+        end = top if start is not None else end
+    if start is None:
+        return layers[0].thickness, layers[0].thickness, layers[0].density
+    return end, end - start, density
+
+
 def world_scenario(scenario: Scenario) -> Scenario:
     """The scenario the station's world is built from: with a ``far_cortex`` fault, the bone
-    is the entry cortex, cancellous bone, and a far cortex (as thick as the entry's) ending at
-    the fault's depth, then nothing. Otherwise ``scenario`` itself."""
+    along the plan (the layers, or the CT's profile) as far as the far cortex, then a far
+    cortex as thick and dense as the entry's (:func:`entry_cortex`) ending at the fault's
+    depth, then nothing. The world then drills these layers (``patient.ct`` empty) while the
+    scene keeps the CT's surface (the geometry is built from ``scenario``). Otherwise
+    ``scenario`` itself."""
+    from ortho_drake.patient import bone_layers
+
     cortices = [f for f in scenario.faults if f.kind == "far_cortex"]
     if not cortices:
         return scenario
     world = copy.deepcopy(scenario)
-    entry = world.patient.layers[0]
+    bone = bone_layers(scenario.patient, scenario.protocol.target_depth)
+    end, thickness, density = entry_cortex(bone)
     depth = min(f.size for f in cortices)
-    far = min(entry.thickness, depth - entry.thickness)
-    middle = depth - entry.thickness - far
-    layers = [BoneLayer(entry.name, entry.thickness, entry.density)]
-    if middle > 0.0:
-        cancellous = world.patient.layers[1] if len(world.patient.layers) > 1 else entry
-        layers.append(BoneLayer("cancellous", middle, cancellous.density))
-    layers.append(BoneLayer("far_cortical", far, entry.density))
-    world.patient.layers = layers
+    far = min(thickness, depth - end)
+    keep = depth - far  # m of the bone as it is
+    layers, top = [], 0.0
+    for layer in bone:
+        if top >= keep:
+            break
+        layers.append(BoneLayer(layer.name, min(layer.thickness, keep - top), layer.density))
+        top += layer.thickness
+    layers.append(BoneLayer("far_cortical", far, density))
+    world.patient.layers, world.patient.ct = layers, ""
     return world
 
 

@@ -222,13 +222,17 @@ def _synthetic_bone() -> list[BoneLayer]:
 class PatientConfig:
     """The vertebra, the planned pilot hole and the drill-bone interaction."""
 
-    # Vertebra frame V in the robot base W: position, m, and roll-pitch-yaw, rad.
-    p_WV: list[float] = _vec([0.42, 0.12, 0.05], "m", n=3)
-    rpy_WV: list[float] = _vec([0.0, 0.0, 0.35], "rad", n=3)
-    # Planned entry point in V, m, and direction into the bone in V (normalised on use).
-    p_VE: list[float] = _vec([0.0, 0.0, 0.0], "m", n=3)
-    d_V: list[float] = _vec([0.26, -0.17, -0.95], "1", n=3)
-    # Layers along the path from the entry point (default: the synthetic bone of the study).
+    # Vertebra frame V in the robot base W: position, m, and roll-pitch-yaw, rad (default:
+    # the phantom lying prone, anterior (+y of V) down, rotated 0.35 rad about the vertical).
+    p_WV: list[float] = _vec([0.43776, 0.12648, 0.00831], "m", n=3)
+    rpy_WV: list[float] = _vec([-1.5707963, 0.0, 0.35], "rad", n=3)
+    # Planned entry point in V, m, and direction into the bone in V (normalised on use);
+    # default: the phantom's left pedicle axis from where it leaves the bone posteriorly
+    # (phantom.default_plan, to 1 um).
+    p_VE: list[float] = _vec([-0.018911, -0.041694, 0.0], "m", n=3)
+    d_V: list[float] = _vec([0.207912, 0.978148, 0.0], "1", n=3)
+    # Without a CT (ct: ""), the bone along the path from the entry point (default: the
+    # synthetic bone of the paper's study).
     layers: list[BoneLayer] = dc.field(default_factory=_synthetic_bone)
     # Thrust power law F = C * f^a * rho^b (f feed in mm/s, rho in g/cm^3; Jacobs 1976 form).
     thrust_C: float = _num(36.0, "N", lo=0.0)
@@ -245,12 +249,12 @@ class PatientConfig:
     tilt_stiffness: float = _num(1.0, "N*m/rad", lo=0.0)
     # Depth over which the lateral support builds up after entry, m.
     engage_depth: float = _num(0.005, "m", lo=0.0, lo_open=True)
-    # The patient's CT: "" none (the layers above and a stylised vertebra), "phantom" (the
-    # built-in lumbar vertebra, ortho_drake/phantom.py), or a NIfTI file (.nii, .nii.gz) or a
-    # folder of one DICOM series. With a CT, p_VE and d_V are in the CT's frame (RAS, m), the
-    # drill-bone force follows its density along the plan instead of the layers, and the AR
-    # scene and Meshcat show its bone surface.
-    ct: str = ""
+    # The patient's CT: "phantom" (the built-in lumbar vertebra, ortho_drake/phantom.py), a
+    # NIfTI file (.nii, .nii.gz) or a folder of one DICOM series, or "" for none (the layers
+    # above and a stylised vertebra). With a CT, p_VE and d_V are in the CT's frame (RAS, m),
+    # the drill-bone force follows its density along the plan, and the AR scene and Meshcat
+    # show its bone surface.
+    ct: str = "phantom"
     # Voxels at or above this are bone (the mask, the surface, the plan check), HU.
     bone_threshold: float = 150.0
     # HU -> apparent density: rho = density_slope * HU + density_intercept (g/cm^3, >= 0).
@@ -797,6 +801,10 @@ def validate(s: Scenario) -> Scenario:
             raise ScenarioError(f"patient: {e}") from None
     if not p.layers:
         raise ScenarioError("patient.layers: at least one bone layer is needed")
+    if p.ct and p.layers != _synthetic_bone():
+        raise ScenarioError(
+            f"patient.layers given with patient.ct = {p.ct!r}: the CT's density along the plan "
+            "replaces the layers; set patient.ct: \"\" to drill the layers")
     for i, layer in enumerate(p.layers):
         _validate_fields(layer, f"patient.layers[{i}].")
     if math.hypot(*p.d_V) == 0.0:
@@ -864,12 +872,11 @@ def _validate_fault(fault: FaultConfig, path: str, s: Scenario) -> None:
     if fault.kind in FAULT_SIZES:
         lo, hi, unit = FAULT_SIZES[fault.kind]
         _check_bound(f"{path}.size", fault.size, dict(lo=lo, hi=hi, unit=unit))
-    if fault.kind == "far_cortex" and s.patient.ct:
-        raise ScenarioError(f"{path}.kind = 'far_cortex' with patient.ct = {s.patient.ct!r}: "
-                            "the fault rewrites patient.layers, which a CT replaces; move "
-                            "the plan in the CT instead")
     if fault.kind == "far_cortex":
-        first = s.patient.layers[0].thickness
+        from ortho_drake.faults import entry_cortex
+        from ortho_drake.patient import bone_layers
+
+        first = entry_cortex(bone_layers(s.patient, s.protocol.target_depth))[0]
         if not first < fault.size < s.protocol.target_depth:
             raise ScenarioError(
                 f"{path}.size = {fault.size!r} m: the far cortex must end past the entry "

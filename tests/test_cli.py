@@ -128,9 +128,13 @@ def _cases(tmp_path):
                         "'settings'])"),
         "ct: missing file": (["simulate", "--scenario_text", "{patient: {ct: no.nii}}"],
                              "patient.ct = 'no.nii': CT 'no.nii': no such file or folder"),
+        "ct: layers given too": (
+            ["simulate", "--scenario_text",
+             "{patient: {layers: [{name: foam, thickness: 0.04, density: 0.3}]}}"],
+            "patient.layers given with patient.ct = 'phantom': the CT's density along the plan "
+            "replaces the layers; set patient.ct: \"\" to drill the layers"),
         "ct: plan breaches the pedicle": (
-            ["simulate", "--scenario_file", "diagrams/scenarios.yaml", "--scenario_name",
-             "phantom_left_pedicle", "--scenario_text", "{patient: {d_V: [0.38, 0.92, 0.0]}}"],
+            ["simulate", "--scenario_text", "{patient: {d_V: [0.38, 0.92, 0.0]}}"],
             "patient.ct = 'phantom': the drill breaches the cortex"),
         "fiducials: collinear": (["simulate", "--scenario_text",
                                   "{patient: {fiducials_V: [[0, 0, 0], [0.01, 0, 0], [0.02, 0, "
@@ -165,7 +169,8 @@ CASES = ("yaml syntax", "unknown key", "out of range", "missing scenario file",
          "fault size out of range", "faults with real devices", "campaign: unknown fault",
          "campaign: breach past the plan", "campaign: --start", "sweep: unknown field",
          "sweep: value out of range", "sweep: a drawn field", "sweep: bad --vary",
-         "sweep: spec", "ct: missing file", "ct: plan breaches the pedicle",
+         "sweep: spec", "ct: missing file", "ct: layers given too",
+         "ct: plan breaches the pedicle",
          "fiducials: collinear", "another scenario's folder")
 
 
@@ -303,8 +308,7 @@ def test_progress_chunks_change_no_simulated_value():
 
 
 def test_patient_reports_the_plan_and_writes_the_surface_and_phantom(tmp_path, capsys):
-    assert main(["patient", "--scenario_file", "diagrams/scenarios.yaml", "--scenario_name",
-                 "phantom_left_pedicle", "--out", str(tmp_path)]) == 0
+    assert main(["patient", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "smallest clearance to the outer cortex 2." in out and "closed: True" in out
     import nibabel
@@ -312,5 +316,6 @@ def test_patient_reports_the_plan_and_writes_the_surface_and_phantom(tmp_path, c
 
     assert trimesh.load(tmp_path / "bone_surface.stl").is_watertight
     assert nibabel.load(str(tmp_path / "phantom.nii.gz")).shape == (193, 189, 73)
-    assert main(["patient", "--out", str(tmp_path / "none")]) == 0
+    assert main(["patient", "--scenario_file", "diagrams/scenarios.yaml", "--scenario_name",
+                 "synthetic_bone", "--out", str(tmp_path / "none")]) == 0
     assert "no CT (patient.ct is empty)" in capsys.readouterr().out

@@ -115,7 +115,8 @@ def test_hand_faults():
 
 
 def test_far_cortex_makes_the_bone_end_before_the_plan():
-    s = load_scenario(scenario_text="faults: [{kind: far_cortex, size: 0.02}]")
+    s = load_scenario("diagrams/scenarios.yaml", "synthetic_bone",
+                      "faults: [{kind: far_cortex, size: 0.02}]")
     world = world_scenario(s)
     thickness = [layer.thickness for layer in world.patient.layers]
     assert sum(thickness) == pytest.approx(0.02)

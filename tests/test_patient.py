@@ -7,17 +7,16 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from ortho_drake import phantom
 from ortho_drake.ct import write_nifti
+from ortho_drake.faults import entry_cortex, world_scenario
 from ortho_drake.geometry import task_geometry, vertebra_pose
 from ortho_drake.patient import bone_layers, surface_V
 from ortho_drake.scenario import ScenarioError, load_scenario
 from ortho_drake.scene import vertebra_mesh
 from ortho_drake.trial import run_trial
 
-SCENARIOS = "diagrams/scenarios.yaml"
-
 
 def _phantom(text="{}"):
-    return load_scenario(SCENARIOS, "phantom_left_pedicle", text)
+    return load_scenario(scenario_text=text)  # the phantom is the default patient
 
 
 def test_the_bone_along_the_plan_follows_the_ct():
@@ -35,8 +34,8 @@ def test_the_bone_along_the_plan_follows_the_ct():
     assert rho[:6].max() > 0.36 and rho[-6:].max() > 0.36
     assert task_geometry(s).bone_length == pytest.approx(depth[-1] * 1e-3 + 0.125e-3)
     # Without a CT: the layers of the scenario.
-    default = load_scenario()
-    assert bone_layers(default.patient, 0.03) == default.patient.layers
+    layered = load_scenario("diagrams/scenarios.yaml", "synthetic_bone")
+    assert bone_layers(layered.patient, 0.03) == layered.patient.layers
 
 
 def test_a_users_nifti_goes_in_through_the_scenario_like_the_phantom(tmp_path):
@@ -70,9 +69,9 @@ def test_bad_ct_and_plans_fail_at_load_with_what_and_where():
     with pytest.raises(ScenarioError, match=r"patient.ct = 'phantom': the drill breaches the "
                                             r"cortex .* mm along the plan, at \("):
         _phantom("{patient: {d_V: [0.38, 0.92, 0.0]}}")  # 10 deg lateral of the pedicle axis
-    with pytest.raises(ScenarioError, match=r"faults\[0\].kind = 'far_cortex' with "
-                                            r"patient.ct = 'phantom': the fault rewrites"):
-        _phantom("{faults: [{kind: far_cortex, size: 0.02}]}")
+    with pytest.raises(ScenarioError, match=r"patient.layers given with patient.ct = "
+                                            r"'phantom': the CT's density .* set patient.ct"):
+        _phantom("{patient: {layers: [{name: cortical, thickness: 0.04, density: 0.5}]}}")
     with pytest.raises(ScenarioError, match=r"patient.ct = 'phantom': the plan's entry point "
                                             r"\(100.0, 0.0, 0.0\) mm is outside the CT volume"):
         _phantom("{patient: {p_VE: [0.1, 0.0, 0.0]}}")
@@ -100,3 +99,30 @@ def test_drilling_the_phantom_thrust_peaks_at_the_cortex_and_falls_in_cancellous
     peak = thrust[cortex].max()
     assert 1e3 * logs["depth"][np.argmax(np.where(cortex, thrust, 0.0)), 0] < 1.5
     assert np.median(thrust[cancellous]) < 0.75 * peak
+
+
+def test_the_default_patient_is_the_phantom_down_its_left_pedicle():
+    p = load_scenario().patient
+    entry, d = phantom.default_plan()
+    assert p.ct == "phantom"
+    np.testing.assert_allclose(p.p_VE, entry, atol=1e-6)
+    np.testing.assert_allclose(p.d_V, d, atol=1e-6)
+
+
+def test_a_far_cortex_fault_cuts_the_ct_profile_short_with_the_entry_cortex():
+    s = _phantom("{faults: [{kind: far_cortex, size: 0.02}]}")
+    bone = bone_layers(s.patient, s.protocol.target_depth)
+    end, thickness, density = entry_cortex(bone)
+    # The phantom's 1 mm shell, after the scanner blur, behind a little soft tissue.
+    assert 0.0005 <= thickness <= 0.002 and end <= 0.003 and density > 0.36
+    world = world_scenario(s)
+    layers = world.patient.layers
+    assert world.patient.ct == "" and s.patient.ct == "phantom"
+    assert sum(layer.thickness for layer in layers) == pytest.approx(0.02, abs=1e-12)
+    assert layers[-1].name == "far_cortical"
+    assert (layers[-1].thickness, layers[-1].density) == pytest.approx((thickness, density))
+    kept = layers[:-1]
+    assert [(x.name, x.density) for x in kept] == [(x.name, x.density) for x in bone[:len(kept)]]
+    with pytest.raises(ScenarioError, match=r"faults\[0\].size = 0.001 m: the far cortex must "
+                                            r"end past the entry cortex \(0.00"):
+        _phantom("{faults: [{kind: far_cortex, size: 0.001}]}")

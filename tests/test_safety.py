@@ -105,8 +105,11 @@ def test_thrust_above_its_limit_stops_the_feed():
 
 
 def test_a_saturated_sensor_stops_the_feed():
-    """A Mini40 ranged to 6 N on z saturates in the cortex (~9 N at the robot's feed)."""
-    _, logs = drill("robot", "ft_sensor: {force_range: [80.0, 80.0, 6.0]}")
+    """A Mini40 ranged to 10 N on z saturates in the cortex of a bone twice as dense (~21 N of
+    thrust at the robot's feed against the drill's weight of ~6 N on the sensor), not before."""
+    _, logs = drill("robot", "ft_sensor: {force_range: [80.0, 80.0, 10.0]}, "
+                    "patient: {density_slope: 2.0e-3}")
+    assert logs["ft_saturated"][:5, 0].max() == 0.0
     k = first(logs, "feed_stopped")
     assert "ft_saturated" in fired(logs, k) and logs["ft_saturated"][:k + 1, 0].max() == 1.0
     depth = logs["depth"][:, 0]

@@ -10,6 +10,7 @@ from conftest import slope
 
 from ortho_drake.cli import main
 from ortho_drake.metrics import trial_summary
+from ortho_drake.patient import bone_layers
 from ortho_drake.scenario import ScenarioError, load_scenario
 from ortho_drake.trial import run_trial
 
@@ -44,11 +45,18 @@ def test_w1_robot_drills_the_30_mm_hole_at_the_designed_speed_and_stops(robot_ho
 def test_thrust_rises_in_cortex_and_falls_in_cancellous_bone(robot_hole):
     s, logs, _ = robot_hole
     depth, thrust, layer = logs["depth"][:, 0], logs["thrust"][:, 0], logs["layer"][:, 0]
-    cortex = (depth > 0.0005) & (depth < 0.0013) & (layer == 0)
+    # The bone the front is in (the CT's profile, 0.25 mm layers), at each log sample.
+    bone = bone_layers(s.patient, s.protocol.target_depth)
+    inside = layer >= 0
+    rho, name = np.zeros(len(layer)), np.full(len(layer), "", dtype="<U4")
+    rho[inside] = [bone[int(i)].density for i in layer[inside]]
+    name[inside] = [bone[int(i)].name[:4] for i in layer[inside]]
+    cortex = (depth > 0.0005) & (depth < 0.003) & (name == "cort")
     cancellous = (depth > 0.005) & (depth < 0.025)
     ratio = np.mean(thrust[cortex]) / np.mean(thrust[cancellous])
-    rho = [layer.density for layer in s.patient.layers]
-    assert ratio == pytest.approx((rho[0] / rho[1]) ** s.patient.thrust_b, rel=0.15)
+    # At the robot's steady feed, thrust goes as density^b (the law's calibration).
+    expected = (np.mean(rho[cortex]) / np.mean(rho[cancellous])) ** s.patient.thrust_b
+    assert ratio > 1.4 and ratio == pytest.approx(expected, rel=0.15)
     # The F/T feedback, gravity compensated, sees the bone's thrust along -z of T.
     f_z = logs["f_sensor_T"][cancellous, 2]
     assert np.mean(f_z) == pytest.approx(-np.mean(thrust[cancellous]), rel=0.02)
@@ -113,7 +121,9 @@ def test_same_seed_gives_identical_logs_and_another_seed_differs():
 
 def test_plan_beyond_the_bone_is_a_scenario_error():
     with pytest.raises(ScenarioError, match="the plan leaves the bone"):
-        load_scenario(scenario_text="{protocol: {target_depth: 0.05}}")
+        # The layered bone (a CT's plan is checked against the CT: tests/test_patient.py).
+        load_scenario("diagrams/scenarios.yaml", "synthetic_bone",
+                      "{protocol: {target_depth: 0.05}}")
 
 
 def test_cli_simulate_runs_the_drilling_task(tmp_path, capsys):

@@ -85,7 +85,7 @@ def test_initial_configuration_puts_the_tip_on_the_plan_elbow_up():
 
 def test_unreachable_plan_raises_naming_the_entry_point():
     s = load_scenario(scenario_text="{patient: {p_WV: [1.6, 0.0, 0.0]}}")
-    with pytest.raises(UnreachablePlanError, match=r"entry point p_WT = \[1\.6"):
+    with pytest.raises(UnreachablePlanError, match=r"entry point p_WT = \[ *1\.58"):
         solve_initial_configuration(task_frame(s.patient), s.robot.q_nominal)
 
 

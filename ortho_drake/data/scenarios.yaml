@@ -23,24 +23,29 @@ haptic_schedule:
     thrust: 3.0
     duration: 60.0
 
-# The built-in CT phantom (an L3 vertebra, ortho_drake/phantom.py) drilled down its left
-# pedicle: the plan in the CT's frame (RAS, m), the patient prone (anterior, +y of V, points
-# down), the entry point where the default scenario has it. The drill-bone force follows the
-# CT's density along the plan; the AR scene and Meshcat show its bone surface.
-phantom_left_pedicle:
+# The layered bone without a CT: the paper's synthetic vertebra as a table of layers (foam
+# shell 1.5 mm of 0.48 g/cm^3 around 35 mm of 0.24 g/cm^3) and a stylised vertebra in the AR
+# scene; the plan in V, and V in W, as the layered model had them. (The default patient is
+# the CT phantom.)
+synthetic_bone:
   setting: robot
   patient:
-    ct: phantom
-    p_VE: [-0.018911, -0.041694, 0.0]
-    d_V: [0.207912, 0.978148, 0.0]
-    p_WV: [0.43776, 0.12648, 0.00831]
-    rpy_WV: [-1.5707963, 0.0, 0.35]
+    ct: ""
+    p_VE: [0.0, 0.0, 0.0]
+    d_V: [0.26, -0.17, -0.95]
+    p_WV: [0.42, 0.12, 0.05]
+    rpy_WV: [0.0, 0.0, 0.35]
 
 # A human lumbar vertebra instead of the synthetic bone: cortical 1.8 g/cm^3 shell (1.2 mm),
 # cancellous 0.3 g/cm^3. Thrust at the design feed reaches the human-cortical range.
 human_lumbar:
   setting: human
   patient:
+    ct: ""
+    p_VE: [0.0, 0.0, 0.0]
+    d_V: [0.26, -0.17, -0.95]
+    p_WV: [0.42, 0.12, 0.05]
+    rpy_WV: [0.0, 0.0, 0.35]
     layers:
       - {name: cortical, thickness: 0.0012, density: 1.8}
       - {name: cancellous, thickness: 0.036, density: 0.3}
