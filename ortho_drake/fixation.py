@@ -21,8 +21,9 @@ larger mean are saccades, the others fixations. Decisions, documented:
   and missed the saccades; on speed, the narrow fixation component and the wide saccade
   component separate at every headset rate: tests/test_attention.py measures it.)
 - Refit schedule: at the first sample at or after each multiple of ``refit_interval`` (in
-  sample time), on the samples of the last ``history`` seconds, a fresh fit started at the
-  speeds' 25th and 95th percentiles; classification of a sample uses
+  sample time), on the samples of the last ``history`` seconds: warm-started from the last
+  fit when that had two clusters, else a fresh fit started at the speeds' 25th and 95th
+  percentiles, every component at least 1 deg/s wide; classification of a sample uses
   the model fitted so far (a refit at a sample happens before it is classified).
 - A sample is a saccade if the saccade component is the more probable one and its speed is
   above the fixation component's mean: the saccade component is much wider, and without the
