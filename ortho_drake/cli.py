@@ -33,7 +33,7 @@ EXAMPLES = """examples:
   ortho-drake faults                                    # the fault campaign, every setting
   ortho-drake faults --only ft_dropout_0.5s,far_cortex_20mm --settings robot
   ortho-drake simulate --scenario_text "{faults: [{kind: ft_spike, start: 20, size: 100}]}"
-  ortho-drake patient --out patient
+  ortho-drake patient                                   # the plan check, the bone surface
   ortho-drake haptic-demo --scenario_file diagrams/scenarios.yaml --scenario_name haptic_schedule
   ortho-drake emulate --scenario_file diagrams/scenarios.yaml --scenario_name emulated_hardware
 
