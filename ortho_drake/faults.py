@@ -38,6 +38,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, OutputPort
 
 from ortho_drake.scenario import BoneLayer, FaultConfig, Scenario
+from ortho_drake.systems.drill_bone import layer_tops
 
 GRID = 0.001  # s: every fault acts on the 1 ms grid
 COMMAND_TIMEOUT = 0.1  # s: the control box stops an arm whose commands stopped (speedj's t)
@@ -68,18 +69,16 @@ def entry_cortex(layers: list[BoneLayer]) -> tuple[float, float, float]:
     """The entry cortex of a bone profile: (depth where it ends, thickness, m; density,
     g/cm^3). It is the first run of layers named "cortical" (a CT's profile names its layers
     so, ``patient.py``; what lies before it is soft tissue), or the first layer if none is."""
-    top, start, end, density = 0.0, None, None, 0.0
-    for layer in layers:
-        if layer.name == "cortical":
-            start = top if start is None else start
-            density = max(density, layer.density)
-        elif start is not None:
-            break
-        top += layer.thickness
-        end = top if start is not None else end
-    if start is None:
+    names = [layer.name for layer in layers]
+    if "cortical" not in names:
         return layers[0].thickness, layers[0].thickness, layers[0].density
-    return end, end - start, density
+    first = last = names.index("cortical")
+    while last + 1 < len(names) and names[last + 1] == "cortical":
+        last += 1
+    tops = layer_tops(layers)
+    start = tops[first - 1] if first else 0.0
+    return float(tops[last]), float(tops[last] - start), max(
+        layer.density for layer in layers[first:last + 1])
 
 
 def world_scenario(scenario: Scenario) -> Scenario:
