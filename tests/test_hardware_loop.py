@@ -33,6 +33,15 @@ def _wait_for(channel: str) -> str:
 
 
 WAIT_FOR_COMMAND = _wait_for("UR_ROBOT_COMMAND")
+# A one-liner that succeeds once a command with a nonzero joint velocity arrives (1 s at most):
+# the arm moves.
+WAIT_FOR_MOTION = (
+    f"import lcm, sys, time; from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command; "
+    f"l = lcm.LCM('{URL}'); got = []; end = time.monotonic() + 1.0; "
+    "l.subscribe('UR_ROBOT_COMMAND', lambda c, d: got.append("
+    "any(lcmt_ur_command.decode(d).joint_velocity))); "
+    "[l.handle_timeout(100) for _ in range(10000) if not any(got) and time.monotonic() < end]; "
+    "sys.exit(0 if any(got) else 1)")
 
 
 def _namespace_available() -> bool:
@@ -112,12 +121,13 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
         {emulate} > {tmp_path}/emulator2.log 2>&1 &
         EMULATOR=$!
         {python} -c "{_wait_for('UR_ROBOT_STATUS')}"
-        sleep 2
-        # The operator presses reset again if the arm does not move: one UDP datagram can be
-        # lost on a loaded machine (seen: the flags stayed latched with fresh streams).
-        for press in 1 2 3; do
+        sleep 1
+        # The operator presses reset and again, once a second, until the arm moves: a press
+        # counts only once the trial has seen the fresh streams (it may lag the wall clock on
+        # a loaded machine), and one UDP datagram can be lost.
+        for press in 1 2 3 4 5 6 7 8; do
             {python} -m ortho_drake.cli reset --scenario_text "{text}" >> {tmp_path}/reset.log 2>&1
-            sleep 0.5
+            {python} -c "{WAIT_FOR_MOTION}" && break
         done
         wait $HARDWARE
         STATUS=$?
