@@ -56,10 +56,21 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """u x v for 3-vectors, with numpy's operations in numpy's order (``np.cross`` costs more
+    than the rest of a gaze sample)."""
+    u0, u1, u2 = u.tolist()
+    v0, v1, v2 = v.tolist()
+    return np.array([u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0])
+
+
+_Z, _X = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
+
+
 def perturb(d: np.ndarray, a: float, b: float) -> np.ndarray:
     """The unit vector d turned by small angles a, b (rad) about two axes normal to it."""
-    e1 = _unit(np.cross(d, [0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.cross(d, [1.0, 0, 0]))
-    e2 = np.cross(d, e1)
+    e1 = _unit(_cross(d, _Z) if abs(d[2]) < 0.9 else _cross(d, _X))
+    e2 = _cross(d, e1)
     return _unit(d + a * e1 + b * e2)
 
 
