@@ -51,18 +51,23 @@ class DeltaDynamics(LeafSystem):
         self.DeclareStateOutputPort("state", group)
 
     def _step(self, context, discrete_state):
-        s = context.get_discrete_state_vector().value()
         u = self._u.Eval(context)
-        if not math.isfinite(u.sum()):
+        out = _packed_step(context.get_discrete_state_vector().value(), u, self._parameters,
+                           self.p_HTo)
+        if out.size == 0:
             raise ValueError(f"HapticPlant: non-finite input f_cmd_T = {u[:3]}, "
                              f"f_ext_T = {u[3:]} at t = {context.get_time()}")
-        discrete_state.get_mutable_vector().SetFromVector(
-            _packed_step(s, u, self._parameters, self.p_HTo))
+        discrete_state.get_mutable_vector().SetFromVector(out)
 
 
 @njit(cache=True)
 def _packed_step(s, u, parameters, p_HTo):
-    """``delta_kinematics.step`` from and to the packed state, with u = [f_cmd, f_ext]."""
+    """``delta_kinematics.step`` from and to the packed state, with u = [f_cmd, f_ext]; an
+    empty array if u is not finite (the check compiled too: a numpy call per tick costs more
+    than the step)."""
+    for i in range(6):
+        if not math.isfinite(u[i]):
+            return np.empty(0)
     theta, thetadot, p, xdot, saturated = step(s[:3], s[3:6], u[:3], u[3:], parameters)
     out = np.empty(13)
     out[:3], out[3:6], out[6:9], out[9:12] = theta, thetadot, p - p_HTo, xdot

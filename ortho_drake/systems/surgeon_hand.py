@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 import scipy.signal
+from numba import njit
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     Adder,
@@ -59,6 +60,9 @@ class HandIntent(LeafSystem):
         self._cues = self.DeclareVectorInputPort("cues", 2)
         # State: anchor a (3), push P (1), done (1), pushing (1).
         self._state = self.DeclareDiscreteState(6)
+        self._parameters = np.array([config.period, target_depth, config.grip_follow_time,
+                                     config.preferred_speed, config.push_gain,
+                                     config.force_limit, config.fade_time])
         self.DeclarePeriodicDiscreteUpdateEvent(config.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclareStateOutputPort("state", self._state)
@@ -73,23 +77,31 @@ class HandIntent(LeafSystem):
                                                               np.zeros(3)]))
 
     def _update(self, context, discrete_state):
-        cfg = self.config
-        dt = cfg.period
-        s = context.get_discrete_state(self._state).value()
-        anchor, push, done = s[:3], s[3], s[4]
-        x = self._x.Eval(context)
         attending, depth = self._cues.Eval(context)
-        if depth >= self.target_depth:
-            done = 1.0
-        pushing = attending > 0.5 and done == 0.0
-        anchor = anchor + (x - anchor) * min(dt / cfg.grip_follow_time, 1.0)
-        if pushing:
-            shortfall = cfg.preferred_speed - self._xdot.Eval(context)[2]
-            push = float(np.clip(push + cfg.push_gain * shortfall * dt, 0.0, cfg.force_limit))
-        else:
-            push = max(push - cfg.force_limit * dt / cfg.fade_time, 0.0)
-        discrete_state.set_value(self._state, np.append(anchor, (push, done, float(pushing))))
+        discrete_state.set_value(self._state, _intent_step(
+            context.get_discrete_state(self._state).value(), self._x.Eval(context),
+            self._xdot.Eval(context)[2], attending, depth, self._parameters))
 
+
+@njit(cache=True)
+def _intent_step(s, x, zdot, attending, depth, prm):
+    """One period of the intent state [anchor (3), push, done, pushing] (module docstring);
+    ``prm`` = [period, target depth, grip_follow_time, preferred_speed, push_gain,
+    force_limit, fade_time]."""
+    dt, target_depth, follow, v_pref, gain, limit, fade = prm
+    out = np.empty(6)
+    done = 1.0 if depth >= target_depth else s[4]
+    pushing = attending > 0.5 and done == 0.0
+    k = min(dt / follow, 1.0)
+    for i in range(3):
+        out[i] = s[i] + (x[i] - s[i]) * k
+    push = s[3]
+    if pushing:
+        push = min(max(push + gain * (v_pref - zdot) * dt, 0.0), limit)
+    else:
+        push = max(push - limit * dt / fade, 0.0)
+    out[3], out[4], out[5] = push, done, 1.0 if pushing else 0.0
+    return out
 
 
 def grip_force_gain(config: HandConfig) -> np.ndarray:

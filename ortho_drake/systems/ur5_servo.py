@@ -107,6 +107,19 @@ def _command(q, R_d, p_d, gains, lower, upper):
     return out
 
 
+@njit(cache=True)
+def _servo_state(q, X34, gains, lower, upper):
+    """The servo's state [command (9, ``_command``), input_fault]: zeros and input_fault 1 if
+    q or the target is not finite."""
+    out = np.zeros(10)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(X34))):
+        out[9] = 1.0
+        return out
+    out[:9] = _command(q, X34[:, :3].copy(), X34[:, 3].copy(), gains, lower,
+                       upper)
+    return out
+
+
 class Ur5CartesianServo(LeafSystem):
     """Input ports: ``q`` (6, measured joint positions, rad), ``X_WD_des`` (RigidTransform of
     the drill tip target). Output ports: ``v_cmd`` (6, rad/s, the speedj command),
@@ -156,10 +169,6 @@ class Ur5CartesianServo(LeafSystem):
                         self._lower, self._upper)
 
     def _update(self, context, discrete_state):
-        q = self._q.Eval(context)
-        X34 = self._X_des.Eval(context).GetAsMatrix34()
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(X34))):
-            discrete_state.get_mutable_vector().SetFromVector(np.r_[np.zeros(9), 1.0])
-            return
-        discrete_state.get_mutable_vector().SetFromVector(
-            np.r_[self._packed_command(q, X34), 0.0])
+        discrete_state.get_mutable_vector().SetFromVector(_servo_state(
+            self._q.Eval(context), self._X_des.Eval(context).GetAsMatrix34(), self._gains,
+            self._lower, self._upper))
