@@ -47,7 +47,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, SceneGraph
+from pydrake.geometry import SceneGraph
 from pydrake.lcm import DrakeLcm
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
@@ -107,12 +107,6 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
     instance = add_ur5(plant)
     plant.Finalize()
     plant.SetDefaultPositions(instance, q0)
-    # The arm's simple cylinders overlap at the joints: no self-contact.
-    geometries = GeometrySet()
-    for i in plant.GetBodyIndices(instance):
-        geometries.Add(plant.GetCollisionGeometriesForBody(plant.get_body(i)))
-    scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeWithin(geometries))
     omega = scenario.robot.tracking_bandwidth
     # PID with a triple closed-loop pole at -omega: the integral removes the steady tracking
     # error under the drilling load, as the CB3's velocity loop does.

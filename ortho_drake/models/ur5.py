@@ -20,6 +20,10 @@ End effector (the paper's Fig. 5b design, dimensions assumed): on ``tool0``, the
 reaction wrench) the drill body ``drill`` (0.6 kg, Ø50 x 150 mm) with a Ø3 mm, 60 mm bit; frame
 ``drill_tip`` at the bit's tip, z along the drilling axis (out of the tool).
 
+Visual geometry only, no collision geometry: the station holds nothing for the arm to touch
+(the bone's contact is the drill-bone law's) and the cylinders overlap at the joints; without
+proximity geometry the plant's step runs no geometry query (about 7 % of a trial's time).
+
 Run ``python -m ortho_drake.models.ur5`` to rewrite the shipped file (a test checks it matches).
 """
 
@@ -121,10 +125,6 @@ def _link(name: str, mass: float, com, axis_rpy: str, radius: float, length: flo
       <geometry><cylinder radius="{radius}" length="{length:.6g}"/></geometry>
       <material name="{color}"/>
     </visual>
-    <collision>
-      <origin {geometry_origin}/>
-      <geometry><cylinder radius="{radius}" length="{length:.6g}"/></geometry>
-    </collision>
   </link>
 """
 
@@ -209,9 +209,6 @@ def ur5_urdf_text() -> str:
     <visual><origin xyz="0 0 {DRILL_LENGTH + BIT_LENGTH / 2:.6g}"/>
       <geometry><cylinder radius="{BIT_RADIUS}" length="{BIT_LENGTH}"/></geometry>
       <material name="drill_white"/></visual>
-    <collision><origin xyz="0 0 {DRILL_LENGTH / 2:.6g}"/>
-      <geometry><cylinder radius="{DRILL_RADIUS}" length="{DRILL_LENGTH}"/></geometry>
-    </collision>
   </link>
   <!-- The F/T sensor reads this weld's reaction wrench (tool on the sensor face). -->
 {_fixed_joint("ft_sensor_joint", "ft_sensor", "drill", 'xyz="0 0 0"')}  <link name="drill_tip"/>

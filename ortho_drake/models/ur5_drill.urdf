@@ -22,10 +22,6 @@
       <geometry><cylinder radius="0.06" length="0.089159"/></geometry>
       <material name="ur_blue"/>
     </visual>
-    <collision>
-      <origin xyz="0 0 0.0445795"/>
-      <geometry><cylinder radius="0.06" length="0.089159"/></geometry>
-    </collision>
   </link>
   <joint name="shoulder_pan_joint" type="revolute">
     <parent link="base_link"/><child link="shoulder_link"/>
@@ -52,10 +48,6 @@
       <geometry><cylinder radius="0.054" length="0.425"/></geometry>
       <material name="ur_grey"/>
     </visual>
-    <collision>
-      <origin xyz="-0.2125 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.054" length="0.425"/></geometry>
-    </collision>
   </link>
   <joint name="shoulder_lift_joint" type="revolute">
     <parent link="shoulder_link"/><child link="upper_arm_link"/>
@@ -82,10 +74,6 @@
       <geometry><cylinder radius="0.04" length="0.39225"/></geometry>
       <material name="ur_blue"/>
     </visual>
-    <collision>
-      <origin xyz="-0.196125 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.04" length="0.39225"/></geometry>
-    </collision>
   </link>
   <joint name="elbow_joint" type="revolute">
     <parent link="upper_arm_link"/><child link="forearm_link"/>
@@ -112,10 +100,6 @@
       <geometry><cylinder radius="0.035" length="0.10915"/></geometry>
       <material name="ur_grey"/>
     </visual>
-    <collision>
-      <origin xyz="0 0 0.054575"/>
-      <geometry><cylinder radius="0.035" length="0.10915"/></geometry>
-    </collision>
   </link>
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link"/><child link="wrist_1_link"/>
@@ -142,10 +126,6 @@
       <geometry><cylinder radius="0.035" length="0.09465"/></geometry>
       <material name="ur_blue"/>
     </visual>
-    <collision>
-      <origin xyz="0 0 0.047325"/>
-      <geometry><cylinder radius="0.035" length="0.09465"/></geometry>
-    </collision>
   </link>
   <joint name="wrist_2_joint" type="revolute">
     <parent link="wrist_1_link"/><child link="wrist_2_link"/>
@@ -172,10 +152,6 @@
       <geometry><cylinder radius="0.032" length="0.0823"/></geometry>
       <material name="ur_grey"/>
     </visual>
-    <collision>
-      <origin xyz="0 0 0.04115"/>
-      <geometry><cylinder radius="0.032" length="0.0823"/></geometry>
-    </collision>
   </link>
   <joint name="wrist_3_joint" type="revolute">
     <parent link="wrist_2_link"/><child link="wrist_3_link"/>
@@ -223,9 +199,6 @@
     <visual><origin xyz="0 0 0.18"/>
       <geometry><cylinder radius="0.0015" length="0.06"/></geometry>
       <material name="drill_white"/></visual>
-    <collision><origin xyz="0 0 0.075"/>
-      <geometry><cylinder radius="0.025" length="0.15"/></geometry>
-    </collision>
   </link>
   <!-- The F/T sensor reads this weld's reaction wrench (tool on the sensor face). -->
   <joint name="ft_sensor_joint" type="fixed">
