@@ -96,6 +96,13 @@ def checked_sample(t: float, last_t: float | None, direction, valid: bool) -> np
     return d / norm
 
 
+def most_likely_component(model: GaussianMixture, x: float) -> int:
+    """``model.predict([[x]])[0]`` without its input checks, which cost three times the
+    prediction at every gaze sample: the same computation (scikit-learn's weighted log
+    probabilities, their argmax) on an array that is already valid."""
+    return int(model._estimate_weighted_log_prob(np.array([[float(x)]])).argmax(axis=1)[0])
+
+
 class OnlineFixationSegmenter:
     """Classifies gaze samples one at a time (see the module docstring)."""
 
@@ -150,8 +157,8 @@ class OnlineFixationSegmenter:
             return SACCADE if speed > cfg.fallback_threshold else FIXATION
         if x <= self.fixation_mean:
             return FIXATION
-        component = int(self.model.predict(np.array([[x]]))[0])
-        return SACCADE if component == self.saccade_component else FIXATION
+        return SACCADE if most_likely_component(self.model, x) == self.saccade_component \
+            else FIXATION
 
     def _refit(self) -> None:
         cfg = self.config

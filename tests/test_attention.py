@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from sklearn.metrics import cohen_kappa_score
+from sklearn.mixture import GaussianMixture
 
 from ortho_drake.attention_pipeline import run_gaze_only
 from ortho_drake.fixation import (
@@ -12,6 +13,7 @@ from ortho_drake.fixation import (
     AttentionLevel,
     OnlineFixationSegmenter,
     allocation_weight,
+    most_likely_component,
     segment_fixations,
 )
 from ortho_drake.gaze_behavior import TRUTH_FIXATION
@@ -156,6 +158,20 @@ def test_gmm_refits_on_schedule_and_detects_a_single_cluster():
         d = d + (rng.normal(0, 0.1, 3) if k % 9 == 0 else rng.normal(0, 0.002, 3))
         seg.push(k / 30.0, d, True)
     assert not seg.single_cluster
+
+
+def test_the_segmenters_prediction_is_scikit_learns():
+    # Fixation and saccade speeds (deg/s), as the segmenter fits them; every speed from 0 to
+    # 600 deg/s and the boundary between the clusters, where a different computation of the
+    # log probabilities would first disagree.
+    rng = np.random.default_rng(3)
+    speeds = np.r_[rng.gamma(4.0, 2.5, 500), rng.normal(180.0, 60.0, 80)][:, None]
+    model = GaussianMixture(2, reg_covar=1.0, random_state=0).fit(speeds)
+    xs = np.r_[np.linspace(0.0, 600.0, 6001), rng.uniform(20.0, 80.0, 2000)]
+    ours = [most_likely_component(model, x) for x in xs]
+    theirs = model.predict(xs[:, None])
+    assert np.array_equal(ours, theirs)
+    assert 0 < np.sum(theirs == theirs[0]) < len(xs)  # both components win somewhere
 
 
 def test_the_gmm_finds_two_clusters_on_the_surgeons_gaze_and_keeps_them():
