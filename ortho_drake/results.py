@@ -87,7 +87,13 @@ class ResultsTable:
         self.rows: dict[str, dict] = {}
         if self.path.exists():
             with open(self.path, newline="") as f:
-                for row in csv.DictReader(f):
+                reader = csv.DictReader(f)
+                if "key" not in (reader.fieldnames or []):
+                    raise ResultsError(
+                        f"{self.path}: not a table of trials by key (no 'key' column: an "
+                        "earlier version's output, or another file); give another --out, or "
+                        "--fresh to replace it")
+                for row in reader:
                     try:
                         parsed = {k: _parse(k, v) for k, v in row.items()}
                     except (ValueError, TypeError) as e:

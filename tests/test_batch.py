@@ -123,6 +123,15 @@ def test_an_unreadable_table_says_which_row(tmp_path):
         ResultsTable(tmp_path, s)
 
 
+def test_a_table_without_keys_is_refused_by_name(tmp_path):
+    # An earlier version's study folder: its trials.csv has no key column and no scenario.yaml.
+    (tmp_path / "trials.csv").write_text("participant,setting,seed\n0,robot,1\n")
+    with pytest.raises(ResultsError, match=r"trials.csv: not a table of trials by key \(no "
+                                           r"'key' column"):
+        ResultsTable(tmp_path, dump_scenario(load_scenario()))
+    assert ResultsTable(tmp_path, dump_scenario(load_scenario()), fresh=True).rows == {}
+
+
 def test_the_scheduler_comes_from_the_option_or_dask_config(monkeypatch):
     assert scheduler_address("tcp://127.0.0.1:9") == "tcp://127.0.0.1:9"
     with dask.config.set({"scheduler-address": "tcp://127.0.0.1:8786"}):  # DASK_SCHEDULER_ADDRESS

@@ -143,6 +143,9 @@ def _cases(tmp_path):
         "another scenario's folder": (["study", "--out", _other_study(tmp_path)],
                                       "holds trials of another base scenario (its scenario.yaml "
                                       "differs from this run's); give another --out, or --fresh"),
+        "an earlier version's folder": (["study", "--out", _keyless_study(tmp_path)],
+                                        "trials.csv: not a table of trials by key (no 'key' "
+                                        "column"),
     }
 
 
@@ -150,6 +153,13 @@ def _spec(tmp_path, text: str) -> str:
     path = tmp_path / "spec.yaml"
     path.write_text(text)
     return str(path)
+
+
+def _keyless_study(tmp_path) -> str:
+    folder = tmp_path / "keyless_study"
+    folder.mkdir()
+    (folder / "trials.csv").write_text("participant,setting,seed\n0,robot,1\n")
+    return str(folder)
 
 
 def _other_study(tmp_path) -> str:
@@ -171,7 +181,7 @@ CASES = ("yaml syntax", "unknown key", "out of range", "missing scenario file",
          "sweep: value out of range", "sweep: a drawn field", "sweep: bad --vary",
          "sweep: spec", "ct: missing file", "ct: layers given too",
          "ct: plan breaches the pedicle",
-         "fiducials: collinear", "another scenario's folder")
+         "fiducials: collinear", "another scenario's folder", "an earlier version's folder")
 
 
 @pytest.mark.parametrize("case", CASES)
