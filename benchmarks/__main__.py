@@ -52,16 +52,16 @@ def machine() -> dict:
 def bare_reference(scenario) -> object:
     """The UR5 plant at the trial's 1 ms step with its C++ joint controller and a constant
     command: no Python system at all (what the full Diagram's cost is compared with)."""
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, Saturation
 
     from ortho_drake.geometry import task_geometry
     from ortho_drake.models.ur5 import EFFORT_LIMITS, add_ur5, kinematic_ur5
+    from ortho_drake.station import add_ur5_plant
     from ortho_drake.systems.ur5_joint_controller import JointController
 
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, scenario.robot.time_step)
+    plant, _ = add_ur5_plant(builder, scenario.robot.time_step)
     instance = add_ur5(plant)
     plant.Finalize()
     q0 = task_geometry(scenario).q0

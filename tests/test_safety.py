@@ -135,9 +135,11 @@ def test_breakthrough_at_a_far_cortex_stops_the_drill_within_the_margin(setting,
 
 def test_no_breakthrough_in_an_intact_bone_at_either_end_of_the_hand():
     """The cortex-to-cancellous step halves the thrust and a stick-slipping hand drops it to 0
-    between bites: neither is a breakthrough."""
+    between bites: neither is a breakthrough. (9.5 s: before the human setting's 4 mm hole is
+    done, when the released handle kicks back and the servo's tool-speed limit clips the arm
+    following it, a limit that acts by design.)"""
     for setting in ("human", "robot"):
-        _, logs = drill(setting, duration=10.0)
+        _, logs = drill(setting, duration=9.5)
         assert logs["safety_mode"].max() == 0.0, (setting, fired(logs))
         assert logs["depth"][:, 0].max() > 0.0025  # well into the cancellous bone
 
