@@ -108,16 +108,21 @@ def _command(q, R_d, p_d, gains, lower, upper):
 
 
 @njit(cache=True)
-def _servo_state(q, X34, gains, lower, upper):
+def _servo_state(q, R_d, p_d, gains, lower, upper):
     """The servo's state [command (9, ``_command``), input_fault]: zeros and input_fault 1 if
-    q or the target is not finite."""
+    q or the target (R_d, p_d) is not finite."""
     out = np.zeros(10)
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(X34))):
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(R_d)) and np.all(np.isfinite(p_d))):
         out[9] = 1.0
         return out
-    out[:9] = _command(q, X34[:, :3].copy(), X34[:, 3].copy(), gains, lower,
-                       upper)
+    out[:9] = _command(q, R_d, p_d, gains, lower, upper)
     return out
+
+
+def _target(X_WD_des: RigidTransform) -> tuple[np.ndarray, np.ndarray]:
+    """(R_d, p_d) of the target as the contiguous arrays the compiled servo takes."""
+    X34 = X_WD_des.GetAsMatrix34()
+    return X34[:, :3].copy(), X34[:, 3].copy()
 
 
 class Ur5CartesianServo(LeafSystem):
@@ -160,15 +165,11 @@ class Ur5CartesianServo(LeafSystem):
     def command(self, q: np.ndarray, X_WD_des: RigidTransform) -> tuple[np.ndarray, bool]:
         """The limited joint-velocity command for measured q and the target, and whether the
         joint speed limit scaled it."""
-        out = self._packed_command(np.asarray(q, float), X_WD_des.GetAsMatrix34())
+        out = _command(np.asarray(q, float), *_target(X_WD_des), self._gains, self._lower,
+                       self._upper)
         return out[:6], bool(out[6])
-
-    def _packed_command(self, q: np.ndarray, X34: np.ndarray) -> np.ndarray:
-        """[u (6), velocity_limited, joint_limited, tool_speed_limited]."""
-        return _command(q, np.ascontiguousarray(X34[:, :3]), X34[:, 3].copy(), self._gains,
-                        self._lower, self._upper)
 
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector().SetFromVector(_servo_state(
-            self._q.Eval(context), self._X_des.Eval(context).GetAsMatrix34(), self._gains,
+            self._q.Eval(context), *_target(self._X_des.Eval(context)), self._gains,
             self._lower, self._upper))
