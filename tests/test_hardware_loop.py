@@ -23,25 +23,24 @@ HARDWARE = (f"hardware: {{ur5: {{driver: lcm, lcm_url: '{URL}', status_timeout: 
             "ft: {driver: netft, address: 127.0.0.1, port: 49152, timeout: 0.1}}")
 
 
-def _wait_for(channel: str) -> str:
-    """A Python one-liner that returns once a message arrives on ``channel`` (60 s at most):
-    the script waits for the processes themselves, not for fixed times that a slow machine
-    overruns."""
-    return (f"import lcm; l = lcm.LCM('{URL}'); got = []; "
-            f"l.subscribe('{channel}', lambda c, d: got.append(1)); "
-            "[l.handle_timeout(100) for _ in range(600) if not got]")
+def _wait_for(channel: str, accept: str = "True", seconds: float = 60.0) -> str:
+    """A Python one-liner that exits 0 once a message arrives on ``channel`` for which
+    ``accept`` (an expression in the message's bytes ``d``) holds, 1 after ``seconds``
+    without one: the script waits for the processes themselves, not for fixed times that a
+    slow machine overruns."""
+    return ("import lcm, sys, time; from ortho_drake.lcmtypes.drake_ur_driver import "
+            f"lcmt_ur_command; l = lcm.LCM('{URL}'); got = []; "
+            f"end = time.monotonic() + {seconds}; "
+            f"l.subscribe('{channel}', lambda c, d: got.append({accept})); "
+            "[l.handle_timeout(100) for _ in range(100000) "
+            "if not any(got) and time.monotonic() < end]; "
+            "sys.exit(0 if any(got) else 1)")
 
 
 WAIT_FOR_COMMAND = _wait_for("UR_ROBOT_COMMAND")
-# A one-liner that succeeds once a command with a nonzero joint velocity arrives (1 s at most):
-# the arm moves.
-WAIT_FOR_MOTION = (
-    f"import lcm, sys, time; from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command; "
-    f"l = lcm.LCM('{URL}'); got = []; end = time.monotonic() + 1.0; "
-    "l.subscribe('UR_ROBOT_COMMAND', lambda c, d: got.append("
-    "any(lcmt_ur_command.decode(d).joint_velocity))); "
-    "[l.handle_timeout(100) for _ in range(10000) if not any(got) and time.monotonic() < end]; "
-    "sys.exit(0 if any(got) else 1)")
+# The arm moves: a command with a nonzero joint velocity (1 s at most).
+WAIT_FOR_MOTION = _wait_for("UR_ROBOT_COMMAND",
+                            "any(lcmt_ur_command.decode(d).joint_velocity)", 1.0)
 
 
 def _namespace_available() -> bool:
