@@ -11,6 +11,7 @@ from ortho_drake.fixation import (
     INVALID,
     SACCADE,
     AttentionLevel,
+    FixationPipeline,
     OnlineFixationSegmenter,
     allocation_weight,
     most_likely_component,
@@ -19,6 +20,7 @@ from ortho_drake.fixation import (
 from ortho_drake.gaze_behavior import TRUTH_FIXATION
 from ortho_drake.scenario import AttentionConfig, SegmenterConfig, load_scenario
 from ortho_drake.scene import label_id
+from ortho_drake.systems.gaze_sample import sample_period
 from ortho_drake.systems.weight import AllocationWeight
 
 
@@ -50,7 +52,13 @@ def test_plain_function_and_system_give_the_same_mask():
     offline = segment_fixations(g[:, 0], g[:, 6:9], g[:, 1] > 0.5, s.segmenter, seed=s.seed)
     online = {round(c[0], 9): c[1] for c in logs["classified"]}
     system = np.array([online[round(t, 9)] for t in g[:, 0] if round(t, 9) in online])
-    assert len(system) >= len(g) - 1
+    # Only the last samples may lack their class: those still inside the event filters when
+    # the run ends, each also one poll of the ray caster and one of the segmenter behind.
+    period = sample_period(s.eye_tracker.rate)
+    latency = FixationPipeline(s.segmenter).delays(period)["any"] + 2 / s.segmenter.poll_rate
+    classified = np.array([round(t, 9) in online for t in g[:, 0]])
+    assert np.all(classified[:len(system)]), "a sample inside the run has no class"
+    assert np.all(g[~classified, 0] > 20.0 - latency), g[~classified, 0]
     np.testing.assert_array_equal(offline[:len(system)], system)
     # Gaze points + eye positions give the same classes as directions.
     eye = g[:, 3:6] - g[:, 6:9]  # any point on each ray minus its direction

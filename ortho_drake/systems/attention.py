@@ -49,24 +49,23 @@ class FixationSegmenter(LeafSystem):
         self._algo = self.DeclareAbstractState(AbstractValue.Make(SharedHandle()))
         self._out = self.DeclareDiscreteState(np.array([-np.inf, INVALID, -1.0, 0.0]))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / config.poll_rate, 0.0, self._poll)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / config.poll_rate, 0.0, self._poll)
         self.DeclareStateOutputPort("classified", self._out)
 
     def _reset(self, context, state):
         state.get_mutable_abstract_state(self._algo).set_value(
             SharedHandle(_Queued(FixationPipeline(self.config, self.seed))))
 
-    def _poll(self, context, state):
+    def _poll(self, context, discrete_state):
         gaze = self._gaze.Eval(context)
-        algo = state.get_abstract_state(self._algo).get_value().obj
+        algo = context.get_abstract_state(self._algo).get_value().obj
         if gaze[0] > algo.last_in:
             algo.last_in = float(gaze[0])
             algo.queue.extend(algo.pipeline.push(float(gaze[0]), gaze[6:9], gaze[1] > 0.5,
                                                  int(gaze[2])))
         if algo.queue:
             s = algo.queue.popleft()
-            state.get_mutable_discrete_state(self._out).set_value(
-                np.array([s.t, s.cls, s.label, float(s.valid)]))
+            discrete_state.set_value(self._out, np.array([s.t, s.cls, s.label, float(s.valid)]))
 
 
 class AttentionEstimator(LeafSystem):
@@ -85,8 +84,8 @@ class AttentionEstimator(LeafSystem):
         self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
         # Half a poll period after the segmenter, rounded down to the 1 ms grid.
         period_ms = round(1000.0 / poll_rate)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_ms / 1000.0,
-                                                    (period_ms // 2) / 1000.0, self._poll)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_ms / 1000.0, (period_ms // 2) / 1000.0,
+                                                self._poll)
         self.DeclareVectorOutputPort("alpha", 1, lambda c, o: o.SetAtIndex(
             0, c.get_discrete_state(self._out).value()[2]), {self.xd_ticket()})
         self.DeclareVectorOutputPort("alpha_raw", 1, lambda c, o: o.SetAtIndex(
@@ -96,11 +95,11 @@ class AttentionEstimator(LeafSystem):
         state.get_mutable_abstract_state(self._algo).set_value(
             SharedHandle(AttentionLevel(self.config, self.max_gap)))
 
-    def _poll(self, context, state):
+    def _poll(self, context, discrete_state):
         t, cls, label, valid = self._in.Eval(context)
         last_t = context.get_discrete_state(self._out).value()[0]
         if not t > last_t:
             return
-        algo = state.get_abstract_state(self._algo).get_value().obj
+        algo = context.get_abstract_state(self._algo).get_value().obj
         alpha, alpha_bar = algo.push(float(t), valid > 0.5, cls == 0 and is_surgery(int(label)))
-        state.get_mutable_discrete_state(self._out).set_value(np.array([t, alpha, alpha_bar]))
+        discrete_state.set_value(self._out, np.array([t, alpha, alpha_bar]))

@@ -1,13 +1,13 @@
 """A handle for a Python algorithm object kept in a Drake context's abstract state.
 
-Drake copies abstract state values (pydrake deep-copies Python objects) whenever it prepares an
-unrestricted update, which for a gaze pipeline polling at 250 Hz means deep-copying GMM
-histories and ray-casting scenes hundreds of times a second. A ``SharedHandle`` copies as
-itself: the context holds the algorithm by reference. The systems using it re-create the object
-in an initialization event, so every simulation starts from the scenario's state and seed; the
-price is that two simulations must not share one context's handle at the same time (each study
-worker builds its own Diagram).
-"""
+Drake copies abstract state values (pydrake deep-copies Python objects) whenever it clones a
+context or prepares an unrestricted update, which would mean deep-copying GMM histories and
+ray-casting scenes. A ``SharedHandle`` copies as itself: the context holds the algorithm by
+reference, and the systems' periodic discrete updates (which write only their discrete state)
+advance the object in place. The systems using it re-create the object in an initialization
+event, so every simulation starts from the scenario's state and seed; the price is that two
+simulations must not share one context's handle at the same time (each study worker builds its
+own Diagram), and that a saved copy of a context does not hold the object's past."""
 
 from __future__ import annotations
 

@@ -39,7 +39,7 @@ class SurgeonGaze(LeafSystem):
         self._eye = self.DeclareDiscreteState(placeholder)
         self._truth = self.DeclareDiscreteState(np.array([-1.0, TRUTH_BLINK, -1.0, 0.0]))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareStateOutputPort("eye", self._eye)
         self.DeclareStateOutputPort("truth", self._truth)
 
@@ -47,10 +47,10 @@ class SurgeonGaze(LeafSystem):
         state.get_mutable_abstract_state(self._behavior).set_value(
             SharedHandle(GazeBehavior(self.scenario, self.scene, self.seed)))
 
-    def _update(self, context, state):
-        behavior = state.get_abstract_state(self._behavior).get_value().obj
+    def _update(self, context, discrete_state):
+        behavior = context.get_abstract_state(self._behavior).get_value().obj
         eye, truth = behavior.sample(context.get_time(),
                                      self._distracted.Eval(context)[0] > 0.5,
                                      self._x.Eval(context))
-        state.get_mutable_discrete_state(self._eye).set_value(eye)
-        state.get_mutable_discrete_state(self._truth).set_value(truth)
+        discrete_state.set_value(self._eye, eye)
+        discrete_state.set_value(self._truth, truth)
