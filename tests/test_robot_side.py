@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
@@ -20,7 +20,7 @@ from ortho_drake.geometry import plan_rotation, task_frame, task_geometry, verte
 from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
 from ortho_drake.scenario import PatientConfig, Scenario, ScenarioError, load_scenario
 from ortho_drake.station import add_ur5_hardware
-from ortho_drake.systems.affine_map import HapticToRobotMap
+from ortho_drake.systems.affine_map import HapticToRobotMap, pose_vector
 from ortho_drake.systems.drill_bone import feed_for_thrust, layer_at, thrust_steady
 from ortho_drake.systems.ft_sensor import FtToTaskForce
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
@@ -42,22 +42,35 @@ def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
     np.testing.assert_allclose(p1 - p0, 0.001 * axis, atol=1e-15)
     lateral = geometry.p_WD(np.array([0.003, 0.0, 0.0])) - p0
     assert abs(lateral @ axis) < 1e-15 and np.linalg.norm(lateral) == pytest.approx(0.001)
-    # The same through the system's ports, as eq. 3 with homogeneous coordinates.
+    # The same through the Diagram's ports (Drake's C++ AffineSystem), as eq. 3 with
+    # homogeneous coordinates, at random handle positions across the device's workspace.
     ctx = amap.CreateDefaultContext()
-    x = np.array([0.002, -0.001, 0.004])
-    amap.GetInputPort("x_T").FixValue(ctx, x)
     X_VT = RigidTransform(plan_rotation(patient.d_V), 3.0 * np.asarray(patient.p_VE))
-    h = vertebra_pose(patient).GetAsMatrix4() @ np.diag([1, 1, 1, 3.0]) @ \
-        X_VT.GetAsMatrix4() @ np.r_[x, 1.0]
-    np.testing.assert_allclose(amap.GetOutputPort("p_WD_des").Eval(ctx), h[:3] / h[3],
-                               atol=1e-15)
+    eq3 = vertebra_pose(patient).GetAsMatrix4() @ np.diag([1, 1, 1, 3.0]) @ X_VT.GetAsMatrix4()
+    rng = np.random.default_rng(3)
+    for x in rng.uniform(-0.08, 0.08, size=(50, 3)):
+        amap.GetInputPort("x_T").FixValue(ctx, x)
+        h = eq3 @ np.r_[x, 1.0]
+        np.testing.assert_allclose(amap.GetOutputPort("p_WD_des").Eval(ctx), h[:3] / h[3],
+                                   rtol=0, atol=1e-15)
+        X = amap.GetOutputPort("X_WD_des").Eval(ctx)
+        np.testing.assert_array_equal(X[:9], geometry.R_WD0.matrix().ravel(order="F"))
+        np.testing.assert_array_equal(X[9:], amap.GetOutputPort("p_WD_des").Eval(ctx))
+
+
+def test_a_pose_vector_is_the_pose_column_by_column():
+    X = RigidTransform(RollPitchYaw(0.3, -0.2, 1.1), [0.1, -0.2, 0.3])
+    v = pose_vector(X)
+    np.testing.assert_array_equal(v[:3], X.rotation().col(0))
+    np.testing.assert_array_equal(v[6:9], X.rotation().col(2))
+    np.testing.assert_array_equal(v[9:], X.translation())
 
 
 def _servo_rig(scenario, X_target):
     builder = DiagramBuilder()
     ur5 = add_ur5_hardware(builder, scenario, task_geometry(scenario).q0)
     servo = builder.AddSystem(Ur5CartesianServo(scenario.robot, scenario.safety))
-    target = builder.AddSystem(ConstantValueSource(AbstractValue.Make(X_target)))
+    target = builder.AddSystem(ConstantVectorSource(pose_vector(X_target)))
     builder.Connect(target.get_output_port(), servo.GetInputPort("X_WD_des"))
     builder.Connect(ur5.q_port, servo.GetInputPort("q"))
     builder.Connect(servo.GetOutputPort("v_cmd"), ur5.speedj.GetInputPort("v_cmd"))
@@ -302,7 +315,6 @@ def test_speedj_ramp_in_cpp_equals_its_python_reference():
 def test_servo_holds_the_arm_while_its_inputs_are_not_finite():
     """No status from a real arm yet (q NaN) or a broken target: zero joint velocity, flagged,
     and the servo runs on once the inputs are good again."""
-    from pydrake.common.value import AbstractValue
 
     s = load_scenario()
     geometry = task_geometry(s)
@@ -310,7 +322,7 @@ def test_servo_holds_the_arm_while_its_inputs_are_not_finite():
     sim = Simulator(servo)
     ctx = sim.get_mutable_context()
     target = RigidTransform(geometry.R_WD0, geometry.X_WT.translation() + [0.0, 0.0, 0.01])
-    servo.GetInputPort("X_WD_des").FixValue(ctx, AbstractValue.Make(target))
+    servo.GetInputPort("X_WD_des").FixValue(ctx, pose_vector(target))
     for k, (q, fault) in enumerate(((np.full(6, np.nan), 1.0), (geometry.q0, 0.0))):
         servo.GetInputPort("q").FixValue(ctx, q)
         sim.AdvanceTo((k + 0.5) * s.robot.servo_period)  # one servo sample

@@ -37,11 +37,11 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from ortho_drake.scenario import RobotConfig, SafetyConfig
+from ortho_drake.systems.affine_map import POSE_SIZE, pose_vector
 from ortho_drake.systems.safety import limit_joint_command
 from ortho_drake.ur5_fk import tip_pose_jacobian
 
@@ -119,18 +119,18 @@ def _servo_state(q, R_d, p_d, gains, lower, upper):
     return out
 
 
-def _target(X_WD_des: RigidTransform) -> tuple[np.ndarray, np.ndarray]:
-    """(R_d, p_d) of the target as the contiguous arrays the compiled servo takes."""
-    X34 = X_WD_des.GetAsMatrix34()
-    return X34[:, :3].copy(), X34[:, 3].copy()
+def _target(X_WD_des: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R_d, p_d) of the target's ``pose_vector`` as the contiguous arrays the compiled servo
+    takes."""
+    return X_WD_des[:9].reshape((3, 3), order="F").copy(), X_WD_des[9:].copy()
 
 
 class Ur5CartesianServo(LeafSystem):
-    """Input ports: ``q`` (6, measured joint positions, rad), ``X_WD_des`` (RigidTransform of
-    the drill tip target). Output ports: ``v_cmd`` (6, rad/s, the speedj command),
-    ``velocity_limited`` (1), ``robot_limits`` (2: the supervisor's joint-position and
-    tool-speed limits clipped it, ``systems/safety.py``) and ``input_fault`` (1), held between
-    servo samples.
+    """Input ports: ``q`` (6, measured joint positions, rad), ``X_WD_des`` (12, the drill tip
+    target as ``affine_map.pose_vector``: R column by column, then p). Output ports: ``v_cmd``
+    (6, rad/s, the speedj command), ``velocity_limited`` (1), ``robot_limits`` (2: the
+    supervisor's joint-position and tool-speed limits clipped it, ``systems/safety.py``) and
+    ``input_fault`` (1), held between servo samples.
 
     The Jacobian and the tip pose come from the controller's own kinematic model of the arm
     (the compiled DH chain, ``ortho_drake/ur5_fk.py``) evaluated at the measured q, never from
@@ -148,8 +148,7 @@ class Ur5CartesianServo(LeafSystem):
         self._lower = np.array(safety.joint_lower, dtype=float)
         self._upper = np.array(safety.joint_upper, dtype=float)
         self._q = self.DeclareVectorInputPort("q", 6)
-        self._X_des = self.DeclareAbstractInputPort(
-            "X_WD_des", AbstractValue.Make(RigidTransform()))
+        self._X_des = self.DeclareVectorInputPort("X_WD_des", POSE_SIZE)
         # v_cmd (6), velocity limited, joint limited, tool speed limited, input fault.
         self._state = self.DeclareDiscreteState(10)
         self.DeclarePeriodicDiscreteUpdateEvent(config.servo_period, 0.0, self._update)
@@ -165,8 +164,8 @@ class Ur5CartesianServo(LeafSystem):
     def command(self, q: np.ndarray, X_WD_des: RigidTransform) -> tuple[np.ndarray, bool]:
         """The limited joint-velocity command for measured q and the target, and whether the
         joint speed limit scaled it."""
-        out = _command(np.asarray(q, float), *_target(X_WD_des), self._gains, self._lower,
-                       self._upper)
+        out = _command(np.asarray(q, float), *_target(pose_vector(X_WD_des)), self._gains,
+                       self._lower, self._upper)
         return out[:6], bool(out[6])
 
     def _update(self, context, discrete_state):
