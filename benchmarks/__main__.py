@@ -11,8 +11,8 @@ Figures (median of repeats, with min and max):
 3. GMM refit time at the configured history, 30 Hz and 90 Hz gaze;
 4. ray cast per gaze sample against the default scene, with its triangle count;
 5. study throughput, trials per minute with 1 worker and with 2 (a short study).
-With ``--timers``, the cost of every Python system callback per simulated millisecond
-(benchmarks/timers.py).
+With ``--timers``, the cost of every Python system callback per simulated millisecond, in all
+and its own, and what the rest of the trial costs (benchmarks/timers.py).
 Targets (2-core machine): cost <= 3x the bare reference, 1000 steps per simulated second;
 1 kHz path p99 <= 100 us;
 GMM refit <= 5 ms; ray cast <= 200 us on >= 20k triangles; 2 workers >= 1.8x 1 worker.
@@ -111,8 +111,10 @@ def real_time_factor(duration: float, repeats: int) -> dict:
             "simulator_steps_per_simulated_s": steps}
 
 
-def callback_costs(duration: float) -> list[dict]:
-    """The timer harness on one shared-control trial (benchmarks/timers.py)."""
+def callback_costs(duration: float) -> dict:
+    """The timer harness on one shared-control trial (benchmarks/timers.py): the trial's cost,
+    the Python callbacks' own share of it, the rest (Drake's C++ systems and its per-step work,
+    and the calls into the callbacks), and the table of callbacks."""
     from benchmarks import timers
 
     timers.install()
@@ -120,8 +122,14 @@ def callback_costs(duration: float) -> list[dict]:
     from ortho_drake.trial import build_trial, simulate_trial
 
     s = load_scenario(scenario_text="{setting: shared}")
-    simulate_trial(build_trial(s), s, duration)
-    return timers.table(duration)
+    trial = build_trial(s)
+    t0 = time.perf_counter()
+    simulate_trial(trial, s, duration)
+    trial_us = (time.perf_counter() - t0) / duration * 1e3
+    table = timers.table(duration)
+    python_us = sum(row["own_us_per_sim_ms"] for row in table)
+    return {"trial_us_per_sim_ms": trial_us, "python_own_us_per_sim_ms": python_us,
+            "rest_us_per_sim_ms": trial_us - python_us, "callbacks": table}
 
 
 def interaction_path(ticks: int) -> dict:

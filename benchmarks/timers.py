@@ -17,13 +17,15 @@ MODULES = ("haptic_plant", "shared_impedance", "drill_bone", "ft_sensor", "ur5_s
 PREFIXES = ("_step", "_update", "_calc", "_poll")
 
 totals: dict[str, float] = collections.defaultdict(float)
+own: dict[str, float] = collections.defaultdict(float)  # less the nested callbacks' time
 calls: collections.Counter = collections.Counter()
+_nested: list[float] = []  # per open callback, the time of the callbacks inside it
 
 
 def install() -> None:
     """Wraps every event and output callback (``_step``, ``_update``, ``_calc*``, ``_poll``)
-    of the project's LeafSystems with a timer. Nested calls (an output evaluated inside an
-    update) count in both."""
+    of the project's LeafSystems with a timer. A callback's total includes the callbacks nested
+    in it (an output evaluated inside an update); its own time does not."""
     for name in MODULES:
         module = importlib.import_module(f"ortho_drake.systems.{name}")
         for cls_name, cls in inspect.getmembers(module, inspect.isclass):
@@ -37,17 +39,24 @@ def install() -> None:
 def _timed(function, key: str):
     @functools.wraps(function)
     def timed(*args, **kwargs):
+        _nested.append(0.0)
         t0 = time.perf_counter()
         try:
             return function(*args, **kwargs)
         finally:
-            totals[key] += time.perf_counter() - t0
+            elapsed = time.perf_counter() - t0
+            totals[key] += elapsed
+            own[key] += elapsed - _nested.pop()
+            if _nested:
+                _nested[-1] += elapsed
             calls[key] += 1
     return timed
 
 
 def table(simulated: float) -> list[dict]:
-    """Per callback: microseconds per simulated millisecond and calls per simulated second."""
+    """Per callback: microseconds per simulated millisecond, in all and its own (without the
+    callbacks nested in it), and calls per simulated second; the own times sort the table."""
     return [{"callback": key, "us_per_sim_ms": totals[key] / simulated * 1e3,
+             "own_us_per_sim_ms": own[key] / simulated * 1e3,
              "calls_per_s": calls[key] / simulated}
-            for key in sorted(totals, key=lambda k: -totals[k])]
+            for key in sorted(totals, key=lambda k: -own[k])]
