@@ -133,19 +133,25 @@ def callback_costs(duration: float) -> dict:
 
 
 def interaction_path(ticks: int) -> dict:
-    """One 1 kHz tick of the path: the controller's discrete update (eq. 9 with the feedback
-    filter), the weight (eq. 2) and the affine map (eq. 3), with inputs that change each tick."""
-    from ortho_drake.fixation import allocation_weight
+    """One 1 kHz tick of the path, each stage the system the trial runs, with inputs that
+    change each tick: the weight (eq. 2, C++ ``AllocationWeight``) evaluated, the
+    controller's discrete update (eq. 9 with the feedback filter, C++) forced, and the affine
+    map (eq. 3, C++ ``HapticToRobotMap``) evaluated; the inputs written from Python."""
     from ortho_drake.geometry import task_geometry
     from ortho_drake.scenario import Scenario
+    from ortho_drake.systems.affine_map import HapticToRobotMap
     from ortho_drake.systems.shared_impedance import SharedImpedanceController
+    from ortho_drake.systems.weight import AllocationWeight
 
     s = Scenario()
     ctrl = SharedImpedanceController(s.haptic)
-    geometry = task_geometry(s)
-    cc = ctrl.CreateDefaultContext()
+    weight, amap = AllocationWeight(s.attention), HapticToRobotMap(task_geometry(s))
+    cc, wc, mc = (system.CreateDefaultContext() for system in (ctrl, weight, amap))
     ports = [ctrl.GetInputPort(n) for n in ("w", "f_sensor_T", "x_T", "xdot_T")]
     values = [p.FixValue(cc, np.zeros(p.size())) for p in ports]  # updated in place below
+    alpha = weight.get_input_port().FixValue(wc, [0.0])
+    x_map = amap.get_input_port().FixValue(mc, np.zeros(3))
+    w_port, p_port = weight.get_output_port(), amap.GetOutputPort("X_WD_des")
     discrete = ctrl.AllocateDiscreteVariables()
     rng = np.random.default_rng(0)
     xs = rng.normal(0, 1e-3, (ticks, 3))
@@ -153,11 +159,13 @@ def interaction_path(ticks: int) -> dict:
     for k in range(ticks):
         x = xs[k]
         t0 = time.perf_counter()
-        w = allocation_weight(0.6 + 1e-6 * k, s.attention.alpha0, s.attention.alpha1)
-        values[0].GetMutableData().get_mutable_value().SetAtIndex(0, w)
+        alpha.GetMutableData().get_mutable_value().SetAtIndex(0, 0.6 + 1e-6 * k)
+        w = w_port.Eval(wc)
+        values[0].GetMutableData().get_mutable_value().SetFromVector(w)
         values[2].GetMutableData().get_mutable_value().SetFromVector(x)
         ctrl.CalcForcedDiscreteVariableUpdate(cc, discrete)
-        geometry.p_WD(x)
+        x_map.GetMutableData().get_mutable_value().SetFromVector(x)
+        p_port.Eval(mc)
         times.append((time.perf_counter() - t0) * 1e6)
     times = np.array(times[100:])
     return {"mean_us": float(times.mean()), "p50_us": float(np.percentile(times, 50)),
