@@ -11,9 +11,11 @@ import importlib
 import inspect
 import time
 
-MODULES = ("haptic_plant", "shared_impedance", "drill_bone", "ft_sensor", "ur5_speedj",
-           "ur5_servo", "surgeon_hand", "surgeon_gaze", "eye_tracker", "gaze_ray_caster",
-           "attention", "weight", "distraction", "affine_map", "safety", "measured_depth")
+# The modules whose systems have Python callbacks (the affine map, impedance law, weight and
+# speedj ramp are Drake C++ systems).
+MODULES = ("haptic_plant", "drill_bone", "ft_sensor", "ur5_servo", "surgeon_hand",
+           "surgeon_gaze", "eye_tracker", "gaze_ray_caster", "attention", "distraction",
+           "safety", "measured_depth")
 PREFIXES = ("_step", "_update", "_calc", "_poll")
 
 totals: dict[str, float] = collections.defaultdict(float)
