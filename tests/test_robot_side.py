@@ -61,8 +61,8 @@ def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
 def test_a_pose_vector_is_the_pose_column_by_column():
     X = RigidTransform(RollPitchYaw(0.3, -0.2, 1.1), [0.1, -0.2, 0.3])
     v = pose_vector(X)
-    np.testing.assert_array_equal(v[:3], X.rotation().col(0))
-    np.testing.assert_array_equal(v[6:9], X.rotation().col(2))
+    for j in range(3):
+        np.testing.assert_array_equal(v[3 * j:3 * j + 3], X.rotation().col(j))
     np.testing.assert_array_equal(v[9:], X.translation())
 
 
