@@ -188,12 +188,14 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
     if gaze_config.driver == "sim":
         _export_fresh_status(builder, "gaze.status")
 
-    # operator: the console of a run with real devices (the safety supervisor's reset).
+    # operator: the console of a run with real devices (the safety supervisor's reset). Polled
+    # every safety.period, in phase with the supervisor, so its one-poll pulse spans a
+    # supervisor tick: a 1 ms pulse would be missed by the 2 ms supervisor at every other ms.
     if scenario.hardware.any_real():
         console = scenario.hardware.operator
         operator = add_raw_receiver(builder, "operator", console.channel,
                                     lcms.get(console.lcm_url),
-                                    OperatorReceiver(scenario.robot.time_step))
+                                    OperatorReceiver(scenario.safety.period))
         builder.ExportOutput(operator.GetOutputPort("reset"), "operator.reset")
     else:  # no console: nothing resets the supervisor (an interactive run has a button)
         no_reset = builder.AddNamedSystem("no_reset", ConstantVectorSource(np.zeros(1)))

@@ -611,3 +611,52 @@ def test_every_lcm_receiver_counts_wrong_and_truncated_messages(channel):
         sim.AdvanceTo(sim.get_context().get_time() + 0.002)
     assert counts(receiver, ctx) == 3
     np.testing.assert_array_equal(value(receiver, ctx), before)
+
+
+@pytest.mark.parametrize("period", [0.002, 0.005])
+def test_a_console_reset_clears_the_latch_whatever_millisecond_it_arrives(period):
+    """The station (a real headset, so the console is read) and the controller, on one
+    in-process LCM: a latched safe state, then the operator's reset request arriving at each
+    millisecond of a safety period. The supervisor ticks every ``safety.period``; each request
+    must reach it (a 1 ms pulse was missed at every other millisecond of the 2 ms default)."""
+    from ortho_drake.controller import make_controller
+    from ortho_drake.drivers.operator_lcm import send_reset
+    from ortho_drake.station import make_station
+    from ortho_drake.systems.safety import LIMITING, MODES, R_UR5_STALE, REASONS, S_FLAGS
+    from ortho_drake.trial import connect_by_name
+
+    s = load_scenario(scenario_text=f"{{setting: robot, safety: {{period: {period}}}, "
+                                    "hardware: {gaze: {driver: lcm}}}")
+    lcm = DrakeLcm("memq://")
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", make_station(s, lcm=lcm).diagram)
+    controller = builder.AddNamedSystem("controller", make_controller(s).diagram)
+    connect_by_name(builder, station, controller)
+    connect_by_name(builder, controller, station)
+    builder.ExportInput(station.GetInputPort("participant.f_hand_T"), "f_hand_T")
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    root = sim.get_mutable_context()
+    diagram.GetInputPort("f_hand_T").FixValue(root, np.zeros(3))
+    law = controller.GetSubsystemByName("safety").GetSubsystemByName("law")
+    law_context = law.GetMyMutableContextFromRoot(root)
+    controller_context = controller.GetMyContextFromRoot(root)
+
+    def out(name):
+        return controller.GetOutputPort(name).Eval(controller_context)
+
+    ms, missed = round(period * 1000), []
+    for phase in range(ms):
+        start = 0.1 + 0.05 * phase  # on both periods' grids
+        sim.AdvanceTo(start + 0.00025)
+        state = law_context.get_discrete_state_vector().value().copy()
+        state[S_FLAGS + R_UR5_STALE] = 1.0  # as if the arm's status had gone stale
+        law_context.SetDiscreteState(state)
+        sim.AdvanceTo(start + period + 0.001 * phase + 0.0005)
+        assert out("safety_mode")[0] == MODES.index("safe")  # latched: the arm is fresh
+        send_reset(s.hardware.operator, lcm)
+        sim.AdvanceTo(sim.get_context().get_time() + 2 * period)
+        if {n for n, on in zip(REASONS, out("safety_reasons"), strict=True)
+                if on and n not in LIMITING}:
+            missed.append(phase)
+    assert missed == []

@@ -1,6 +1,7 @@
 """The operator's console over LCM: ``lcmt_operator_command`` to the station's
-``operator.reset`` port (1 for one tick after each reset request, else 0), and the sender that
-``ortho-drake reset`` uses. Messages that do not decode are counted (``counts``: good, bad)."""
+``operator.reset`` port (1 for one poll period after each reset request, else 0; the station
+polls every ``safety.period``, in phase with the supervisor, which so sees every request), and
+the sender that ``ortho-drake reset`` uses. Messages that do not decode are counted (``counts``: good, bad)."""
 
 from __future__ import annotations
 
@@ -18,8 +19,8 @@ from ortho_drake.scenario import OperatorConfig
 
 
 class OperatorReceiver(LeafSystem):
-    """Input ``operator_message`` (RawLcmMessage of ``lcmt_operator_command``). State outputs
-    ``reset`` (1) and ``counts`` (2: good, bad)."""
+    """Input ``operator_message`` (RawLcmMessage of ``lcmt_operator_command``), read every
+    ``period``. State outputs ``reset`` (1) and ``counts`` (2: good, bad)."""
 
     def __init__(self, period: float):
         super().__init__()
