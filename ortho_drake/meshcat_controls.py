@@ -126,17 +126,19 @@ class MeshcatSetting(LeafSystem):
 
 class MeshcatReset(LeafSystem):
     """Output ``reset`` (1): 1 for one poll period after each click of "reset safety" (as the
-    operator console's ``operator.reset`` pulse), else 0."""
+    operator console's ``operator.reset`` pulse), else 0. ``period``: the poll period; a
+    trial gives the longer of ``PERIOD`` and the supervisor's ``safety.period``, so that the
+    pulse spans one of the supervisor's ticks and no click is missed."""
 
     BUTTON = "reset safety"
 
-    def __init__(self, meshcat: Meshcat):
+    def __init__(self, meshcat: Meshcat, period: float = PERIOD):
         super().__init__()
         self.meshcat = meshcat
         meshcat.AddButton(self.BUTTON)
         self._state = self.DeclareDiscreteState(2)  # [clicks seen, pulse]
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(PERIOD, 0.0, self._poll)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
         self.DeclareVectorOutputPort("reset", 1, lambda c, o: o.SetAtIndex(
             0, c.get_discrete_state(self._state).value()[1]), {self.xd_ticket()})
 

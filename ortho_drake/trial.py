@@ -80,19 +80,32 @@ def connect_by_name(builder: DiagramBuilder, source: Diagram, sink: Diagram,
     return connected
 
 
+def reset_pulse(scenario: Scenario) -> float:
+    """How long (s) a scheduled reset holds ``operator.reset`` at 1: 10 ms, or two of the
+    supervisor's periods if longer, so that a supervisor tick falls inside it whatever the
+    reset's time."""
+    return max(0.01, 2.0 * scenario.safety.period)
+
+
 def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None,
                 meshcat: Meshcat | None = None, interactive: bool = False,
                 log: bool = True, resets: list[float] | None = None) -> Trial:
     """The trial Diagram. ``push`` = (times, forces): piecewise-constant extra force on the
     handle (N, task frame), none by default; ``resets``: times (s) at which an operator resets
-    the safety supervisor (a 10 ms pulse each); ``log`` adds the loggers of ``LOGGED``. With a
-    ``meshcat`` the scene is drawn there (ortho_drake/visualization.py); with ``interactive``
-    too, the person at the browser is the surgeon (ortho_drake/meshcat_controls.py): a slider
-    pushes the handle instead of ``push``, buttons start and end the distraction instead of the
-    protocol's schedule and switch the setting."""
+    the safety supervisor (a pulse of ``reset_pulse(scenario)`` each, so more than that apart);
+    ``log`` adds the loggers of ``LOGGED``. With a ``meshcat`` the scene is drawn there
+    (ortho_drake/visualization.py); with ``interactive`` too, the person at the browser is the
+    surgeon (ortho_drake/meshcat_controls.py): a slider pushes the handle instead of ``push``,
+    buttons start and end the distraction instead of the protocol's schedule and switch the
+    setting."""
     if interactive and meshcat is None:
         raise ValueError("build_trial: interactive = True needs a meshcat (the browser's "
                          "controls drive the trial)")
+    resets, width = sorted(resets or []), reset_pulse(scenario)
+    close = [(a, b) for a, b in zip(resets[:-1], resets[1:], strict=True) if b - a <= width]
+    if close:
+        raise ValueError(f"build_trial: resets at {close[0][0]!r} and {close[0][1]!r} s are "
+                         f"not more than one reset pulse ({width} s) apart")
     real_world = scenario.hardware.ur5.driver != "sim"
     if real_world and meshcat is not None:
         raise ScenarioError(
@@ -126,17 +139,17 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
                         participant.GetInputPort("truth.depth"))
 
     if resets and not interactive:
-        times = sorted(resets)
         pulses = piecewise_constant(
-            builder, "operator_resets", [0.0, *[t + d for t in times for d in (0.0, 0.01)]],
-            [[0.0, *[v for _ in times for v in (1.0, 0.0)]]])
+            builder, "operator_resets", [0.0, *[t + d for t in resets for d in (0.0, width)]],
+            [[0.0, *[v for _ in resets for v in (1.0, 0.0)]]])
         builder.Connect(pulses.get_output_port(), controller.diagram.GetInputPort(
             "operator.reset"))
     if interactive:
-        from ortho_drake.meshcat_controls import MeshcatPush, MeshcatReset
+        from ortho_drake.meshcat_controls import PERIOD, MeshcatPush, MeshcatReset
 
         push_port = builder.AddNamedSystem("meshcat_push", MeshcatPush(meshcat)).get_output_port()
-        reset = builder.AddNamedSystem("meshcat_reset", MeshcatReset(meshcat))
+        reset = builder.AddNamedSystem("meshcat_reset", MeshcatReset(
+            meshcat, max(PERIOD, scenario.safety.period)))
         builder.Connect(reset.get_output_port(), controller.diagram.GetInputPort(
             "operator.reset"))
     else:

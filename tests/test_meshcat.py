@@ -228,3 +228,28 @@ def test_the_reset_button_clears_a_latched_safe_state(meshcat):
     _click(meshcat, MeshcatReset.BUTTON)
     simulator.AdvanceTo(0.35)
     assert mode() == 0.0
+
+
+def test_the_reset_button_reaches_a_slow_supervisor_whatever_the_click_phase(meshcat):
+    """safety.period 20 ms, longer than the buttons' 10 ms poll: clicks seen at a poll between
+    the supervisor's ticks and at one on them both clear the latch (the button then polls
+    every 20 ms, in phase with the supervisor)."""
+    from ortho_drake.meshcat_controls import MeshcatReset
+
+    s = load_scenario(scenario_text="{setting: robot, safety: {period: 0.02}, faults: ["
+                                    "{kind: ft_dropout, start: 0.05, duration: 0.1}, "
+                                    "{kind: ft_dropout, start: 0.45, duration: 0.1}]}")
+    trial = build_trial(s, meshcat=meshcat, interactive=True)
+    simulator = Simulator(trial.diagram)
+    controller = trial.subsystem("controller")
+
+    def mode():
+        context = controller.GetMyContextFromRoot(simulator.get_context())
+        return controller.GetOutputPort("safety_mode").Eval(context)[0]
+
+    for click in (0.3005, 0.7105):  # next poll at 10 ms past a tick, then on one
+        simulator.AdvanceTo(click)
+        assert mode() == 3.0
+        _click(meshcat, MeshcatReset.BUTTON)
+        simulator.AdvanceTo(click + 0.06)
+        assert mode() < 2.0, click

@@ -166,6 +166,24 @@ def test_a_dropped_sensor_stream_gives_the_safe_state_until_reset():
     assert depth[-1] > depth[held].max() + 5e-4  # drilling again
 
 
+@pytest.mark.parametrize("reset", [0.301, 0.305, 0.319])
+def test_a_scheduled_reset_is_seen_whatever_its_phase_against_the_supervisor(reset):
+    """A slow supervisor (safety.period 20 ms, longer than the default 10 ms reset pulse): a
+    reset at any time within its period clears the latch (the pulse lasts two of its ticks)."""
+    s, logs = drill("robot", "safety: {period: 0.02}, faults: [{kind: ft_dropout, start: 0.05, "
+                             "duration: 0.1}]", duration=0.4, resets=[reset])
+    t, mode = logs["t"], logs["safety_mode"][:, 0]
+    assert np.all(mode[(t > 0.2) & (t < reset)] == MODES.index("safe"))  # latched
+    assert mode[-1] < MODES.index("feed_stopped")  # cleared (a limit may act as it restarts)
+
+
+def test_resets_closer_than_one_pulse_are_refused():
+    s = load_scenario()
+    with pytest.raises(ValueError, match=r"resets at 1.0 and 1.005 s are not more than one "
+                                         r"reset pulse \(0.01 s\) apart"):
+        run_trial(s, duration=0.01, resets=[1.005, 1.0])
+
+
 def test_a_non_finite_reading_gives_the_safe_state():
     """The F/T reading is NaN for 20 ms: the safe state at once, latched."""
     _, logs = drill("robot", "faults: [{kind: ft_nan, start: 3.0, duration: 0.02}]",
