@@ -1,7 +1,8 @@
 """The operator's console over LCM: ``lcmt_operator_command`` to the station's
 ``operator.reset`` port (1 for one poll period after each reset request, else 0; the station
 polls every ``safety.period``, in phase with the supervisor, which so sees every request), and
-the sender that ``ortho-drake reset`` uses. Messages that do not decode are counted (``counts``: good, bad)."""
+the sender that ``ortho-drake reset`` uses. Messages that do not decode are counted
+(``counts``: good, bad)."""
 
 from __future__ import annotations
 
