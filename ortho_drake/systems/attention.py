@@ -24,6 +24,7 @@ from pydrake.systems.framework import LeafSystem
 from ortho_drake.fixation import INVALID, AttentionLevel, FixationPipeline
 from ortho_drake.scenario import AttentionConfig, SegmenterConfig
 from ortho_drake.scene import is_surgery
+from ortho_drake.systems.grid_event import declare_grid_update
 from ortho_drake.systems.shared_state import SharedHandle
 
 
@@ -84,8 +85,7 @@ class AttentionEstimator(LeafSystem):
         self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
         # Half a poll period after the segmenter, rounded down to the 1 ms grid.
         period_ms = round(1000.0 / poll_rate)
-        self.DeclarePeriodicDiscreteUpdateEvent(period_ms / 1000.0, (period_ms // 2) / 1000.0,
-                                                self._poll)
+        declare_grid_update(self, period_ms, period_ms // 2, self._poll)
         self.DeclareVectorOutputPort("alpha", 1, lambda c, o: o.SetAtIndex(
             0, c.get_discrete_state(self._out).value()[2]), {self.xd_ticket()})
         self.DeclareVectorOutputPort("alpha_raw", 1, lambda c, o: o.SetAtIndex(
