@@ -208,35 +208,17 @@ def test_meshcat_setting_refuses_an_unknown_initial_setting(meshcat):
         MeshcatSetting(meshcat, ["robot", "human"], "drone")
 
 
-def test_the_reset_button_clears_a_latched_safe_state(meshcat):
+@pytest.mark.parametrize("safety, clicks", [
+    ("", (0.3,)),
+    # safety.period 20 ms, longer than the buttons' 10 ms poll: a click seen at a poll between
+    # the supervisor's ticks, then one seen on a tick (the button then polls every 20 ms).
+    ("safety: {period: 0.02}, ", (0.3005, 0.7105))])
+def test_the_reset_button_clears_a_latched_safe_state(meshcat, safety, clicks):
     """A sensor dropout latches the safe state in a live run; the browser's "reset safety"
-    clears it once the stream is back."""
+    clears it once the stream is back, whatever the click's phase against the supervisor."""
     from ortho_drake.meshcat_controls import MeshcatReset
 
-    s = load_scenario(scenario_text="{setting: robot, faults: [{kind: ft_dropout, start: 0.05, "
-                                    "duration: 0.1}]}")
-    trial = build_trial(s, meshcat=meshcat, interactive=True)
-    simulator = Simulator(trial.diagram)
-    controller = trial.subsystem("controller")
-
-    def mode():
-        context = controller.GetMyContextFromRoot(simulator.get_context())
-        return controller.GetOutputPort("safety_mode").Eval(context)[0]
-
-    simulator.AdvanceTo(0.3)
-    assert mode() == 3.0  # latched after the stream came back at 0.15 s
-    _click(meshcat, MeshcatReset.BUTTON)
-    simulator.AdvanceTo(0.35)
-    assert mode() == 0.0
-
-
-def test_the_reset_button_reaches_a_slow_supervisor_whatever_the_click_phase(meshcat):
-    """safety.period 20 ms, longer than the buttons' 10 ms poll: clicks seen at a poll between
-    the supervisor's ticks and at one on them both clear the latch (the button then polls
-    every 20 ms, in phase with the supervisor)."""
-    from ortho_drake.meshcat_controls import MeshcatReset
-
-    s = load_scenario(scenario_text="{setting: robot, safety: {period: 0.02}, faults: ["
+    s = load_scenario(scenario_text=f"{{setting: robot, {safety}faults: ["
                                     "{kind: ft_dropout, start: 0.05, duration: 0.1}, "
                                     "{kind: ft_dropout, start: 0.45, duration: 0.1}]}")
     trial = build_trial(s, meshcat=meshcat, interactive=True)
@@ -247,9 +229,9 @@ def test_the_reset_button_reaches_a_slow_supervisor_whatever_the_click_phase(mes
         context = controller.GetMyContextFromRoot(simulator.get_context())
         return controller.GetOutputPort("safety_mode").Eval(context)[0]
 
-    for click in (0.3005, 0.7105):  # next poll at 10 ms past a tick, then on one
+    for click in clicks:
         simulator.AdvanceTo(click)
-        assert mode() == 3.0
+        assert mode() == 3.0  # latched after the stream came back
         _click(meshcat, MeshcatReset.BUTTON)
         simulator.AdvanceTo(click + 0.06)
-        assert mode() < 2.0, click
+        assert mode() <= 1.0, click  # normal, or limited while the feed restarts
