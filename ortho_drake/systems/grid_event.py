@@ -7,7 +7,10 @@ is on that grid in exact arithmetic but not always in floating point: 0.002 + 50
 apart, and which of the two runs first, so whether the 1 kHz systems see the update in the same
 millisecond or the next, depends on the rounding. A tick of 2^n ms at offset 0 is exact
 (k × 2^n × 0.001 rounds as (k 2^n) × 0.001 does: scaling by a power of two is exact), so the
-update is declared as such a tick that acts only at its own instants.
+update is declared as such a tick that acts only at its own instants. The attention estimator
+(4 ms, offset 2 ms: a 2 ms tick) uses it; the eyes' 33 ms update does not, since a 1 ms tick
+would rewrite their state every millisecond and so invalidate the headset's sample for the
+250 Hz ray caster to recompute (1.5x the trial's time, measured).
 """
 
 from __future__ import annotations
