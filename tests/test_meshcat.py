@@ -208,12 +208,13 @@ def test_meshcat_setting_refuses_an_unknown_initial_setting(meshcat):
         MeshcatSetting(meshcat, ["robot", "human"], "drone")
 
 
-@pytest.mark.parametrize("safety, clicks", [
-    ("", (0.3,)),
+@pytest.mark.parametrize("safety, clicks, after", [
+    ("", (0.3,), {0.0}),
     # safety.period 20 ms, longer than the buttons' 10 ms poll: a click seen at a poll between
-    # the supervisor's ticks, then one seen on a tick (the button then polls every 20 ms).
-    ("safety: {period: 0.02}, ", (0.3005, 0.7105))])
-def test_the_reset_button_clears_a_latched_safe_state(meshcat, safety, clicks):
+    # the supervisor's ticks, then one seen on a tick (the button then polls every 20 ms); 60 ms
+    # on, the feed may still be restarting (limited).
+    ("safety: {period: 0.02}, ", (0.3005, 0.7105), {0.0, 1.0})])
+def test_the_reset_button_clears_a_latched_safe_state(meshcat, safety, clicks, after):
     """A sensor dropout latches the safe state in a live run; the browser's "reset safety"
     clears it once the stream is back, whatever the click's phase against the supervisor."""
     from ortho_drake.meshcat_controls import MeshcatReset
@@ -234,4 +235,4 @@ def test_the_reset_button_clears_a_latched_safe_state(meshcat, safety, clicks):
         assert mode() == 3.0  # latched after the stream came back
         _click(meshcat, MeshcatReset.BUTTON)
         simulator.AdvanceTo(click + 0.06)
-        assert mode() <= 1.0, click  # normal, or limited while the feed restarts
+        assert mode() in after, click
