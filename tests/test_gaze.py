@@ -209,4 +209,12 @@ def test_the_shipped_example_recording_is_the_generators_output(tmp_path):
     from ortho_drake.example_gaze import write_example
     from ortho_drake.resources import EXAMPLE_GAZE
 
-    assert write_example(tmp_path / "g.csv").read_bytes() == EXAMPLE_GAZE.read_bytes()
+    # The shipped file was written on another processor: its numbers agree to 1e-9 relative
+    # (libm's and numba's kernels differ in the last bits between CPUs), its header, sample
+    # count and validity flags exactly (README "Reproducibility").
+    written = write_example(tmp_path / "g.csv")
+    assert written.read_text().splitlines()[0] == EXAMPLE_GAZE.read_text().splitlines()[0]
+    ours, shipped = (np.loadtxt(f, delimiter=",", skiprows=1) for f in (written, EXAMPLE_GAZE))
+    assert ours.shape == shipped.shape
+    np.testing.assert_array_equal(ours[:, 1], shipped[:, 1])
+    np.testing.assert_allclose(ours, shipped, rtol=1e-9, atol=1e-12)
