@@ -54,6 +54,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.lcm import LcmInterfaceSystem
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Saturation
 
+from ortho_drake.drivers.clock import Clock, WallClock
 from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver
 from ortho_drake.drivers.netft_rdt import NetFtReceiver
 from ortho_drake.drivers.omega_sdk import ForceDimensionDevice, HapticDevice, OmegaDriver
@@ -72,6 +73,7 @@ from ortho_drake.systems.haptic_plant import HapticPlant
 from ortho_drake.systems.safety import FRESH
 from ortho_drake.systems.ur5_joint_controller import JointController
 from ortho_drake.systems.ur5_speedj import SpeedjIntegrator
+from ortho_drake.tool import tool_parameters
 
 TRUTH_PORTS = ("thrust", "depth", "front", "layer", "lateral_offset", "p_tip_T")
 
@@ -139,12 +141,16 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
 
 
 def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
-                 lcm: DrakeLcm | None = None, omega_device: HapticDevice | None = None) -> Station:
+                 lcm: DrakeLcm | None = None, omega_device: HapticDevice | None = None,
+                 clock: Clock | None = None) -> Station:
     """Builds the station for ``scenario`` (one step per device, top to bottom): simulated, or
     with the drivers the ``hardware`` section names. ``geometry`` defaults to
     ``task_geometry(scenario)``; ``lcm`` (for real devices on LCM) to a DrakeLcm per URL;
-    ``omega_device`` (for ``hardware.omega.driver: sdk``) to the Force Dimension device."""
+    ``omega_device`` (for ``hardware.omega.driver: sdk``) to the Force Dimension device;
+    ``clock``, which the drivers stamp and age their streams by, to the wall clock
+    (``drivers/clock.py``)."""
     geometry = geometry or task_geometry(scenario)
+    clock = clock or WallClock()
     builder = DiagramBuilder()
 
     # omega: the haptic device, force command in, handle state out.
@@ -164,7 +170,7 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
         _export_simulated_world(builder, world)
         plant, scene_graph = world.ur5.plant, world.ur5.scene_graph
     else:
-        _add_real_world(builder, scenario, lcms.get(scenario.hardware.ur5.lcm_url))
+        _add_real_world(builder, scenario, lcms.get(scenario.hardware.ur5.lcm_url), clock)
         plant = scene_graph = None
 
     # gaze: the headset measuring the participant's eyes, a recording played back, or the
@@ -173,7 +179,7 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
     if gaze_config.driver == "lcm":
         tracker = add_raw_receiver(builder, "gaze", gaze_config.channel,
                                    lcms.get(gaze_config.lcm_url),
-                                   GazeLcmReceiver(scenario.robot.time_step))
+                                   GazeLcmReceiver(scenario.robot.time_step, clock))
         builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
         builder.ExportOutput(tracker.GetOutputPort("status"), "gaze.status")
     elif scenario.gaze_replay:
@@ -234,7 +240,8 @@ def add_simulated_world(builder: DiagramBuilder, scenario: Scenario,
     truth["body_poses"] = plant.get_body_poses_output_port()
     truth["query_object"] = ur5.scene_graph.get_query_output_port()
     ft = builder.AddNamedSystem("ft", FtSensor(scenario.ft_sensor, scenario.seed,
-                                               scenario.protocol.duration))
+                                               scenario.protocol.duration,
+                                               tool_parameters(scenario.tool).R_FS))
     builder.Connect(bone.GetOutputPort("wrench_W"), ft.GetInputPort("bone_wrench_W"))
     builder.Connect(ur5.q_port, ft.GetInputPort("q"))
     return SimulatedWorld(ur5, ft.GetOutputPort("wrench_S"), ft.GetOutputPort("saturated"), truth)
@@ -276,14 +283,16 @@ class _Lcms:
         return self.by_url[key]
 
 
-def _add_real_world(builder: DiagramBuilder, scenario: Scenario, lcm: DrakeLcm) -> None:
+def _add_real_world(builder: DiagramBuilder, scenario: Scenario, lcm: DrakeLcm,
+                    clock: Clock) -> None:
     """The UR5 over LCM and the Mini40 through its Net F/T box, behind the same device ports."""
     hardware = scenario.hardware
-    ur5 = add_ur5_lcm_driver(builder, hardware.ur5, lcm, scenario.robot.time_step)
+    ur5 = add_ur5_lcm_driver(builder, hardware.ur5, lcm, scenario.robot.time_step, clock)
     builder.ExportInput(ur5.v_cmd, "ur5.v_cmd")
     builder.ExportOutput(ur5.q_measured, "ur5.q_measured")
     builder.ExportOutput(ur5.v_measured, "ur5.v_measured")
     builder.ExportOutput(ur5.status, "ur5.status")
-    ft = builder.AddNamedSystem("ft", NetFtReceiver(hardware.ft, scenario.robot.time_step))
+    ft = builder.AddNamedSystem("ft", NetFtReceiver(hardware.ft, scenario.robot.time_step,
+                                                    clock))
     for name in ("wrench_S", "saturated", "status"):
         builder.ExportOutput(ft.GetOutputPort(name), f"ft.{name}")

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import Gates, supervisor_alone
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -18,18 +20,26 @@ from pydrake.systems.lcm import LcmInterfaceSystem
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 import ortho_drake.lcmtypes as lcmtypes
-from ortho_drake.drivers.netft_rdt import RECORD, REQUEST, STATUS_FIELDS, NetFtReceiver
-from ortho_drake.drivers.ur5_lcm import (
-    Ur5CommandSender,
-    add_ur5_lcm_driver,
-    add_ur5_lcm_emulator,
+from ortho_drake.drivers.clock import SimulatedClock
+from ortho_drake.drivers.netft_rdt import (
+    RECORD,
+    REQUEST,
+    SATURATED_WORD,
+    STATUS_FIELDS,
+    NetFtReceiver,
+    describe_status,
 )
+from ortho_drake.drivers.ur5_emulator import COUNTS, add_ur5_lcm_emulator, emulated_arm
+from ortho_drake.drivers.ur5_lcm import Ur5CommandSender, add_ur5_lcm_driver
 from ortho_drake.geometry import task_geometry
 from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
-from ortho_drake.scenario import ScenarioError, load_scenario
+from ortho_drake.scenario import EmulatorConfig, ScenarioError, load_scenario
 from ortho_drake.station import add_ur5_hardware
 
 LCM_DIR = Path(lcmtypes.__file__).parent
+# Both sides of an in-process test on the Simulator's clock, at today's wall-clock epoch (the
+# driver's utime is microseconds since 1970, as drake-ur-driver's system_clock).
+EPOCH = 1.8e9
 
 
 def test_shipped_lcm_python_is_lcm_gens_output(tmp_path):
@@ -70,9 +80,10 @@ def _driver_and_emulator(v_cmd):
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
-    driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001)
-    ur5 = add_ur5_hardware(builder, s, q0)
-    receiver = add_ur5_lcm_emulator(builder, s.hardware.ur5, ur5, lcm, s.robot.time_step)
+    clock = SimulatedClock(EPOCH)
+    driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001, clock=clock)
+    ur5 = add_ur5_hardware(builder, emulated_arm(s), q0)
+    receiver = add_ur5_lcm_emulator(builder, s, ur5, lcm, clock)
     source = builder.AddSystem(ConstantVectorSource(np.asarray(v_cmd, float)))
     builder.Connect(source.get_output_port(), driver.v_cmd)
     logs = {}
@@ -102,20 +113,24 @@ def test_ur5_over_lcm_moves_the_emulated_arm_and_reads_it_back():
     assert all(c.control_mode_expected == lcmt_ur_command.kVelocity for c in commands)
     np.testing.assert_array_equal(commands[-1].joint_velocity, v)
     assert np.diff([c.utime for c in commands]).tolist() == [8000] * (len(commands) - 1)
+    assert commands[0].utime == EPOCH * 1e6  # on the clock, since the epoch
     # The emulated arm follows it (speedj ramp, then the commanded speed) ...
     x = log("x")
     np.testing.assert_allclose(x[-1, 6:], v, atol=2e-4)
     # ... and the driver reads the arm back from the status stream: within one status period
-    # (2 ms) of motion of the emulated arm's own state.
+    # (8 ms, the RTDE's 125 Hz) of motion of the emulated arm's own state.
     q = log("q")
     assert np.isnan(q[0]).all() or np.allclose(q[0], q0)
     lag = np.max(np.abs(q[-1] - x[-1, :6]))
-    assert lag <= 0.002 * np.max(np.abs(v)) + 1e-6
+    assert lag <= 0.008 * np.max(np.abs(v)) + 1e-6
     status = log("status")[-1]
-    assert status[0] <= 0.002 + 1e-9 and status[1] == 7  # fresh, running
-    assert status[2] == pytest.approx(1.0 / 0.002, abs=2) and status[3] == 0
-    assert np.max(log("status")[:, 4]) <= 0.008  # the emulated box executes what is sent
-    assert log("counts")[-1].tolist()[1] == 0
+    assert status[0] <= 0.008 + 1e-9 and status[1] == 7  # fresh, running
+    assert status[2] == pytest.approx(1.0 / 0.008, abs=2) and status[3] == 0
+    # The emulated driver takes every command and the arm follows: the unexecuted time
+    # never exceeds the two status periods between looks.
+    assert np.max(log("status")[:, 4]) <= 0.016
+    counts = dict(zip(COUNTS, log("counts")[-1], strict=True))
+    assert counts["taken"] == len(commands) and counts["bad"] == counts["expired"] == 0
 
 
 def _driver_alone(v_cmd):
@@ -125,8 +140,9 @@ def _driver_alone(v_cmd):
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
-    driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001)
-    source = builder.AddSystem(ConstantVectorSource(np.asarray(v_cmd, float)))
+    driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001,
+                                clock=SimulatedClock())
+    source = builder.AddNamedSystem("v_cmd", ConstantVectorSource(np.asarray(v_cmd, float)))
     builder.Connect(source.get_output_port(), driver.v_cmd)
     return builder.Build(), lcm, driver, s
 
@@ -161,7 +177,8 @@ def test_bad_status_messages_are_counted_and_dropped():
     q, status = read()
     np.testing.assert_array_equal(q, good.joint_position)
     assert status[2:4].tolist() == [1, 4]
-    # The status ages while no good one comes.
+    # The status ages while no good one comes: at the last poll (1 ms ago), from its own stamp
+    # (utime 0), which is older than its arrival (seen at the 1 ms poll).
     assert status[0] == pytest.approx(ctx.get_time() - 0.001, abs=1e-9)
 
 
@@ -170,33 +187,91 @@ def test_non_finite_velocity_is_sent_as_zero():
     assert message.joint_velocity == [0.0] * 6 and message.utime == 1_500_000
 
 
-def test_emulated_control_box_stops_on_stale_or_bad_commands():
-    from pydrake.systems.lcm import LcmSubscriberSystem
+def test_net_ft_status_words_name_each_bit_as_the_manual_does():
+    """ATI's system status code: saturation (17) and the gauge faults are faults; the summary
+    bit (31), a latched monitor (16) and the other interfaces' errors are reported."""
+    from ortho_drake.drivers.netft_rdt import FAULT_BITS
 
-    from ortho_drake.drivers.raw_lcm import RawLcmMessage
-    from ortho_drake.drivers.ur5_lcm import Ur5CommandReceiver
+    assert describe_status(0) == []
+    assert describe_status(SATURATED_WORD) == [
+        "bit 31: error summary (another bit is set) (reported)",
+        "bit 17: transducer saturation or A/D error (fault)"]
+    assert describe_status(0x80010000)[1] == "bit 16: monitor condition latched (reported)"
+    assert describe_status(1 << 9) == ["bit 9: excessive strain gage excitation current (fault)"]
+    assert describe_status(1 << 15) == ["bit 15: undocumented bit (fault)"]
+    # The supervisor's ft_fault: every fault bit but saturation (which stops the feed).
+    assert FAULT_BITS & (1 << 9) and FAULT_BITS & (1 << 15)
+    assert not FAULT_BITS & ((1 << 17) | (1 << 16) | (1 << 31) | (1 << 1) | (1 << 20))
 
+
+def _emulated_driver(scenario_text: str = ""):
+    """The emulated drake-ur-driver and arm alone on memq, on a simulated clock at EPOCH."""
+    s = load_scenario(scenario_text="{hardware: {ur5: {driver: lcm}, ft: {driver: netft}}"
+                                    + (f", {scenario_text}" if scenario_text else "") + "}")
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
-    subscriber = builder.AddSystem(LcmSubscriberSystem.Make("UR_ROBOT_COMMAND", RawLcmMessage,
-                                                            lcm))
-    receiver = builder.AddSystem(Ur5CommandReceiver(0.001, timeout=0.1))
-    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
-    diagram = builder.Build()
-    sim = Simulator(diagram)
-    rctx = receiver.GetMyContextFromRoot(sim.get_mutable_context())
-    lcm.Publish("UR_ROBOT_COMMAND", Ur5CommandSender.command(0.0, np.full(6, 0.05)).encode())
-    sim.AdvanceTo(0.05)
-    np.testing.assert_array_equal(receiver.GetOutputPort("v_cmd").Eval(rctx), np.full(6, 0.05))
-    sim.AdvanceTo(0.2)  # no command for longer than the timeout: the arm is stopped
-    np.testing.assert_array_equal(receiver.GetOutputPort("v_cmd").Eval(rctx), np.zeros(6))
-    position_mode = Ur5CommandSender.command(0.2, np.full(6, 0.05))
-    position_mode.control_mode_expected = lcmt_ur_command.kPosition
-    lcm.Publish("UR_ROBOT_COMMAND", position_mode.encode())  # not velocity mode: refused
-    sim.AdvanceTo(0.21)
-    np.testing.assert_array_equal(receiver.GetOutputPort("v_cmd").Eval(rctx), np.zeros(6))
-    assert receiver.GetOutputPort("counts").Eval(rctx).tolist() == [1, 1]
+    ur5 = add_ur5_hardware(builder, emulated_arm(s), task_geometry(s).q0)
+    emulator = add_ur5_lcm_emulator(builder, s, ur5, lcm, SimulatedClock(EPOCH))
+    sim = Simulator(builder.Build())
+    context = emulator.GetMyContextFromRoot(sim.get_mutable_context())
+
+    def send(v, age=0.0, mode=lcmt_ur_command.kVelocity):
+        """A command stamped ``age`` s before the emulated driver's clock says it is now."""
+        message = Ur5CommandSender.command(EPOCH + sim.get_context().get_time() - age, v)
+        message.control_mode_expected = mode
+        lcm.Publish("UR_ROBOT_COMMAND", message.encode())
+
+    def read():
+        counts = emulator.GetOutputPort("counts").Eval(context)
+        return (emulator.GetOutputPort("v_cmd").Eval(context).copy(),
+                dict(zip(COUNTS, counts, strict=True)))
+
+    return sim, send, read
+
+
+def test_emulated_driver_takes_only_fresh_velocity_commands_and_stops_as_drake_ur_driver():
+    """drake-ur-driver's getCommandMessage and handleCommandMessage: a command is taken only
+    in the driver's control mode and within expire_sec of its clock; it is repeated for
+    command_stop_limit - 1 empty 8 ms cycles, then the arm stops at stopj's 4 rad/s^2."""
+    sim, send, read = _emulated_driver()
+    v = np.full(6, 0.05)
+    send(v)  # before the start: the driver's first cycle, at 0 ms, writes it
+    sim.AdvanceTo(0.0005)
+    assert read()[0].tolist() == v.tolist() and read()[1]["taken"] == 1
+    # Stamped 0.15 s ago (expire_sec 0.1), or 0.15 s in the future (a fast clock): skipped.
+    for age in (0.15, -0.15):
+        send(2 * v, age=age)
+        sim.AdvanceTo(sim.get_context().get_time() + 0.008)
+        assert read()[0].tolist() == v.tolist()
+    assert read()[1]["expired"] == 2
+    send(2 * v, mode=lcmt_ur_command.kPosition)  # the driver runs in velocity mode
+    sim.AdvanceTo(sim.get_context().get_time() + 0.008)
+    assert read()[0].tolist() == v.tolist() and read()[1]["wrong_mode"] == 1
+    # The last taken command was written at 0 ms; it is repeated through the cycles at 8,
+    # 16, 24, 32 ms (the skipped ones came in between), and the fifth empty cycle, at 40 ms,
+    # stops.
+    sim.AdvanceTo(0.0395)
+    assert read()[0].tolist() == v.tolist()
+    sim.AdvanceTo(0.0405)
+    stopping = np.max(read()[0])
+    assert stopping < 0.05
+    sim.AdvanceTo(0.0505)
+    assert stopping - np.max(read()[0]) == pytest.approx(4.0 * 0.010, abs=1e-12)
+    sim.AdvanceTo(0.07)
+    assert np.all(read()[0] == 0.0)
+    send(v)  # a fresh command: the driver writes again
+    sim.AdvanceTo(0.0805)
+    assert read()[0].tolist() == v.tolist()
+
+
+def test_an_emulated_driver_in_position_mode_takes_none_of_our_commands():
+    sim, send, read = _emulated_driver("emulator: {control_mode: position}")
+    for _ in range(10):
+        send(np.full(6, 0.05))
+        sim.AdvanceTo(sim.get_context().get_time() + 0.008)
+    v, counts = read()
+    assert np.all(v == 0.0) and counts["taken"] == 0 and counts["wrong_mode"] == 10
 
 
 class _RdtServer:
@@ -232,7 +307,7 @@ def test_net_ft_driver_reads_rdt_counts_as_newtons_and_counts_what_goes_wrong():
         f"port: {server.port}, "
         "counts_per_force: 1000000, counts_per_torque: 2000000, bias_at_start: true}}}")
     ).hardware.ft
-    receiver = NetFtReceiver(config, period=0.001)
+    receiver = NetFtReceiver(config, period=0.001, clock=SimulatedClock())
     sim = Simulator(receiver)
     ctx = sim.get_mutable_context()
     try:
@@ -246,8 +321,9 @@ def test_net_ft_driver_reads_rdt_counts_as_newtons_and_counts_what_goes_wrong():
         np.testing.assert_allclose(receiver.GetOutputPort("wrench_S").Eval(ctx),
                                    [1.5, -2.0, 5.0, 0.05, -0.1, 0.2])
         # 2 arrives, 3 is lost, 5 overtakes 4 (4 is late and dropped), then a short datagram
-        # and a long one; and the box flags an error in 5's status word.
-        server.send(_record(2, counts), _record(5, [0, 0, 240_000_000, 0, 0, 0], status=0x80),
+        # and a long one; and the box flags saturation in 5's status word.
+        server.send(_record(2, counts), _record(5, [0, 0, 240_000_000, 0, 0, 0],
+                                                status=SATURATED_WORD),
                     _record(4, counts), b"\x12\x34", b"x" * 37)
         sim.AdvanceTo(0.004)
         np.testing.assert_allclose(receiver.GetOutputPort("wrench_S").Eval(ctx),
@@ -256,9 +332,14 @@ def test_net_ft_driver_reads_rdt_counts_as_newtons_and_counts_what_goes_wrong():
         status = dict(zip(STATUS_FIELDS, receiver.GetOutputPort("status").Eval(ctx),
                           strict=True))
         assert (status["records"], status["bad"], status["gaps"], status["late"]) == (3, 2, 2, 1)
-        assert status["status_word"] == 0x80
-        sim.AdvanceTo(0.050)  # no record for 46 ms: the reading is that old
-        assert receiver.GetOutputPort("status").Eval(ctx)[0] == pytest.approx(0.047, abs=1e-9)
+        assert status["status_word"] == SATURATED_WORD
+        # A monitor threshold latched (bit 16, with the summary bit 31) is no saturation.
+        server.send(_record(6, counts, status=0x80010000))
+        sim.AdvanceTo(0.006)
+        assert receiver.GetOutputPort("saturated").Eval(ctx)[0] == 0.0
+        assert receiver.GetOutputPort("status").Eval(ctx)[1] == 0x80010000
+        sim.AdvanceTo(0.050)  # no record for 44 ms: the reading is that old
+        assert receiver.GetOutputPort("status").Eval(ctx)[0] == pytest.approx(0.045, abs=1e-9)
         # Silent for longer than the retry interval (a box that restarted): the driver asks
         # it to stream again, and takes its records from sequence 1 again.
         sim.AdvanceTo(0.6)
@@ -294,12 +375,14 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     geometry = task_geometry(s)
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", make_station(s, geometry, lcm=lcm).diagram)
+    clock = SimulatedClock(EPOCH)
+    station = builder.AddNamedSystem("station", make_station(s, geometry, lcm=lcm,
+                                                             clock=clock).diagram)
     controller = builder.AddNamedSystem("controller", make_controller(s, geometry).diagram)
     connect_by_name(builder, station, controller)
     connect_by_name(builder, controller, station)
-    ur5 = add_ur5_hardware(builder, s, geometry.q0)
-    add_ur5_lcm_emulator(builder, s.hardware.ur5, ur5, lcm, s.robot.time_step)
+    ur5 = add_ur5_hardware(builder, emulated_arm(s), geometry.q0)
+    add_ur5_lcm_emulator(builder, s, ur5, lcm, clock)
     arm = builder.AddSystem(VectorLogSink(12, 0.01))
     builder.Connect(ur5.plant.get_state_output_port(ur5.instance), arm.get_input_port())
     target = builder.AddSystem(VectorLogSink(3, 0.01))
@@ -316,6 +399,7 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     # status is there when the run initializes.
     first = lcmt_ur_status()
     first.joint_position, first.robot_mode = geometry.q0.tolist(), 7
+    first.utime = int(EPOCH * 1e6)
     lcm.Publish("UR_ROBOT_STATUS", first.encode())
     try:
         sim.Initialize()
@@ -402,7 +486,7 @@ def test_gaze_over_lcm_reaches_the_port_and_bad_samples_are_dropped():
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
     subscriber = builder.AddSystem(LcmSubscriberSystem.Make("GAZE_SAMPLE", RawLcmMessage, lcm))
-    receiver = builder.AddSystem(GazeLcmReceiver(0.001))
+    receiver = builder.AddSystem(GazeLcmReceiver(0.001, SimulatedClock()))
     builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
     sim = Simulator(builder.Build())
     ctx = receiver.GetMyContextFromRoot(sim.get_mutable_context())
@@ -549,24 +633,55 @@ def test_handle_gate_passes_the_command_until_safe_then_holds_where_the_handle_w
     np.testing.assert_array_equal(run([np.nan, 0.0, 0.0], [0, 0, 0], 1.0, 0.56), np.zeros(3))
 
 
-def test_a_robot_that_stops_executing_commands_is_seen():
-    """Statuses keep coming, but the robot's executed velocity stays zero while we command
-    motion: the unacknowledged time grows past the watchdog's limit."""
-    diagram, lcm, driver, s = _driver_alone(np.full(6, 0.01))
+def _unexecuted_times(size: float, arm: str, seconds: float = 0.5, stop_at: float = 0.1):
+    """The driver's unexecuted time (ur5.status[4]) at each 8 ms status, commanding a velocity
+    of ``size`` rad/s (largest joint) that changes every command period, against an arm that
+    follows one period late, ramps at speedj's 4 rad/s^2, or stops at ``stop_at``."""
+    diagram, lcm, driver, s = _driver_alone(np.zeros(6))
     sim = Simulator(diagram)
-    ctx = driver.status.get_system().GetMyContextFromRoot(sim.get_mutable_context())
-    status = lcmt_ur_status()
-    status.robot_mode = 7
-    for k in range(1, 26):  # 0.2 s of statuses at 125 Hz, the robot executing nothing
+    root = sim.get_mutable_context()
+    source = diagram.GetSubsystemByName("v_cmd")
+    source_context = source.GetMyMutableContextFromRoot(root)
+    driver_context = driver.status.get_system().GetMyContextFromRoot(root)
+    direction = np.array([1.0, -0.5, 0.3, 0.0, 0.2, -0.1])
+    target, previous, out = np.zeros(6), np.zeros(6), []
+    for k in range(int(round(seconds / 0.008))):
+        t = k * 0.008
+        command = size * (1.0 + 0.3 * np.sin(k)) * direction
+        source.get_mutable_source_value(source_context).SetFromVector(command)
+        if arm == "follows" or (arm == "stops" and t < stop_at):
+            target = previous
+        elif arm == "ramps":
+            target = target + np.clip(previous - target, -4.0 * 0.008, 4.0 * 0.008)
+        else:
+            target = np.zeros(6)
+        status = lcmt_ur_status()
+        status.utime, status.robot_mode = int(round(t * 1e6)), 7
+        status.joint_velocity_desired = target.tolist()
         lcm.Publish("UR_ROBOT_STATUS", status.encode())
-        sim.AdvanceTo(k * 0.008)
-        if k == 3:  # the command is 24 ms old; it is held against the robot after 8 ms
-            assert driver.status.Eval(ctx)[4] == pytest.approx(0.016, abs=0.0011)  # 1 ms poll
-    assert driver.status.Eval(ctx)[4] > s.hardware.ur5.ack_timeout
-    status.joint_velocity_desired = [0.01] * 6  # now it does
-    lcm.Publish("UR_ROBOT_STATUS", status.encode())
-    sim.AdvanceTo(0.21)
-    assert driver.status.Eval(ctx)[4] == 0.0
+        previous = command
+        sim.AdvanceTo(t + 0.008)
+        out.append((t + 0.008, driver.status.Eval(driver_context)[4]))
+    return np.array(out), s.hardware.ur5.ack_timeout
+
+
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(size=st.floats(1e-4, 1.0))
+def test_an_arm_that_stops_following_is_seen_within_the_ack_timeout_at_any_speed(size):
+    """A protective stop (target_qd at zero, robot_mode still running) while the command
+    keeps changing every 8 ms: the unexecuted time passes ack_timeout within two status
+    periods of it, at drilling's 0.003 rad/s as at 1 rad/s."""
+    out, ack = _unexecuted_times(size, "stops")
+    fired = out[out[:, 1] > ack, 0]
+    assert fired.size and fired[0] <= 0.1 + ack + 2 * 0.008
+    assert np.all(out[out[:, 0] < 0.1, 1] <= 2 * 0.008)  # while it followed
+
+
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(size=st.floats(1e-4, 1.0), arm=st.sampled_from(["follows", "ramps"]))
+def test_an_arm_that_follows_or_ramps_toward_the_command_is_never_held_against(size, arm):
+    out, ack = _unexecuted_times(size, arm)
+    assert np.max(out[:, 1]) <= 2 * 0.008 < ack
 
 
 @pytest.mark.parametrize("channel", ["UR_ROBOT_COMMAND", "GAZE_SAMPLE", "OPERATOR_COMMAND"])
@@ -578,23 +693,25 @@ def test_every_lcm_receiver_counts_wrong_and_truncated_messages(channel):
     from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver, gaze_message
     from ortho_drake.drivers.operator_lcm import OperatorReceiver
     from ortho_drake.drivers.raw_lcm import RawLcmMessage
-    from ortho_drake.drivers.ur5_lcm import Ur5CommandReceiver
+    from ortho_drake.drivers.ur5_emulator import DrakeUrDriverEmulator
     from ortho_drake.lcmtypes.ortho_drake_lcm import lcmt_operator_command
     from ortho_drake.systems.gaze_sample import placeholder_sample
 
+    lcm = DrakeLcm("memq://")
     receiver, good, counts, value = {
-        "UR_ROBOT_COMMAND": (Ur5CommandReceiver(0.001, timeout=10.0),
+        "UR_ROBOT_COMMAND": (DrakeUrDriverEmulator(EmulatorConfig(), 10.0, 5, lcm,
+                                                   "UR_ROBOT_STATUS", 0.001, SimulatedClock()),
                              Ur5CommandSender.command(0.0, np.full(6, 0.01)),
-                             lambda r, c: r.GetOutputPort("counts").Eval(c)[1],
+                             lambda r, c: r.GetOutputPort("counts").Eval(c)[COUNTS.index("bad")],
                              lambda r, c: r.GetOutputPort("v_cmd").Eval(c).copy()),
-        "GAZE_SAMPLE": (GazeLcmReceiver(0.001), gaze_message(np.r_[0.5, placeholder_sample()[1:]]),
+        "GAZE_SAMPLE": (GazeLcmReceiver(0.001, SimulatedClock()),
+                        gaze_message(np.r_[0.5, placeholder_sample()[1:]]),
                         lambda r, c: r.GetOutputPort("status").Eval(c)[2],
                         lambda r, c: r.GetOutputPort("sample").Eval(c).copy()),
         "OPERATOR_COMMAND": (OperatorReceiver(0.001), lcmt_operator_command(),
                              lambda r, c: r.GetOutputPort("counts").Eval(c)[1],
                              lambda r, c: r.GetOutputPort("reset").Eval(c).copy()),
     }[channel]
-    lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
     subscriber = builder.AddSystem(LcmSubscriberSystem.Make(channel, RawLcmMessage, lcm))
@@ -602,6 +719,9 @@ def test_every_lcm_receiver_counts_wrong_and_truncated_messages(channel):
     builder.Connect(subscriber.get_output_port(), receiver.get_input_port(0))
     sim = Simulator(builder.Build())
     ctx = receiver.GetMyContextFromRoot(sim.get_mutable_context())
+    if channel == "UR_ROBOT_COMMAND":  # the emulated arm's state, for its status
+        for name in ("state", "x_des"):
+            receiver.GetInputPort(name).FixValue(ctx, np.zeros(12))
     lcm.Publish(channel, good.encode())
     sim.AdvanceTo(0.005)
     before = value(receiver, ctx)

@@ -19,6 +19,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from ortho_drake.drivers.clock import Clock, WallClock
 from ortho_drake.drivers.raw_lcm import DECODE_ERRORS, RawLcmMessage
 from ortho_drake.lcmtypes.ortho_drake_lcm import lcmt_gaze_sample
 from ortho_drake.systems.gaze_sample import placeholder_sample, sample_ray
@@ -57,10 +58,12 @@ def decode_gaze(data: bytes) -> np.ndarray | None:
 
 class GazeLcmReceiver(LeafSystem):
     """Input ``gaze_message`` (RawLcmMessage of ``lcmt_gaze_sample``). State outputs ``sample``
-    (15, ``systems/gaze_sample.py``) and ``status`` (3: age s, good, bad)."""
+    (15, ``systems/gaze_sample.py``) and ``status`` (3: age s, good, bad), aged on ``clock``
+    (default the wall clock, ``drivers/clock.py``)."""
 
-    def __init__(self, period: float):
+    def __init__(self, period: float, clock: Clock | None = None):
         super().__init__()
+        self.clock = clock or WallClock()
         self._message = self.DeclareAbstractInputPort("gaze_message",
                                                       AbstractValue.Make(RawLcmMessage()))
         self._sample = self.DeclareDiscreteState(placeholder_sample())
@@ -74,7 +77,7 @@ class GazeLcmReceiver(LeafSystem):
         message = self._message.Eval(context)
         serial, arrived = context.get_discrete_state(self._seen).value()
         _, good, bad = context.get_discrete_state(self._status).value()
-        t = context.get_time()
+        t = self.clock.now(context)
         if message.serial != serial:
             serial = message.serial
             sample = decode_gaze(message.data)
@@ -82,7 +85,7 @@ class GazeLcmReceiver(LeafSystem):
             if sample is None or not sample[0] > last:
                 bad += 1
             else:
-                good, arrived = good + 1, t
+                good, arrived = good + 1, self.clock.received(message, context)
                 discrete_state.set_value(self._sample, sample)
         discrete_state.set_value(self._seen, [serial, arrived])
         discrete_state.set_value(self._status, [t - arrived, good, bad])

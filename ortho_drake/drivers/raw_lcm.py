@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import struct
+import time
 
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import LcmSubscriberSystem
@@ -21,18 +22,21 @@ DECODE_ERRORS = (ValueError, struct.error, IndexError, TypeError, OverflowError)
 
 
 class RawLcmMessage:
-    """The bytes of one LCM message and a serial number (new for every message received, so a
-    reader can tell a new message from the one it has already seen; 0 before any)."""
+    """The bytes of one LCM message, a serial number (new for every message received, so a
+    reader can tell a new message from the one it has already seen; 0 before any) and when it
+    was received (``time.time()`` as LCM handed it over: its age on the wall clock,
+    ``drivers/clock.py``, does not depend on when the Simulator gets round to reading it)."""
 
-    __slots__ = ("data", "serial")
+    __slots__ = ("data", "serial", "received")
 
-    def __init__(self, data: bytes = b"", serial: int = 0):
+    def __init__(self, data: bytes = b"", serial: int = 0, received: float = -float("inf")):
         self.data = data
         self.serial = serial
+        self.received = received
 
     @staticmethod
     def decode(data: bytes) -> RawLcmMessage:
-        return RawLcmMessage(bytes(data), next(_serials))
+        return RawLcmMessage(bytes(data), next(_serials), time.time())
 
     def encode(self) -> bytes:
         return self.data

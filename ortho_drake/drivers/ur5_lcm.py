@@ -1,29 +1,42 @@
-"""The UR5 over LCM, wire-compatible with drake-ur-driver, and the simulated arm behind the
-same messages (the emulator's side).
+"""The UR5 over LCM, wire-compatible with drake-ur-driver (the station's ``ur5`` device with
+``hardware.ur5.driver: lcm``; the emulator's side is ``drivers/ur5_emulator.py``).
 
-The driver side (the station's ``ur5`` device with ``hardware.ur5.driver: lcm``):
+drake-ur-driver's rules (``drake-ur-driver/ur_driver.cc``), which everything here follows:
 
-- ``Ur5StatusReceiver`` reads ``lcmt_ur_status`` (subscribed as raw bytes, ``raw_lcm.py``) every
-  ``period``: joint positions and velocities of the last good status, the velocity the robot
-  is executing (``joint_velocity_desired``, its target_qd), and ``status`` = [age (s since the
-  last good status arrived, simulated/real-time clock), robot_mode, good messages, bad
-  messages, unacknowledged (s)]. The last is how long the robot's executed velocity has
-  differed from the velocity we command by more than ``ACK_TOLERANCE`` (a command changed less
-  than ``command_period`` ago is not held against it yet): a robot that stops taking commands
-  while reporting its state. A message that does not decode as ``lcmt_ur_status``
-  (another type's fingerprint, truncated) or carries a non-finite joint value is counted as
-  bad and dropped; before the first good status q and v are NaN (the controller's servo then
-  holds the arm).
-- ``Ur5CommandSender`` turns ``v_cmd`` into ``lcmt_ur_command`` in velocity mode
-  (``control_mode_expected = kVelocity``, the joint velocities for speedj, utime the run's
-  clock in µs), published every ``command_period``. A non-finite command is sent as zero
-  velocity (the robot stops).
+- ``getCommandMessage`` skips a command whose ``control_mode_expected`` is not the driver's
+  ``--control_mode`` (default ``position``: start it with ``--control_mode=velocity``), or
+  whose ``utime`` is more than ``--expire_sec`` (default 0.1 s) from its
+  ``std::chrono::system_clock`` in microseconds since the Unix epoch;
+- ``handleCommandMessage`` runs every 8 ms (``handleTimeout(1000 / 125)``): the newest valid
+  command is written as speedj (URScript ``speedj(qd, 40.0, steptime)`` in the client library's
+  ``external_control.urscript``); a cycle without one repeats the previous, and after
+  ``--command_stop_limit`` (5) such cycles it stops writing commands (the script's
+  ``stopj(4.0)``) until one comes;
+- ``handleStatusMessage`` publishes ``lcmt_ur_status`` at the RTDE's 125 Hz, ``utime`` its
+  system clock, ``robot_utime`` the controller's timestamp, ``joint_velocity_desired`` the
+  controller's target_qd. There is no safety-mode field: a protective stop shows as
+  ``robot_mode`` 7 (running) with target_qd at zero.
 
-The emulator side (``add_ur5_lcm_emulator``): the simulated arm of the station
-(``station.add_ur5_hardware``) taking ``lcmt_ur_command`` and publishing ``lcmt_ur_status``
-(``ortho_drake/emulator.py`` runs it with the rest of the simulated world),
-with the control box's own rule that a velocity command older than ``command_timeout`` is
-replaced by zero (speedj's time argument on the real controller).
+``Ur5CommandSender`` turns ``v_cmd`` into ``lcmt_ur_command`` in velocity mode, ``utime`` the
+sender's clock (``drivers/clock.py``: the wall clock on the real kit), published every
+``command_period``. A non-finite command is sent as zero velocity (the robot stops).
+
+``Ur5StatusReceiver`` reads ``lcmt_ur_status`` (as raw bytes, ``raw_lcm.py``) every ``period``:
+the joint positions and velocities of the newest good status, and ``status`` = [age, robot_mode,
+good messages, bad messages, unexecuted]:
+
+- age (s): since the newest good status arrived, on the clock; never less than its own stamp
+  says (``now - utime``), so a status that arrives late is as old as it is;
+- unexecuted (s): how long the arm has not followed a non-zero command (:func:`follows`): its
+  target_qd neither within ``ACK_RELATIVE`` of one of the commands of the last
+  ``ACK_WINDOW`` command periods (relative to the command's size, so it holds at drilling's
+  0.003 rad/s as at 1 rad/s) nor moving toward the newest. The timer restarts only when the arm
+  is seen following, or when there is nothing to follow (every recent command zero), not when
+  the command changes.
+
+A message that does not decode as ``lcmt_ur_status`` (another type's fingerprint, truncated) or
+carries a non-finite joint value is counted as bad and dropped; before the first good status q
+and v are NaN (the controller's servo then holds the arm).
 """
 
 from __future__ import annotations
@@ -37,39 +50,64 @@ from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem, Out
 from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import PassThrough
 
+from ortho_drake.drivers.clock import Clock, WallClock, utime
 from ortho_drake.drivers.raw_lcm import DECODE_ERRORS, RawLcmMessage, add_raw_receiver
 from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
 from ortho_drake.scenario import Ur5DriverConfig
 
 ROBOT_MODE_RUNNING = lcmt_ur_status.kRunning
-# |executed - commanded| joint velocity below which a command counts as taken, rad/s: the
-# speedj ramp (1.4 rad/s^2 by default) closes a drilling command's steps within a few ms.
-ACK_TOLERANCE = 0.005
+# The arm follows a command when its target_qd is within this fraction of the command's size
+# (largest joint) of it: speedj at 40 rad/s^2 reaches a drilling command within a millisecond,
+# so a tenth of it apart is an arm doing something else.
+ACK_RELATIVE = 0.05
+# rad/s: below this a velocity is zero (a double's noise on the way, far below drilling's
+# 0.003 rad/s; the property test goes down to 1e-4 rad/s).
+ACK_FLOOR = 1e-6
+# Command periods over which a command still counts as in effect: it is sent within one, the
+# driver writes it within the next, the status that shows it comes within a third.
+ACK_WINDOW = 3
+RECENT = 2 * ACK_WINDOW  # commands remembered (the servo changes it at most once a period)
 
 
-def _utime(t: float) -> int:
-    return int(round(t * 1e6))
+def follows(target_qd: np.ndarray, previous_qd: np.ndarray, commands: np.ndarray) -> bool:
+    """Whether an arm whose target_qd went from ``previous_qd`` to ``target_qd`` follows the
+    recent ``commands`` (rows, newest first): it is within ``ACK_RELATIVE`` of one of them, or
+    it moved toward the newest (speedj still ramping to a large step)."""
+    for command in commands:
+        size = np.max(np.abs(command))
+        if np.max(np.abs(target_qd - command)) <= ACK_RELATIVE * size + ACK_FLOOR:
+            return True
+    newest = commands[0]
+    before = np.max(np.abs(previous_qd - newest))
+    after = np.max(np.abs(target_qd - newest))
+    return after < before - ACK_FLOOR
 
 
 class Ur5StatusReceiver(LeafSystem):
     """Inputs ``status_message`` (RawLcmMessage of ``lcmt_ur_status``) and ``v_cmd`` (6, what
     we command). State outputs ``q_measured`` (6, rad), ``v_measured`` (6, rad/s) and
-    ``status`` (5: age s, robot_mode, good messages, bad messages, unacknowledged s). Polled
-    every ``period`` and at initialization."""
+    ``status`` (5: age s, robot_mode, good messages, bad messages, unexecuted s). Polled
+    every ``period`` and at initialization; ages on ``clock``."""
 
-    def __init__(self, period: float, command_period: float = 0.008):
+    def __init__(self, period: float, command_period: float = 0.008,
+                 clock: Clock | None = None):
         super().__init__()
         self.command_period = command_period
+        self.clock = clock or WallClock()
         self._message = self.DeclareAbstractInputPort("status_message",
                                                       AbstractValue.Make(RawLcmMessage()))
         self._v_cmd = self.DeclareVectorInputPort("v_cmd", 6)
         self._q = self.DeclareDiscreteState(np.full(6, np.nan))
         self._v = self.DeclareDiscreteState(np.full(6, np.nan))
         self._status = self.DeclareDiscreteState(np.array([math.inf, -1.0, 0.0, 0.0, 0.0]))
-        # [serial of the last message seen, time the last good status arrived, time the
-        # executed velocity last agreed with the command, the robot's executed velocity (6),
-        # the command (6) and when it last changed]
-        self._seen = self.DeclareDiscreteState(np.r_[0.0, -math.inf, 0.0, np.zeros(12), 0.0])
+        # [serial of the last message seen, when the newest good status arrived, its stamp
+        # (s), when the arm was last seen following (NaN: not yet), its target_qd (6) and the
+        # one before (6)]
+        self._seen = self.DeclareDiscreteState(
+            np.r_[0.0, -math.inf, -math.inf, math.nan, np.zeros(12)])
+        # The recent commands, newest first (RECENT x 6), and when each was replaced (RECENT).
+        self._recent = self.DeclareDiscreteState(np.r_[np.zeros(6 * RECENT), math.inf,
+                                                       np.full(RECENT - 1, -math.inf)])
         self.DeclareInitializationDiscreteUpdateEvent(self._poll)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
         for name, group in (("q_measured", self._q), ("v_measured", self._v),
@@ -77,37 +115,47 @@ class Ur5StatusReceiver(LeafSystem):
             self.DeclareStateOutputPort(name, group)
 
     def _poll(self, context, discrete_state):
-        message = self._message.Eval(context)
+        now = self.clock.now(context)
         seen = context.get_discrete_state(self._seen).value()
-        serial, arrived, agreed = seen[:3]
-        executing, previous, changed = seen[3:9], seen[9:15], seen[15]
+        serial, arrived, stamp, followed = seen[:4]
+        target_qd, previous_qd = seen[4:10], seen[10:16]
+        recent = context.get_discrete_state(self._recent).value()
+        commands = recent[:6 * RECENT].reshape(RECENT, 6).copy()
+        replaced = recent[6 * RECENT:].copy()
+        v_cmd = np.asarray(self._v_cmd.Eval(context), float)
+        if not np.array_equal(v_cmd, commands[0]):
+            commands[1:], replaced[1:] = commands[:-1], replaced[:-1]
+            commands[0], replaced[0], replaced[1] = v_cmd, math.inf, now
+        in_effect = commands[replaced >= now - ACK_WINDOW * self.command_period]
         _, mode, good, bad, _ = context.get_discrete_state(self._status).value()
-        t = context.get_time()
+        fresh = False
+        message = self._message.Eval(context)
         if message.serial != serial:
             serial = message.serial
             status = _decode_status(message.data)
             if status is None:
                 bad += 1
             else:
-                q, v, executing, mode = status
-                good += 1
-                arrived = t
+                q, v, executing, mode, stamped = status
+                good, fresh = good + 1, True
+                arrived, stamp = self.clock.received(message, context), stamped
+                previous_qd, target_qd = target_qd, executing
                 discrete_state.set_value(self._q, q)
                 discrete_state.set_value(self._v, v)
-        v_cmd = np.asarray(self._v_cmd.Eval(context), float)
-        if not np.array_equal(v_cmd, previous):
-            previous, changed = v_cmd, t
-        # A command newer than one command period may not have been sent or executed yet.
-        if t - changed <= self.command_period or np.max(np.abs(executing - v_cmd)) <= ACK_TOLERANCE:
-            agreed = t
-        discrete_state.set_value(self._seen, np.r_[serial, arrived, agreed, executing,
-                                                   previous, changed])
-        discrete_state.set_value(self._status, [t - arrived, mode, good, bad, t - agreed])
+        if np.max(np.abs(in_effect)) <= ACK_FLOOR or math.isnan(followed) or (
+                fresh and follows(target_qd, previous_qd, in_effect)):
+            followed = now  # nothing to follow, or the arm follows
+        discrete_state.set_value(self._seen, np.r_[serial, arrived, stamp, followed,
+                                                   target_qd, previous_qd])
+        discrete_state.set_value(self._recent, np.r_[commands.ravel(), replaced])
+        age = max(now - arrived, now - stamp)
+        discrete_state.set_value(self._status, [age, mode, good, bad, now - followed])
 
 
-def _decode_status(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
-    """(q, v, v_desired, robot_mode) of an ``lcmt_ur_status``, or None if it does not decode
-    or is not finite."""
+def _decode_status(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, float,
+                                         float] | None:
+    """(q, v, v_desired, robot_mode, utime in s) of an ``lcmt_ur_status``, or None if it does
+    not decode or is not finite."""
     try:
         status = lcmt_ur_status.decode(data)
     except DECODE_ERRORS:
@@ -117,31 +165,32 @@ def _decode_status(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, flo
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))
             and np.all(np.isfinite(v_desired))):
         return None
-    return q, v, v_desired, float(status.robot_mode)
+    return q, v, v_desired, float(status.robot_mode), status.utime * 1e-6
 
 
 class Ur5CommandSender(LeafSystem):
     """Input ``v_cmd`` (6, rad/s). Output ``command_message`` (``lcmt_ur_command``, velocity
-    mode). A non-finite v_cmd is sent as zero velocity."""
+    mode, ``utime`` on ``clock``). A non-finite v_cmd is sent as zero velocity."""
 
-    def __init__(self):
+    def __init__(self, clock: Clock | None = None):
         super().__init__()
+        self.clock = clock or WallClock()
         self._v = self.DeclareVectorInputPort("v_cmd", 6)
         self.DeclareAbstractOutputPort("command_message",
                                        lambda: AbstractValue.Make(lcmt_ur_command()), self._calc)
 
     @staticmethod
     def command(t: float, v_cmd: np.ndarray) -> lcmt_ur_command:
-        """The message for v_cmd at time t."""
+        """The message for v_cmd at clock time t (s)."""
         message = lcmt_ur_command()
-        message.utime = _utime(t)
+        message.utime = utime(t)
         v = np.asarray(v_cmd, float)
         message.joint_velocity = (v if np.all(np.isfinite(v)) else np.zeros(6)).tolist()
         message.control_mode_expected = lcmt_ur_command.kVelocity
         return message
 
     def _calc(self, context, output):
-        output.set_value(self.command(context.get_time(), self._v.Eval(context)))
+        output.set_value(self.command(self.clock.now(context), self._v.Eval(context)))
 
 
 @dataclass
@@ -155,14 +204,16 @@ class Ur5LcmDriver:
 
 
 def add_ur5_lcm_driver(builder: DiagramBuilder, config: Ur5DriverConfig, lcm,
-                       period: float) -> Ur5LcmDriver:
+                       period: float, clock: Clock | None = None) -> Ur5LcmDriver:
     """The UR5 behind drake-ur-driver's messages on ``lcm`` (a DrakeLcm the builder's Diagram
     pumps with an LcmInterfaceSystem). Status polled every ``period``; the first status is
-    waited for up to ``config.startup_timeout`` s (wall time) when the run initializes."""
+    waited for up to ``config.startup_timeout`` s (wall time) when the run initializes.
+    Messages are stamped and aged on ``clock`` (default the wall clock)."""
+    clock = clock or WallClock()
     receiver = add_raw_receiver(builder, "ur5_status", config.status_channel, lcm,
-                                Ur5StatusReceiver(period, config.command_period),
+                                Ur5StatusReceiver(period, config.command_period, clock),
                                 wait=config.startup_timeout)
-    sender = builder.AddNamedSystem("ur5_command", Ur5CommandSender())
+    sender = builder.AddNamedSystem("ur5_command", Ur5CommandSender(clock))
     # One entry for v_cmd: what is sent is also what the status is checked against.
     v_cmd = builder.AddNamedSystem("ur5_v_cmd", PassThrough(6))
     builder.Connect(v_cmd.get_output_port(), sender.get_input_port())
@@ -172,93 +223,3 @@ def add_ur5_lcm_driver(builder: DiagramBuilder, config: Ur5DriverConfig, lcm,
     builder.Connect(sender.get_output_port(), publisher.get_input_port())
     return Ur5LcmDriver(v_cmd.get_input_port(), receiver.GetOutputPort("q_measured"),
                         receiver.GetOutputPort("v_measured"), receiver.GetOutputPort("status"))
-
-
-# ----------------------------------------------------------------------------------------------
-# The emulator's side: the simulated arm behind the same messages.
-
-
-class Ur5CommandReceiver(LeafSystem):
-    """Input ``command_message`` (RawLcmMessage of ``lcmt_ur_command``). State outputs ``v_cmd``
-    (6, rad/s: the last velocity-mode command, zero once it is older than ``timeout``) and
-    ``counts`` (2: good, bad messages). Polled every ``period``."""
-
-    def __init__(self, period: float, timeout: float):
-        super().__init__()
-        self.timeout = timeout
-        self._message = self.DeclareAbstractInputPort("command_message",
-                                                      AbstractValue.Make(RawLcmMessage()))
-        self._v = self.DeclareDiscreteState(np.zeros(6))
-        self._counts = self.DeclareDiscreteState(np.zeros(2))
-        self._seen = self.DeclareDiscreteState(np.array([0.0, -math.inf]))  # serial, arrived
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
-        self.DeclareStateOutputPort("v_cmd", self._v)
-        self.DeclareStateOutputPort("counts", self._counts)
-
-    def _poll(self, context, discrete_state):
-        message = self._message.Eval(context)
-        serial, arrived = context.get_discrete_state(self._seen).value()
-        good, bad = context.get_discrete_state(self._counts).value()
-        t = context.get_time()
-        if message.serial != serial:
-            serial = message.serial
-            try:
-                command = lcmt_ur_command.decode(message.data)
-                v = np.array(command.joint_velocity, float)
-                ok = (command.control_mode_expected == lcmt_ur_command.kVelocity
-                      and np.all(np.isfinite(v)))
-            except DECODE_ERRORS:
-                ok = False
-            if ok:
-                good, arrived = good + 1, t
-                discrete_state.set_value(self._v, v)
-            else:
-                bad += 1
-        if t - arrived > self.timeout:
-            discrete_state.set_value(self._v, np.zeros(6))
-        discrete_state.set_value(self._seen, [serial, arrived])
-        discrete_state.set_value(self._counts, [good, bad])
-
-
-class Ur5StatusSender(LeafSystem):
-    """Inputs ``state`` (12: q, v of the arm) and ``x_des`` (12: the control box's q_des, v_des).
-    Output ``status_message`` (``lcmt_ur_status``, robot_mode running, the desired velocity
-    the box executes)."""
-
-    def __init__(self):
-        super().__init__()
-        self._x = self.DeclareVectorInputPort("state", 12)
-        self._x_des = self.DeclareVectorInputPort("x_des", 12)
-        self.DeclareAbstractOutputPort("status_message",
-                                       lambda: AbstractValue.Make(lcmt_ur_status()), self._calc)
-
-    def _calc(self, context, output):
-        x = self._x.Eval(context)
-        status = lcmt_ur_status()
-        status.utime = status.robot_utime = _utime(context.get_time())
-        status.joint_position = x[:6].tolist()
-        status.joint_velocity = x[6:].tolist()
-        x_des = self._x_des.Eval(context)
-        status.joint_position_desired = x_des[:6].tolist()
-        status.joint_velocity_desired = x_des[6:].tolist()
-        status.robot_mode = ROBOT_MODE_RUNNING
-        output.set_value(status)
-
-
-def add_ur5_lcm_emulator(builder: DiagramBuilder, config: Ur5DriverConfig, ur5, lcm,
-                         period: float, status_period: float = 0.002,
-                         command_timeout: float = 0.1) -> Ur5CommandReceiver:
-    """Puts the simulated arm ``ur5`` (a ``station.Ur5Hardware``) behind drake-ur-driver's
-    messages on ``lcm``: commands in on ``config.command_channel`` (polled every ``period``),
-    status out every ``status_period`` on ``config.status_channel``. Returns the command
-    receiver."""
-    receiver = add_raw_receiver(builder, "emulator_command", config.command_channel, lcm,
-                                Ur5CommandReceiver(period, command_timeout))
-    builder.Connect(receiver.GetOutputPort("v_cmd"), ur5.speedj.GetInputPort("v_cmd"))
-    sender = builder.AddNamedSystem("emulator_status", Ur5StatusSender())
-    builder.Connect(ur5.plant.get_state_output_port(ur5.instance), sender.GetInputPort("state"))
-    builder.Connect(ur5.speedj.GetOutputPort("x_des"), sender.GetInputPort("x_des"))
-    publisher = builder.AddNamedSystem("emulator_status_publisher", LcmPublisherSystem.Make(
-        config.status_channel, lcmt_ur_status, lcm, publish_period=status_period))
-    builder.Connect(sender.get_output_port(), publisher.get_input_port())
-    return receiver
