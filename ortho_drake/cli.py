@@ -36,6 +36,9 @@ EXAMPLES = """examples:
   ortho-drake patient                                   # the plan check, the bone surface
   ortho-drake haptic-demo --scenario_file diagrams/scenarios.yaml --scenario_name haptic_schedule
   ortho-drake emulate --scenario_file diagrams/scenarios.yaml --scenario_name emulated_hardware
+  ortho-drake home --dry-run                            # the arm's start configuration q0
+  ortho-drake home --scenario_file lab.yaml --scenario_name kit    # move the real arm to q0
+  ortho-drake ft-calibrate --scenario_file lab.yaml --scenario_name kit --out calibration
 
 Mistakes (a scenario value, a file, an option) end with exit code 2 and a message naming the
 field or file and the rule; add --debug for the Python traceback."""
@@ -48,6 +51,7 @@ class UsageError(ValueError):
 def _user_errors() -> tuple[type[BaseException], ...]:
     """The exceptions that are the user's mistakes, not the program's."""
     from ortho_drake.drivers.omega_sdk import HardwareUnavailableError
+    from ortho_drake.drivers.ur5_link import HardwareError
     from ortho_drake.resources import MissingFileError
     from ortho_drake.results import ResultsError
     from ortho_drake.study import StudyError
@@ -56,7 +60,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from ortho_drake.workers import SchedulerError
 
     return (ScenarioError, GazeCsvError, StudyError, UnreachablePlanError, MissingFileError,
-            UsageError, HardwareUnavailableError, ResultsError, SchedulerError)
+            UsageError, HardwareUnavailableError, ResultsError, SchedulerError, HardwareError)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -181,6 +185,26 @@ def _parser() -> argparse.ArgumentParser:
                                "scenario's hardware.operator channel): the safety supervisor "
                                "clears the faults whose cause is gone, and the arm may move "
                                "again.")
+    home = sub.add_parser(
+        "home", parents=[_common("out")], formatter_class=formatter,
+        help="move the real arm to the trial's start configuration q0",
+        description="Checks the UR5's driver (status, clock, robot mode) and moves the arm to "
+                    "q0, the configuration with the drill tip at the plan's entry point that "
+                    "a hardware trial starts from: speedj, slowly (hardware.ur5.home_speed, "
+                    "safety.tool_speed_limit), stopping on any fault.")
+    home.add_argument("--dry-run", action="store_true",
+                      help="print q0 and move nothing")
+    calibrate = sub.add_parser(
+        "ft-calibrate", parents=[_common("out")], formatter_class=formatter,
+        help="identify the F/T sensor's offset and the tool's mass and centre of mass",
+        description="Retracts the drill along the plan from q0, holds the wrist still in a "
+                    "few poses (or those of --poses), averages the Net F/T box's readings, "
+                    "fits the sensor's offset and the tool's mass and centre of mass by least "
+                    "squares, returns to q0 and writes OUT/ft_calibration.yaml; the scenario's "
+                    "tool.calibration then names that file.")
+    calibrate.add_argument("--poses", type=Path, default=None,
+                           help="YAML list of joint configurations (6 angles, rad) to read at "
+                                "instead of the default poses")
     return parser
 
 
@@ -303,6 +327,8 @@ def _simulate(args: argparse.Namespace) -> int:
         def progress(t: float) -> None:
             shown.update(t - shown.n)
 
+        if scenario.hardware.ur5.driver != "sim":
+            _check_arm_before_trial(scenario)
         if args.meshcat or args.record is not None:
             summary = trial_summary(_simulate_with_meshcat(args, scenario, progress))
         else:
@@ -453,8 +479,10 @@ def _emulate(args: argparse.Namespace) -> int:
         raise UsageError(f"emulate: cannot serve RDT on {hardware.ft.address}:"
                          f"{hardware.ft.port}: {e}") from None
     print(f"emulating: UR5 on {hardware.ur5.lcm_url} ({hardware.ur5.status_channel} out, "
-          f"{hardware.ur5.command_channel} in), Net F/T RDT on {hardware.ft.address}:"
-          f"{hardware.ft.port}", flush=True)
+          f"{hardware.ur5.command_channel} in; drake-ur-driver --control_mode="
+          f"{scenario.emulator.control_mode} --expire_sec={hardware.ur5.expire_sec:g} "
+          f"--command_stop_limit={hardware.ur5.command_stop_limit}), Net F/T RDT on "
+          f"{hardware.ft.address}:{hardware.ft.port}", flush=True)
     try:  # paced at real time: the scenario's devices are real (simulation.simulate)
         simulate(diagram, scenario, math.inf if args.duration is None else args.duration)
     except KeyboardInterrupt:
@@ -510,9 +538,90 @@ def _patient(args: argparse.Namespace) -> int:
     return 0
 
 
+def _hardware_arm(scenario: Scenario, command: str):
+    """A link to the scenario's real UR5 (HardwareError unless hardware.ur5.driver is lcm)."""
+    from pydrake.lcm import DrakeLcm
+
+    from ortho_drake.drivers.ur5_link import HardwareError, Ur5Link
+
+    if scenario.hardware.ur5.driver == "sim":
+        raise HardwareError(f"{command}: hardware.ur5.driver is 'sim': set it to lcm (and "
+                            "hardware.ft.driver to netft) to reach the arm")
+    return Ur5Link(scenario, DrakeLcm(scenario.hardware.ur5.lcm_url))
+
+
+def _home(args: argparse.Namespace) -> int:
+    from ortho_drake.drivers.ur5_link import check_clock
+    from ortho_drake.geometry import task_geometry
+    from ortho_drake.models.ur5 import JOINT_NAMES
+
+    scenario = _scenario(args)
+    q0 = task_geometry(scenario).q0
+    print("q0 (rad): " + ", ".join(f"{n} {q:.6f}" for n, q in zip(JOINT_NAMES, q0,
+                                                                   strict=True)))
+    if args.dry_run:
+        return 0
+    link = _hardware_arm(scenario, "home")
+    link.wait_for_status()
+    check_clock(link)
+    print(f"homing from {link.q.round(4).tolist()} at up to "
+          f"{scenario.hardware.ur5.home_speed:g} rad/s", flush=True)
+    link.move_to(q0)
+    error = abs(link.q - q0).max()
+    print(f"at q0: largest joint error {error:.5f} rad "
+          f"(tolerance {scenario.hardware.ur5.home_tolerance:g} rad)")
+    return 0
+
+
+def _ft_calibrate(args: argparse.Namespace) -> int:
+    import numpy as np
+    import yaml
+
+    from ortho_drake.drivers.ur5_link import check_clock, check_home
+    from ortho_drake.ft_calibration import NetFtReader, calibrate
+    from ortho_drake.geometry import task_geometry
+    from ortho_drake.tool import tool_parameters
+
+    scenario = _scenario(args)
+    poses = None
+    if args.poses is not None:
+        try:
+            poses = [np.asarray(q, float) for q in yaml.safe_load(args.poses.read_text())]
+        except (OSError, yaml.YAMLError, TypeError, ValueError, UnicodeDecodeError) as e:
+            raise UsageError(f"--poses {str(args.poses)!r}: not a YAML list of joint "
+                             f"configurations ({type(e).__name__})") from None
+        if not poses or any(q.shape != (6,) or not np.all(np.isfinite(q)) for q in poses):
+            raise UsageError(f"--poses {str(args.poses)!r}: each pose must be 6 finite joint "
+                             "angles, rad")
+    _writable_dir(args.out, "--out")
+    geometry = task_geometry(scenario)
+    link = _hardware_arm(scenario, "ft-calibrate")
+    link.wait_for_status()
+    check_clock(link)
+    check_home(link, geometry.q0)
+    result = calibrate(link, NetFtReader(scenario.hardware.ft), geometry.q0, geometry.X_WT,
+                       tool_parameters(scenario.tool).R_FS, poses)
+    path = args.out / "ft_calibration.yaml"
+    result.write(path)
+    print(f"tool mass {result.mass:.4f} kg, centre of mass {np.round(result.com_S, 4).tolist()} "
+          f"m, offset {np.round(result.offset_S, 4).tolist()} (N, N*m); residual "
+          f"{result.residual_N:.4f} N, {result.residual_Nm:.5f} N*m")
+    print(f"calibration: {path} (scenario: tool: {{calibration: {path}}})")
+    return 0
+
+
+def _check_arm_before_trial(scenario: Scenario) -> None:
+    """A hardware trial's start-up check (drivers/ur5_link.py): refuses to start unless the
+    driver executes our commands and the arm is at q0."""
+    from ortho_drake.drivers.ur5_link import startup_check
+    from ortho_drake.geometry import task_geometry
+
+    startup_check(_hardware_arm(scenario, "simulate"), task_geometry(scenario).q0)
+
+
 COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
             "sweep": _sweep, "faults": _faults, "emulate": _emulate, "reset": _reset,
-            "patient": _patient}
+            "patient": _patient, "home": _home, "ft-calibrate": _ft_calibrate}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -51,6 +51,7 @@ from ortho_drake.systems.measured_depth import MeasuredDepth
 from ortho_drake.systems.safety import FRESH, SafetySupervisor
 from ortho_drake.systems.shared_impedance import SharedImpedanceController
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
+from ortho_drake.tool import tool_parameters
 from ortho_drake.w_source import add_w_source, uses_attention
 
 DEVICE_COMMANDS = ("omega.f_cmd_T", "ur5.v_cmd")
@@ -82,7 +83,8 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     builder.Connect(amap.GetOutputPort("X_WD_des"), servo.GetInputPort("X_WD_des"))
 
     # The sensed drilling force in the task frame, and the shared impedance law (eqs. 8-9).
-    to_task = builder.AddNamedSystem("ft_to_task", FtToTaskForce(geometry.X_WT))
+    to_task = builder.AddNamedSystem("ft_to_task", FtToTaskForce(
+        geometry.X_WT, tool_parameters(scenario.tool)))
     impedance = builder.AddNamedSystem("shared_impedance", SharedImpedanceController(
         scenario.haptic, z_stop=geometry.z_stop))
     builder.Connect(to_task.GetOutputPort("f_sensor_T"), impedance.GetInputPort("f_sensor_T"))

@@ -280,6 +280,28 @@ class FtSensorConfig:
     torque_range: float = _num(4.0, "N*m", lo=0.0, lo_open=True)
     # Sample period, s.
     period: float = _num(0.001, "s", lo=0.0, lo_open=True)
+    # What the unloaded transducer reads (fx fy fz N, tx ty tz N*m): a real one's is never
+    # zero, and drifts with temperature (ortho-drake ft-calibrate identifies it).
+    offset: list[float] = _vec([0.0] * 6, "N, N*m", n=6)
+
+
+@dc.dataclass
+class ToolConfig:
+    """The tool on the F/T sensor as the controller compensates it (systems/ft_sensor.py,
+    ``FtToTaskForce``): the sensor's offset, the tool's weight and the sensor's mounting. The
+    defaults are the shipped model's (models/ur5.py), unrotated, with no offset."""
+
+    # The tool's (drill and bit) mass, kg, and centre of mass in the sensor frame S, m.
+    mass: float = _num(0.6, "kg", lo=0.0, hi=20.0)
+    com_S: list[float] = _vec([0.0, 0.0, 0.075], "m", n=3)
+    # The sensor's unloaded reading (fx fy fz N, tx ty tz N*m), subtracted from every reading.
+    offset_S: list[float] = _vec([0.0] * 6, "N, N*m", n=6)
+    # The sensor's mounting: roll-pitch-yaw of its frame S in the flange frame tool0, rad
+    # (the simulated sensor is mounted the same way).
+    rpy_FS: list[float] = _vec([0.0, 0.0, 0.0], "rad", n=3)
+    # A calibration file written by `ortho-drake ft-calibrate` (its mass, com_S and offset_S
+    # replace the three above); relative paths are the working folder's. Empty: none.
+    calibration: str = ""
 
 
 @dc.dataclass
@@ -536,8 +558,53 @@ class Ur5DriverConfig:
     status_timeout: float = _num(0.05, "s", lo=0.0, lo_open=True)
     # Wall time to wait for the first status when a run starts, s (0: do not wait).
     startup_timeout: float = _num(5.0, "s", lo=0.0)
-    # The arm not executing the commanded velocity for longer than this is a fault, s.
+    # The arm not following a non-zero commanded velocity for longer than this is a fault, s
+    # (drivers/ur5_lcm.py: a protective stop, a stopped program, commands the driver skips).
     ack_timeout: float = _num(0.1, "s", lo=0.0, lo_open=True)
+    # drake-ur-driver's --expire_sec: it drops a command whose utime is further than this from
+    # its own clock, s. The start-up check refuses to run when our clocks differ by half of it.
+    expire_sec: float = _num(0.1, "s", lo=0.0, lo_open=True, hi=4294.0)
+    # drake-ur-driver's --command_stop_limit: after this many 8 ms cycles without a valid
+    # command it stops the arm (stopj).
+    command_stop_limit: int = 5
+    # The start-up check (drivers/ur5_link.py) turns the last joint (which spins the drill
+    # about its own axis) at this speed for a few command periods and back, rad/s, to see
+    # that the driver executes what it is sent.
+    probe_speed: float = _num(0.01, "rad/s", lo=0.0, lo_open=True, hi=0.1)
+    # A hardware trial starts only with every joint within this of q0, rad (ortho-drake home).
+    home_tolerance: float = _num(0.002, "rad", lo=0.0, lo_open=True, hi=0.1)
+    # Joint speed of ortho-drake home and of the F/T calibration's moves, rad/s.
+    home_speed: float = _num(0.1, "rad/s", lo=0.0, lo_open=True, hi=0.5)
+
+
+UR_CONTROL_MODES = ("status_only", "velocity", "position", "tcp_pose", "tcp_velocity")
+
+
+@dc.dataclass
+class EmulatorConfig:
+    """The stand-in for drake-ur-driver and the arm behind it that ``ortho-drake emulate`` runs
+    (drivers/ur5_emulator.py), with drake-ur-driver's flags and the failures a test switches
+    on. The driver's expire_sec and command_stop_limit are ``hardware.ur5``'s."""
+
+    # drake-ur-driver's --control_mode: the commands it takes (one of UR_CONTROL_MODES; this
+    # project sends velocity; the real driver's default is position).
+    control_mode: str = "velocity"
+    # Period of lcmt_ur_status, s (the CB3's RTDE runs at 125 Hz).
+    status_period: float = _num(0.008, "s", lo=0.0, lo_open=True, hi=0.1)
+    # A protective stop (status goes on, robot_mode running, target_qd and the arm at zero)
+    # from this time of the emulator's run for this long, s (duration 0: none).
+    protective_stop_start: float = _num(0.0, "s", lo=0.0)
+    protective_stop_duration: float = _num(0.0, "s", lo=0.0)
+    # Every command skipped (as the driver skips expired ones) from this time for this long, s.
+    skip_commands_start: float = _num(0.0, "s", lo=0.0)
+    skip_commands_duration: float = _num(0.0, "s", lo=0.0)
+    # Each status reaches the network this late after it was stamped, s.
+    status_lag: float = _num(0.0, "s", lo=0.0, hi=10.0)
+    # The emulated driver's PC clock runs this far ahead of ours, s.
+    clock_offset: float = _num(0.0, "s", lo=-1e9, hi=1e9)
+    # The emulated arm starts this far from q0, per joint, rad (as a real arm is wherever it
+    # was left: ortho-drake home brings it to q0).
+    start_offset: list[float] = _vec([0.0] * 6, "rad", n=6)
 
 
 @dc.dataclass
@@ -650,6 +717,7 @@ class Scenario:
     robot: RobotConfig = dc.field(default_factory=RobotConfig)
     patient: PatientConfig = dc.field(default_factory=PatientConfig)
     ft_sensor: FtSensorConfig = dc.field(default_factory=FtSensorConfig)
+    tool: ToolConfig = dc.field(default_factory=ToolConfig)
     scene: SceneConfig = dc.field(default_factory=SceneConfig)
     device: DeviceConfig = dc.field(default_factory=DeviceConfig)
     hand: HandConfig = dc.field(default_factory=HandConfig)
@@ -657,6 +725,8 @@ class Scenario:
     population: PopulationConfig = dc.field(default_factory=PopulationConfig)
     demo: DemoConfig = dc.field(default_factory=DemoConfig)
     hardware: HardwareConfig = dc.field(default_factory=HardwareConfig)
+    # What `ortho-drake emulate` stands in for the real arm with (drivers/ur5_emulator.py).
+    emulator: EmulatorConfig = dc.field(default_factory=EmulatorConfig)
     safety: SafetyConfig = dc.field(default_factory=SafetyConfig)
     # Faults injected at the station's ports (ortho_drake/faults.py); none by default.
     faults: list[FaultConfig] = dc.field(default_factory=list)
@@ -706,6 +776,12 @@ def validate(s: Scenario) -> Scenario:
     if h.ur5.driver not in UR5_DRIVERS:
         raise ScenarioError(f"hardware.ur5.driver = {h.ur5.driver!r}: must be one of "
                             f"{UR5_DRIVERS}")
+    if h.ur5.command_stop_limit < 1:
+        raise ScenarioError(f"hardware.ur5.command_stop_limit = {h.ur5.command_stop_limit!r}: "
+                            "must be >= 1 (drake-ur-driver's cycles without a command)")
+    if s.emulator.control_mode not in UR_CONTROL_MODES:
+        raise ScenarioError(f"emulator.control_mode = {s.emulator.control_mode!r}: must be one "
+                            f"of {UR_CONTROL_MODES}")
     if h.ft.driver not in FT_DRIVERS:
         raise ScenarioError(f"hardware.ft.driver = {h.ft.driver!r}: must be one of {FT_DRIVERS}")
     if h.gaze.driver not in GAZE_DRIVERS:

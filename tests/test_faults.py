@@ -16,7 +16,7 @@ from pydrake.systems.analysis import Simulator
 from ortho_drake.fault_campaign import CAMPAIGN, evaluate
 from ortho_drake.faults import COMMAND_TIMEOUT, PORT_SIZES, PortFault, world_scenario
 from ortho_drake.scenario import FaultConfig, ScenarioError, load_scenario
-from ortho_drake.systems.safety import FRESH
+from ortho_drake.systems.safety import FRESH, REASONS
 
 SAMPLE = np.r_[1.0, 1.0, 0.0, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
 HEALTHY = {"gaze.sample": SAMPLE, "ft.wrench_S": np.array([0.1, 0.2, -3.0, 0.0, 0.0, 0.0]),
@@ -182,7 +182,7 @@ def test_the_campaign_fails_a_row_that_breaks_a_limit():
     t = np.arange(0.0, 3.0, 0.01)
     logs = {"t": t, "depth": np.full((t.size, 1), s.protocol.target_depth + 0.0012),
             "lateral_offset": np.zeros((t.size, 1)), "safety_mode": np.zeros((t.size, 1)),
-            "safety_reasons": np.zeros((t.size, 13)), "completion_time": np.array([2.0])}
+            "safety_reasons": np.zeros((t.size, len(REASONS))), "completion_time": np.array([2.0])}
     row = evaluate("ft_spikes_100N", s, logs)
     assert not row["pass"] and "past the limit" in row["why"]
     assert set(CAMPAIGN) >= {"far_cortex_20mm", "blinks", "hand_release_5s"}

@@ -18,12 +18,21 @@ from pydrake.systems.primitives import (
 
 from ortho_drake.geometry import plan_rotation, task_frame, task_geometry, vertebra_pose
 from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
-from ortho_drake.scenario import PatientConfig, Scenario, ScenarioError, load_scenario
+from ortho_drake.scenario import (
+    FtSensorConfig,
+    PatientConfig,
+    Scenario,
+    ScenarioError,
+    ToolConfig,
+    load_scenario,
+)
 from ortho_drake.station import add_ur5_hardware
 from ortho_drake.systems.affine_map import HapticToRobotMap, pose_vector
 from ortho_drake.systems.drill_bone import feed_for_thrust, layer_at, thrust_steady
-from ortho_drake.systems.ft_sensor import FtToTaskForce
+from ortho_drake.systems.ft_sensor import FtToTaskForce, FtTransducer
 from ortho_drake.systems.ur5_servo import Ur5CartesianServo
+from ortho_drake.tool import tool_parameters
+from ortho_drake.ur5_fk import sensor_rotation
 
 
 def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
@@ -169,7 +178,7 @@ def test_bone_layers_and_thrust_law():
 def test_ft_to_task_force_compensates_the_tool_weight_and_rotates_to_T():
     geometry = task_geometry(load_scenario())
     X_WT, q0 = geometry.X_WT, geometry.q0
-    conv = FtToTaskForce(X_WT)
+    conv = FtToTaskForce(X_WT, tool_parameters(ToolConfig()))
     ctx = conv.CreateDefaultContext()
     # The sensor's rotation from the parsed model (the converter uses the compiled DH chain).
     plant = kinematic_ur5()
@@ -187,6 +196,36 @@ def test_ft_to_task_force_compensates_the_tool_weight_and_rotates_to_T():
     # A NaN measurement is passed on, for the haptic controller's fault response.
     conv.GetInputPort("wrench_S").FixValue(ctx, np.r_[np.nan, f_S[1:], 0, 0, 0])
     assert np.all(np.isnan(conv.GetOutputPort("f_sensor_T").Eval(ctx)))
+
+
+def test_a_mounted_sensor_with_an_offset_is_compensated_by_the_tool_it_is_told():
+    """The simulated Mini40 turned 0.7 rad about its axis and tilted, with an unloaded
+    offset: the controller told the same mounting and offset recovers the bone's force; told
+    no offset, it is off by exactly the offset turned into T."""
+    geometry = task_geometry(load_scenario())
+    q0 = geometry.q0
+    offset = [0.8, -0.5, 2.0, 0.01, -0.02, 0.005]
+    rpy = [0.1, -0.05, 0.7]
+    told = ToolConfig(offset_S=offset, rpy_FS=rpy)
+    tool = tool_parameters(told)
+    transducer = FtTransducer(FtSensorConfig(offset=offset), tool.R_FS)
+    ctx = transducer.CreateDefaultContext()
+    bone_T = np.array([0.3, -0.2, -5.0])
+    bone_W = geometry.X_WT.rotation().matrix() @ bone_T
+    transducer.get_input_port().FixValue(ctx, np.r_[bone_W, 0, 0, 0, q0, np.zeros(6)])
+    wrench_S = transducer.get_output_port().Eval(ctx)[:6]
+    for tool_told, expected in ((told, bone_T), (ToolConfig(rpy_FS=rpy), None)):
+        conv = FtToTaskForce(geometry.X_WT, tool_parameters(tool_told))
+        cctx = conv.CreateDefaultContext()
+        conv.GetInputPort("wrench_S").FixValue(cctx, wrench_S)
+        conv.GetInputPort("q").FixValue(cctx, q0)
+        f_T = conv.GetOutputPort("f_sensor_T").Eval(cctx)
+        if expected is not None:
+            np.testing.assert_allclose(f_T, expected, atol=1e-9)
+        else:
+            R_TS = (geometry.X_WT.rotation().inverse().matrix()
+                    @ sensor_rotation(q0) @ tool.R_FS)
+            np.testing.assert_allclose(f_T - bone_T, R_TS @ offset[:3], atol=1e-9)
 
 
 def test_unknown_sim_time_step_of_servo_is_rejected():
@@ -240,8 +279,6 @@ def test_ft_model_equals_the_plants_weld_reaction_and_saturates_at_its_range():
     from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 
     from ortho_drake.models.ur5 import TOOL_TIP_OFFSET
-    from ortho_drake.scenario import FtSensorConfig
-    from ortho_drake.systems.ft_sensor import FtTransducer
 
     s = load_scenario()
     q0 = task_geometry(s).q0

@@ -17,10 +17,20 @@ reads every datagram that has arrived, without blocking, and keeps the newest re
 - a datagram that is not 36 bytes is counted ``bad`` and dropped;
 - a record older than the newest one (reordered on the way) is counted ``late`` and dropped;
 - missing rdt_sequence numbers are counted as ``gaps``;
-- ``saturated`` is 1 while the box's status word is not 0 (a saturated gauge or another
-  error: the box sets status bits for both);
-- ``status`` = [age (s since the newest record arrived), status word, records, bad, gaps, late].
+- ``saturated`` is 1 while the box's status word has its saturation bit (17, "transducer
+  saturation or A/D error"); the other bits are the safety supervisor's (``ft_fault`` for
+  those of ``FAULT_BITS``) and the run's report (:func:`describe_status`);
+- ``status`` = [age (s since the newest record arrived, on the clock), status word, records,
+  bad, gaps, late].
 Before the first record the wrench is NaN (the controller's haptic law then goes passive).
+
+The status word is the box's system status code (ATI, *Net F/T Installation and Operation
+Manual*, document 9620-05-NET FT, "System Status Code"): bit 31 summarizes that another is set;
+16 is a user-set monitor threshold, and 1, 18-22 report interfaces other than the RDT stream
+(HTTP, DeviceNet, EtherNet/IP, the box's RDT output buffer, CAN, the network): the readings
+are still good, so they are reported, not faults. Every other documented bit says the readings
+cannot be trusted (the gauges' excitation, the analog board, its supply and reference, the
+temperature, memory and configuration), and is a fault.
 """
 
 from __future__ import annotations
@@ -32,6 +42,7 @@ import struct
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from ortho_drake.drivers.clock import Clock, WallClock
 from ortho_drake.scenario import FtDriverConfig
 
 HEADER = 0x1234
@@ -40,6 +51,58 @@ REQUEST = struct.Struct(">HHI")
 RECORD = struct.Struct(">III6i")  # 36 bytes
 STATUS_FIELDS = ("age", "status_word", "records", "bad", "gaps", "late")
 RETRY = 0.5  # s between stream requests while the box sends nothing
+
+# The system status code's bits (module docstring): bit -> (meaning, whether it is a fault).
+STATUS_BITS = {
+    31: ("error summary (another bit is set)", False),
+    30: ("CPU or RAM error", True),
+    29: ("digital board error", True),
+    28: ("analog board error", True),
+    27: ("serial link communication error", True),
+    26: ("program memory verification error", True),
+    25: ("halted due to configuration errors", True),
+    24: ("settings validation error", True),
+    23: ("configuration incompatible with calibration", True),
+    22: ("network communication failure", False),
+    21: ("CAN communication error", False),
+    20: ("RDT communication error", False),
+    19: ("EtherNet/IP protocol failure", False),
+    18: ("DeviceNet protocol failure", False),
+    17: ("transducer saturation or A/D error", True),
+    16: ("monitor condition latched", False),
+    14: ("watchdog timeout error", True),
+    13: ("stack check error", True),
+    12: ("serial EEPROM I2C failure", True),
+    11: ("serial flash SPI failure", True),
+    10: ("analog board watchdog timeout", True),
+    9: ("excessive strain gage excitation current", True),
+    8: ("insufficient strain gage excitation current", True),
+    7: ("artificial analog ground out of range", True),
+    6: ("analog board power supply too high", True),
+    5: ("analog board power supply too low", True),
+    4: ("serial link data unavailable", True),
+    3: ("reference voltage or power monitoring error", True),
+    2: ("internal temperature error", True),
+    1: ("HTTP protocol failure", False),
+}
+SATURATION_BIT = 17
+SUMMARY_BIT = 31
+SATURATED_WORD = (1 << SUMMARY_BIT) | (1 << SATURATION_BIT)  # what the box sends saturated
+REPORTED_BITS = sum(1 << bit for bit, (_, fault) in STATUS_BITS.items() if not fault)
+# The fault bits other than saturation (which stops the feed), undocumented ones included:
+# the supervisor's ft_fault.
+FAULT_BITS = 0xFFFFFFFF & ~REPORTED_BITS & ~(1 << SATURATION_BIT)
+
+
+def describe_status(word: int) -> list[str]:
+    """One line per bit set in a status word: "bit N: meaning (fault|reported)"; an
+    undocumented bit is named as such, and is a fault."""
+    lines = []
+    for bit in range(31, -1, -1):
+        if int(word) >> bit & 1:
+            meaning, fault = STATUS_BITS.get(bit, ("undocumented bit", True))
+            lines.append(f"bit {bit}: {meaning} ({'fault' if fault else 'reported'})")
+    return lines
 
 
 def request(command: int, count: int = 0) -> bytes:
@@ -65,9 +128,10 @@ class NetFtReceiver(LeafSystem):
     """The ``ft`` device from a Net F/T box. State outputs ``wrench_S`` (6: N, N*m),
     ``saturated`` (1) and ``status`` (6, ``STATUS_FIELDS``); see the module docstring."""
 
-    def __init__(self, config: FtDriverConfig, period: float):
+    def __init__(self, config: FtDriverConfig, period: float, clock: Clock | None = None):
         super().__init__()
         self.config = config
+        self.clock = clock or WallClock()
         self.address = (config.address, config.port)
         self._scale = 1.0 / counts_per_unit(config)
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -95,7 +159,7 @@ class NetFtReceiver(LeafSystem):
     def _poll(self, context, discrete_state):
         newest, arrived, requested = context.get_discrete_state(self._newest).value()
         _, word, records, bad, gaps, late = context.get_discrete_state(self._status).value()
-        t = context.get_time()
+        t = self.clock.now(context)
         record = None
         while True:
             try:
@@ -116,7 +180,8 @@ class NetFtReceiver(LeafSystem):
         if record is not None:
             word = float(record[0])
             discrete_state.set_value(self._wrench, record[1] * self._scale)
-            discrete_state.set_value(self._saturated, [1.0 if record[0] != 0 else 0.0])
+            discrete_state.set_value(self._saturated,
+                                     [float(record[0] >> SATURATION_BIT & 1)])
         if t - max(arrived, requested) >= RETRY:
             self.socket.sendto(request(START_STREAMING), self.address)
             requested = t
@@ -128,10 +193,9 @@ class NetFtServer(LeafSystem):
     """The Net F/T box's side of RDT, for the emulator: input ``wrench_S`` (6, N and N*m) and
     ``saturated`` (1). Bound to ``config.address``:``config.port``; every ``period`` it answers
     the requests that have arrived (start streaming, stop, software bias) and, while streaming,
-    sends the requester one record of the input in counts (status 0, or 0x00010000 while
-    saturated), with a software bias subtracted if one was asked for."""
-
-    SATURATED = 0x00010000
+    sends the requester one record of the input in counts (status 0, or ``SATURATED_WORD``
+    while saturated, as the box reports it), with a software bias subtracted if one was asked
+    for."""
 
     def __init__(self, config: FtDriverConfig, period: float):
         super().__init__()
@@ -167,7 +231,7 @@ class NetFtServer(LeafSystem):
         if self.client is None:
             return
         self.sequence += 1
-        status = self.SATURATED if self._saturated.Eval(context)[0] > 0.5 else 0
+        status = SATURATED_WORD if self._saturated.Eval(context)[0] > 0.5 else 0
         counts = np.round((wrench - self.bias) * self._scale).astype(np.int64)
         counts = np.clip(counts, -2**31, 2**31 - 1)
         try:

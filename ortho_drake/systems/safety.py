@@ -53,8 +53,13 @@ Rules (``REASONS``), by response (``MODES``):
   ``safety.release_time``):
   - ``non_finite``: a non-finite value on any device input;
   - ``ur5_stale``, ``ft_stale``, ``ur5_not_running``, ``gaze_stale``: a driver's status says
-    its stream is older than its limit, the arm is not running or not executing what it is
-    sent (``hardware.*``; the gaze's only when w comes from it).
+    its stream is older than its limit, the arm is not running or not following a non-zero
+    command (``drivers/ur5_lcm.py``: a protective stop, a stopped program, commands the driver
+    skips) for ``hardware.ur5.ack_timeout`` (``hardware.*``; the gaze's only when w comes
+    from it);
+  - ``ft_fault``: the Net F/T box's status word has a fault bit other than saturation
+    (``drivers/netft_rdt.py``: the gauges' excitation, the analog board, its supply, memory,
+    configuration); its other bits are reported, not latched.
 
 Latched rules stay until ``reset`` is 1 (the operator's console, or the live run's Meshcat
 button) and the rule no longer holds. The handle force is always limited to the device's
@@ -76,6 +81,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
 
+from ortho_drake.drivers.netft_rdt import FAULT_BITS
 from ortho_drake.geometry import TaskGeometry
 from ortho_drake.scenario import HardwareConfig, SafetyConfig, Scenario
 from ortho_drake.ur5_fk import tip_state
@@ -83,9 +89,10 @@ from ortho_drake.ur5_fk import tip_state
 MODES = ("normal", "limited", "feed_stopped", "safe")
 REASONS = ("depth_limit", "feed_lead", "joint_limit", "tool_speed", "lateral", "thrust",
            "ft_saturated", "breakthrough", "non_finite", "ur5_stale", "ft_stale",
-           "ur5_not_running", "gaze_stale")
+           "ur5_not_running", "gaze_stale", "ft_fault")
 (R_DEPTH, R_LEAD, R_JOINT, R_TOOL, R_LATERAL, R_THRUST, R_SATURATED, R_BREAKTHROUGH,
- R_NON_FINITE, R_UR5_STALE, R_FT_STALE, R_NOT_RUNNING, R_GAZE_STALE) = range(len(REASONS))
+ R_NON_FINITE, R_UR5_STALE, R_FT_STALE, R_NOT_RUNNING, R_GAZE_STALE,
+ R_FT_FAULT) = range(len(REASONS))
 N_REASONS = len(REASONS)
 LIMITING = REASONS[:R_LATERAL]
 
@@ -118,7 +125,7 @@ def _offsets(layout) -> tuple[list[int], int]:
 # Parameters of _supervise, by index.
 (P_PERIOD, P_D_MAX, P_K_SCALE, P_LATERAL, P_THRUST, P_FILTER, P_BT_MIN, P_BT_DROP,
  P_BT_RESIDUAL, P_BT_ADVANCE, P_PEAK, P_UR5_TIMEOUT, P_STARTUP, P_ACK, P_FT_TIMEOUT,
- P_GAZE_TIMEOUT, P_WATCH_GAZE, P_LEAD, P_RELEASE) = range(19)
+ P_GAZE_TIMEOUT, P_WATCH_GAZE, P_LEAD, P_RELEASE, P_FT_FAULTS) = range(20)
 
 
 @njit(cache=True)
@@ -186,6 +193,8 @@ def _supervise(s, u, t, prm, R_TW, p_TWo):
         now[R_UR5_STALE] = 1.0
     if ft_records > 0.5:
         now[R_FT_STALE] = 1.0 if ft_age > prm[P_FT_TIMEOUT] else 0.0
+        if math.isfinite(u[U_FT + 1]) and int(u[U_FT + 1]) & int(prm[P_FT_FAULTS]):
+            now[R_FT_FAULT] = 1.0
     elif t > prm[P_STARTUP]:
         now[R_FT_STALE] = 1.0
     if watch_gaze:
@@ -257,7 +266,7 @@ def _supervise(s, u, t, prm, R_TW, p_TWo):
 def supervisor_parameters(safety: SafetyConfig, hardware: HardwareConfig, target_depth: float,
                           k_scale: float, watch_gaze: bool) -> np.ndarray:
     """The parameter vector of ``_supervise`` (its period is ``safety.period``)."""
-    prm = np.empty(19)
+    prm = np.empty(20)
     prm[P_PERIOD], prm[P_D_MAX], prm[P_K_SCALE] = safety.period, \
         target_depth + safety.depth_margin, k_scale
     prm[P_LATERAL], prm[P_THRUST], prm[P_FILTER] = safety.lateral_limit, safety.thrust_limit, \
@@ -271,6 +280,7 @@ def supervisor_parameters(safety: SafetyConfig, hardware: HardwareConfig, target
         hardware.ur5.startup_timeout
     prm[P_ACK], prm[P_FT_TIMEOUT] = hardware.ur5.ack_timeout, hardware.ft.timeout
     prm[P_GAZE_TIMEOUT], prm[P_WATCH_GAZE] = hardware.gaze.timeout, float(watch_gaze)
+    prm[P_FT_FAULTS] = float(FAULT_BITS)
     return prm
 
 
