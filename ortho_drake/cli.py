@@ -327,10 +327,10 @@ def _simulate(args: argparse.Namespace) -> int:
         def progress(t: float) -> None:
             shown.update(t - shown.n)
 
-        if scenario.hardware.ur5.driver != "sim":
-            _check_arm_before_trial(scenario)
         if args.meshcat or args.record is not None:
             summary = trial_summary(_simulate_with_meshcat(args, scenario, progress))
+        elif scenario.hardware.any_real():
+            summary = _hardware_trial(args, scenario, progress)
         else:
             _, summary = run_trial(scenario, args.out, progress=progress)
     _print_summary(f"drilling trial, setting = {scenario.setting}, seed = {scenario.seed}",
@@ -610,13 +610,23 @@ def _ft_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check_arm_before_trial(scenario: Scenario) -> None:
-    """A hardware trial's start-up check (drivers/ur5_link.py): refuses to start unless the
-    driver executes our commands and the arm is at q0."""
+def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> dict:
+    """A trial with real devices, in the order that keeps its commands at 125 Hz from the
+    first: every compiled step warmed up on a simulated copy, the Diagram built, the arm's
+    start-up check (drivers/ur5_link.py: the driver executes our commands, the arm is at q0),
+    then the run at once."""
     from ortho_drake.drivers.ur5_link import startup_check
-    from ortho_drake.geometry import task_geometry
+    from ortho_drake.logs import write_npz
+    from ortho_drake.metrics import trial_summary
+    from ortho_drake.trial import build_trial, simulate_trial, warm_up
 
-    startup_check(_hardware_arm(scenario, "simulate"), task_geometry(scenario).q0)
+    warm_up(scenario)
+    trial = build_trial(scenario)
+    if scenario.hardware.ur5.driver != "sim":
+        startup_check(_hardware_arm(scenario, "simulate"), trial.station.geometry.q0)
+    logs = simulate_trial(trial, scenario, progress=progress)
+    write_npz(args.out / "trial.npz", logs)
+    return trial_summary(logs)
 
 
 COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,

@@ -185,6 +185,9 @@ class LabelledRayCaster:
         self.labels = np.concatenate([np.full(len(m.faces), label) for label, m in meshes])
         self.intersector = RayMeshIntersector(trimesh.util.concatenate([m for _, m in meshes]))
         self.triangles = np.array(self.intersector.mesh.triangles)
+        # trimesh builds the BVH at the first ray (~80 ms): build it now, not inside a run's
+        # first step, where a hardware trial's commands are already on the wire.
+        self.intersector.intersects_first(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
 
     @property
     def triangle_count(self) -> int:

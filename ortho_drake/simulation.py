@@ -7,7 +7,8 @@ project's own noise is drawn from the seed when the Diagram is built, ``systems/
 then ``AdvanceTo``. With real devices (``hardware``) the run is paced at real time, and a
 ``realtime`` dict, if given, receives how well it kept up: ``realtime_rate`` (simulated over
 wall time), ``overruns`` (chunks that took more than 1.5 times their simulated time of wall
-time) and ``max_lag_s`` (the most the run fell behind the wall clock).
+time), and the run's lag behind the wall clock at the end of each chunk (10 ms):
+``lag_p50_s``, ``lag_p99_s`` and ``max_lag_s``.
 
 A run that must watch itself (a trial ends when its hole is finished; a browser's Stop button)
 gives a ``check``: the run advances in chunks of ``check_every`` s and calls it after each, in
@@ -23,6 +24,7 @@ import math
 import time
 from collections.abc import Callable
 
+import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Context, Diagram
@@ -48,6 +50,10 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
     simulator.Initialize()
+    if scenario.hardware.any_real():
+        # Pace from here: the time Initialize took is not owed to the devices (the Simulator
+        # would catch it up in a burst of commands).
+        simulator.ResetStatistics()
     if check is None and progress is None and realtime is None:
         simulator.AdvanceTo(duration)
         return simulator
@@ -55,7 +61,7 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
     ticks = max(round(chunk / GRID), 1)
     report = max(round(progress_every / GRID), 1)
     end = math.inf if math.isinf(duration) else round(duration / GRID)
-    k, overruns, max_lag = 0, 0, 0.0
+    k, overruns, lags = 0, 0, []
     wall0 = last = time.perf_counter()
     while k < end:
         k = min(k + ticks, end)
@@ -63,13 +69,15 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
         simulator.AdvanceTo(duration if k == end else k * GRID)
         now = time.perf_counter()
         overruns += (now - last) > 1.5 * (context.get_time() - t_before)
-        max_lag = max(max_lag, (now - wall0) - context.get_time())
+        lags.append((now - wall0) - context.get_time())
         last = now
         if progress is not None and (k % report == 0 or k == end):
             progress(context.get_time())
         if check is not None and check(context):
             break
     if realtime is not None:
+        lags = np.array(lags or [0.0])
         realtime.update(realtime_rate=context.get_time() / max(time.perf_counter() - wall0, 1e-9),
-                        overruns=float(overruns), max_lag_s=max_lag)
+                        overruns=float(overruns), lag_p50_s=float(np.percentile(lags, 50)),
+                        lag_p99_s=float(np.percentile(lags, 99)), max_lag_s=float(lags.max()))
     return simulator

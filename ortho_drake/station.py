@@ -86,6 +86,15 @@ class Station:
     plant: MultibodyPlant | None  # None when the world is real (hardware.ur5)
     scene_graph: SceneGraph | None
     geometry: TaskGeometry
+    lcms: tuple[DrakeLcm, ...] = ()  # the LCMs the drivers read, one per URL
+
+    def drain(self) -> None:
+        """Hands every message that waited in the drivers' LCMs to their subscribers, so a run
+        starts from the newest (the socket holds what came while the trial was built and the
+        arm checked; the oldest is the one a subscriber's first wait would take)."""
+        for lcm in self.lcms:
+            while lcm.HandleSubscriptions(0) > 0:
+                pass
 
 
 @dataclass
@@ -209,7 +218,7 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
 
     diagram = builder.Build()
     diagram.set_name("station")
-    return Station(diagram, plant, scene_graph, geometry)
+    return Station(diagram, plant, scene_graph, geometry, tuple(lcms.by_url.values()))
 
 
 @dataclass

@@ -11,11 +11,13 @@ ports), logs the signals in ``LOGGED`` and, with a Meshcat, draws the scene.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from ortho_drake.controller import Controller, make_controller
@@ -24,7 +26,7 @@ from ortho_drake.geometry import task_geometry
 from ortho_drake.logs import Loggers, add_loggers, read_logs, write_npz
 from ortho_drake.metrics import trial_summary
 from ortho_drake.participant import make_participant
-from ortho_drake.scenario import Scenario, ScenarioError
+from ortho_drake.scenario import HardwareConfig, Scenario, ScenarioError
 from ortho_drake.scene import GazeScene
 from ortho_drake.simulation import simulate
 from ortho_drake.station import Station, make_station
@@ -206,6 +208,7 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
         return bool(done_at) and ctx.get_time() >= done_at[0] + SETTLE - 1e-9
 
     realtime = {} if scenario.hardware.any_real() else None
+    trial.station.drain()
     simulator = simulate(trial.diagram, scenario,
                          scenario.protocol.duration if duration is None else duration,
                          finished, progress, realtime=realtime)
@@ -214,6 +217,20 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
     for name, value in (realtime or {}).items():  # how a hardware run kept real time
         logs[name] = np.array([value])
     return logs
+
+
+def warm_up(scenario: Scenario) -> None:
+    """Runs the scenario's trial, all simulated, for a few milliseconds and throws it away: a
+    process's first steps load every compiled step and take ~100 ms, which a hardware trial
+    must not spend once its commands are on the wire (it would stall, then catch up in a
+    burst)."""
+    simulated = dataclasses.replace(scenario, hardware=HardwareConfig(), faults=[])
+    trial = build_trial(simulated, log=False)
+    simulator = Simulator(trial.diagram)
+    simulator.AdvanceTo(0.02)
+    controller = trial.subsystem("controller")  # read on hardware only: the hole's depth
+    controller.GetOutputPort("depth_measured").Eval(
+        controller.GetMyContextFromRoot(simulator.get_context()))
 
 
 def run_trial(scenario: Scenario, out_dir: Path | None = None, duration: float | None = None,

@@ -644,22 +644,26 @@ def _unexecuted_times(size: float, arm: str, seconds: float = 0.5, stop_at: floa
     source_context = source.GetMyMutableContextFromRoot(root)
     driver_context = driver.status.get_system().GetMyContextFromRoot(root)
     direction = np.array([1.0, -0.5, 0.3, 0.0, 0.2, -0.1])
-    target, previous, out = np.zeros(6), np.zeros(6), []
+    target, sent, out = np.zeros(6), [np.zeros(6)], []
     for k in range(int(round(seconds / 0.008))):
         t = k * 0.008
-        command = size * (1.0 + 0.3 * np.sin(k)) * direction
+        command = size * (1.0 + 0.03 * k) * direction  # a new command every period
         source.get_mutable_source_value(source_context).SetFromVector(command)
+        previous = sent[-1]
         if arm == "follows" or (arm == "stops" and t < stop_at):
             target = previous
         elif arm == "ramps":
             target = target + np.clip(previous - target, -4.0 * 0.008, 4.0 * 0.008)
+        elif arm == "hiccups":  # the driver's PC stalls 48 ms, then shows where it stalled
+            target = sent[19] if 26 <= k < 34 else previous
         else:
             target = np.zeros(6)
-        status = lcmt_ur_status()
-        status.utime, status.robot_mode = int(round(t * 1e6)), 7
-        status.joint_velocity_desired = target.tolist()
-        lcm.Publish("UR_ROBOT_STATUS", status.encode())
-        previous = command
+        if not (arm == "hiccups" and 20 <= k < 26):
+            status = lcmt_ur_status()
+            status.utime, status.robot_mode = int(round(t * 1e6)), 7
+            status.joint_velocity_desired = target.tolist()
+            lcm.Publish("UR_ROBOT_STATUS", status.encode())
+        sent.append(command)
         sim.AdvanceTo(t + 0.008)
         out.append((t + 0.008, driver.status.Eval(driver_context)[4]))
     return np.array(out), s.hardware.ur5.ack_timeout
@@ -682,6 +686,15 @@ def test_an_arm_that_stops_following_is_seen_within_the_ack_timeout_at_any_speed
 def test_an_arm_that_follows_or_ramps_toward_the_command_is_never_held_against(size, arm):
     out, ack = _unexecuted_times(size, arm)
     assert np.max(out[:, 1]) <= 2 * 0.008 < ack
+
+
+@pytest.mark.parametrize("size", [1e-4, 0.003, 1.0])
+def test_an_arm_whose_statuses_come_late_after_a_stall_is_not_held_against(size):
+    """The driver's PC stalls 48 ms (no status), then for 64 ms more shows the command
+    it stalled on: late, but no fault (seen on a loaded 2-core PC; a status after a gap may
+    show a command that much older)."""
+    out, ack = _unexecuted_times(size, "hiccups")
+    assert np.max(out[:, 1]) < ack
 
 
 @pytest.mark.parametrize("channel", ["UR_ROBOT_COMMAND", "GAZE_SAMPLE", "OPERATOR_COMMAND"])

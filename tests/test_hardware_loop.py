@@ -23,24 +23,26 @@ HARDWARE = (f"hardware: {{ur5: {{driver: lcm, lcm_url: '{URL}', status_timeout: 
             "ft: {driver: netft, address: 127.0.0.1, port: 49152, timeout: 0.1}}")
 
 
-def _wait_for(channel: str, accept: str = "True", seconds: float = 60.0) -> str:
-    """A Python one-liner that exits 0 once a message arrives on ``channel`` for which
-    ``accept`` (an expression in the message's bytes ``d``) holds, 1 after ``seconds``
-    without one: the script waits for the processes themselves, not for fixed times that a
-    slow machine overruns."""
+def _wait_for(channel: str, accept: str = "True", seconds: float = 60.0, count: int = 1) -> str:
+    """A Python one-liner that exits 0 once ``count`` messages in a row arrive on ``channel``
+    for which ``accept`` (an expression in the message's bytes ``d``) holds, 1 after
+    ``seconds`` without: the script waits for the processes' states, not for fixed times that
+    a slow machine overruns."""
     return ("import lcm, sys, time; from ortho_drake.lcmtypes.drake_ur_driver import "
-            f"lcmt_ur_command; l = lcm.LCM('{URL}'); got = []; "
+            f"lcmt_ur_command; l = lcm.LCM('{URL}'); run = [0]; "
             f"end = time.monotonic() + {seconds}; "
-            f"l.subscribe('{channel}', lambda c, d: got.append({accept})); "
-            "[l.handle_timeout(100) for _ in range(100000) "
-            "if not any(got) and time.monotonic() < end]; "
-            "sys.exit(0 if any(got) else 1)")
+            f"l.subscribe('{channel}', lambda c, d: run.__setitem__(0, run[0] + 1 "
+            f"if ({accept}) else 0)); "
+            f"[l.handle_timeout(100) for _ in range(1000000) "
+            f"if run[0] < {count} and time.monotonic() < end]; "
+            f"sys.exit(0 if run[0] >= {count} else 1)")
 
 
-WAIT_FOR_COMMAND = _wait_for("UR_ROBOT_COMMAND")
-# The arm moves: a command with a nonzero joint velocity (1 s at most).
-WAIT_FOR_MOTION = _wait_for("UR_ROBOT_COMMAND",
-                            "any(lcmt_ur_command.decode(d).joint_velocity)", 1.0)
+MOVING = "any(lcmt_ur_command.decode(d).joint_velocity)"
+# The arm drives: commands with a nonzero joint velocity; held: 25 zero commands in a row
+# (0.2 s: the latched safe state, not a zero crossing of the servo).
+WAIT_FOR_MOTION = _wait_for("UR_ROBOT_COMMAND", MOVING, 2.0)
+WAIT_FOR_HOLD = _wait_for("UR_ROBOT_COMMAND", f"not {MOVING}", 30.0, count=25)
 
 
 def _namespace_available() -> bool:
@@ -49,13 +51,18 @@ def _namespace_available() -> bool:
     return subprocess.run(["unshare", "-n", "true"], capture_output=True).returncode == 0
 
 
-@pytest.mark.skipif(not _namespace_available(),
-                    reason="needs root, unshare and ip to make a private network namespace")
+# CI has root, unshare and ip (.ci/run installs iproute2): there a missing one is a failure,
+# not a skip.
+needs_namespace = pytest.mark.skipif(
+    not _namespace_available() and not os.environ.get("CI"),
+    reason="needs root, unshare and ip to make a private network namespace")
+
+
+@needs_namespace
 def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
-    # A 12 mm hole (through the entry cortex into cancellous bone): the loop's behaviour,
-    # in real time, in less than half the default 30 mm hole's minute.
-    hole = "protocol: {target_depth: 0.012, distraction_depth: 0.006}"
-    text = f"{{setting: robot, {hole}, {HARDWARE}}}"
+    """The whole 30 mm hole at w = 1, the trial's process against the emulated driver's rules
+    (commands stamped on the wall clock, taken within expire_sec) in another."""
+    text = f"{{setting: robot, {HARDWARE}}}"
     python = sys.executable
     script = textwrap.dedent(f"""
         set -e
@@ -65,7 +72,7 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
             > {tmp_path}/emulator.log 2>&1 &
         EMULATOR=$!
         {python} -c "{_wait_for('UR_ROBOT_STATUS')}"
-        {python} -m ortho_drake.cli simulate --quiet --scenario_text "{text}" --out {tmp_path}/hw \\
+        {python} -m ortho_drake.cli simulate --quiet --scenario_text "{text}" --out {tmp_path}/hw \
             > {tmp_path}/hardware.log 2>&1 || STATUS=$?
         kill $EMULATOR
         exit ${{STATUS:-0}}
@@ -77,7 +84,7 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
     assert result.returncode == 0, (result.stderr, logs)
     hardware = json.loads((tmp_path / "hw" / "summary.json").read_text())
     # The same trial, all simulated (the world's truth gives the depth there).
-    _, sim = run_trial(load_scenario(scenario_text=f"{{setting: robot, {hole}}}"))
+    _, sim = run_trial(load_scenario(scenario_text="{setting: robot}"))
     # The hole is finished on both at nearly the same time: the hardware loop adds the
     # messages' latency (8 ms status, 8 ms commands) and the real-time pacing's jitter. The
     # depth reached is the measured tip's on hardware and the cut front's in simulation.
@@ -85,22 +92,19 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
     assert hardware["completion_time_s"] == pytest.approx(sim["completion_time_s"], abs=0.5)
     assert hardware["depth_reached_m"] == pytest.approx(sim["depth_reached_m"], abs=5e-4)
     assert hardware["impulse_Ns"] == pytest.approx(sim["impulse_Ns"], rel=0.05)
-    # It kept real time (the Simulator paced at rate 1), and says so.
+    # It kept real time (the Simulator paced at rate 1), and says how well.
     assert hardware["realtime_rate"] == pytest.approx(1.0, abs=0.05)
     assert hardware["max_lag_s"] < 1.0
     # The hardware run saw no ground truth: its tip metrics are unknown, not made up.
     assert np.isnan(hardware["peak_thrust_N"]) and np.isnan(hardware["max_lateral_m"])
 
 
-
-
-@pytest.mark.skipif(not _namespace_available(),
-                    reason="needs root, unshare and ip to make a private network namespace")
+@needs_namespace
 def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     """The devices go silent mid-run (the emulator killed): zero joint velocity within two
     status periods past the staleness limit, the stale streams reported; the emulator back:
     the safe state holds until the operator's reset (`ortho-drake reset`), then the arm
-    moves again."""
+    moves again. Every step waits for the state it needs, not for a time."""
     protocol = "protocol: {duration: 20.0, distraction_duration: 2.0}"
     text = f"{{setting: robot, {protocol}, {HARDWARE}}}"
     python = sys.executable
@@ -110,21 +114,19 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
         ip route add 224.0.0.0/4 dev lo
         {emulate} > {tmp_path}/emulator1.log 2>&1 &
         EMULATOR=$!
+        {python} -c "{_wait_for('UR_ROBOT_STATUS')}" || exit 11
         {python} -m ortho_drake.cli simulate --quiet --scenario_text "{text}" \
             --out {tmp_path}/hw > {tmp_path}/hardware.log 2>&1 &
         HARDWARE=$!
-        {python} -c "{WAIT_FOR_COMMAND}"
-        sleep 3
+        {python} -c "{_wait_for('UR_ROBOT_COMMAND', MOVING, 60.0, count=25)}" || exit 12
         kill $EMULATOR
-        sleep 1
+        {python} -c "{WAIT_FOR_HOLD}" || exit 13
         {emulate} > {tmp_path}/emulator2.log 2>&1 &
         EMULATOR=$!
-        {python} -c "{_wait_for('UR_ROBOT_STATUS')}"
-        sleep 1
-        # The operator presses reset and again, once a second, until the arm moves: a press
-        # counts only once the trial has seen the fresh streams (it may lag the wall clock on
-        # a loaded machine), and one UDP datagram can be lost.
-        for press in 1 2 3 4 5 6 7 8; do
+        {python} -c "{_wait_for('UR_ROBOT_STATUS', count=25)}" || exit 14
+        # The operator presses reset until the arm moves: a press counts only once the trial
+        # has seen the fresh streams, and one UDP datagram can be lost.
+        for press in 1 2 3 4 5 6 7 8 9 10; do
             {python} -m ortho_drake.cli reset --scenario_text "{text}" >> {tmp_path}/reset.log 2>&1
             {python} -c "{WAIT_FOR_MOTION}" && break
         done
@@ -136,7 +138,7 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     result = subprocess.run(["unshare", "-n", "sh", "-c", script], capture_output=True,
                             text=True, timeout=240)
     logs = {p.name: p.read_text() for p in tmp_path.glob("*.log")}
-    assert result.returncode == 0, (result.stderr, logs)
+    assert result.returncode == 0, (result.returncode, result.stderr, logs)
     with np.load(tmp_path / "hw" / "trial.npz") as npz:
         t, age = npz["t"], npz["ur5_status"][:, 0]
         safe = (npz["safety_mode"][:, 0] == 3.0).astype(float)
@@ -169,8 +171,7 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     assert moving[cleared[0]:].any() and not reasons[-1][len(LIMITING):].any()
 
 
-@pytest.mark.skipif(not _namespace_available(),
-                    reason="needs root, unshare and ip to make a private network namespace")
+@needs_namespace
 def test_emulate_runs_for_its_duration_in_real_time():
     text = f"{{setting: robot, {HARDWARE}}}"
     script = (f"ip link set lo up && ip route add 224.0.0.0/4 dev lo && "

@@ -29,8 +29,9 @@ good messages, bad messages, unexecuted]:
   says (``now - utime``), so a status that arrives late is as old as it is;
 - unexecuted (s): how long the arm has not followed a non-zero command (:func:`follows`): its
   target_qd neither within ``ACK_RELATIVE`` of one of the commands of the last
-  ``ACK_WINDOW`` command periods (relative to the command's size, so it holds at drilling's
-  0.003 rad/s as at 1 rad/s) nor moving toward the newest. The timer restarts only when the arm
+  ``ACK_WINDOW`` command periods, plus how late the status came after the one before (relative
+  to the command's size, so it holds at drilling's 0.003 rad/s as at 1 rad/s), nor moving toward the
+  newest. The timer restarts only when the arm
   is seen following, or when there is nothing to follow (every recent command zero), not when
   the command changes.
 
@@ -64,9 +65,11 @@ ACK_RELATIVE = 0.05
 # 0.003 rad/s; the property test goes down to 1e-4 rad/s).
 ACK_FLOOR = 1e-6
 # Command periods over which a command still counts as in effect: it is sent within one, the
-# driver writes it within the next, the status that shows it comes within a third.
+# driver writes it within the next, the status that shows it comes within a third. A status
+# that comes late after the one before (a loaded PC, a network hiccup) shows a command that
+# much older, so the window grows by how much more than a period the gap between them was.
 ACK_WINDOW = 3
-RECENT = 2 * ACK_WINDOW  # commands remembered (the servo changes it at most once a period)
+RECENT = 16  # commands remembered (the servo changes it at most once a period)
 
 
 def follows(target_qd: np.ndarray, previous_qd: np.ndarray, commands: np.ndarray) -> bool:
@@ -126,9 +129,8 @@ class Ur5StatusReceiver(LeafSystem):
         if not np.array_equal(v_cmd, commands[0]):
             commands[1:], replaced[1:] = commands[:-1], replaced[:-1]
             commands[0], replaced[0], replaced[1] = v_cmd, math.inf, now
-        in_effect = commands[replaced >= now - ACK_WINDOW * self.command_period]
         _, mode, good, bad, _ = context.get_discrete_state(self._status).value()
-        fresh = False
+        fresh, gap = False, 0.0
         message = self._message.Eval(context)
         if message.serial != serial:
             serial = message.serial
@@ -137,11 +139,16 @@ class Ur5StatusReceiver(LeafSystem):
                 bad += 1
             else:
                 q, v, executing, mode, stamped = status
+                received = self.clock.received(message, context)
+                # How much later than a period after the one before it came.
+                gap = max(received - arrived - self.command_period, 0.0) \
+                    if math.isfinite(arrived) else 0.0
                 good, fresh = good + 1, True
-                arrived, stamp = self.clock.received(message, context), stamped
+                arrived, stamp = received, stamped
                 previous_qd, target_qd = target_qd, executing
                 discrete_state.set_value(self._q, q)
                 discrete_state.set_value(self._v, v)
+        in_effect = commands[replaced >= now - ACK_WINDOW * self.command_period - gap]
         if np.max(np.abs(in_effect)) <= ACK_FLOOR or math.isnan(followed) or (
                 fresh and follows(target_qd, previous_qd, in_effect)):
             followed = now  # nothing to follow, or the arm follows
