@@ -626,7 +626,30 @@ def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> d
         startup_check(_hardware_arm(scenario, "simulate"), trial.station.geometry.q0)
     logs = simulate_trial(trial, scenario, progress=progress)
     write_npz(args.out / "trial.npz", logs)
+    for line in _safety_report(logs):
+        print(f"safety: {line}")
     return trial_summary(logs)
+
+
+def _safety_report(logs: dict) -> list[str]:
+    """What latched during a hardware run, when, and every Net F/T status word the box sent,
+    bit by bit (drivers/netft_rdt.py)."""
+    import numpy as np
+
+    from ortho_drake.drivers.netft_rdt import describe_status
+    from ortho_drake.systems.safety import LIMITING, REASONS
+
+    t, lines = logs["t"], []
+    for i, name in enumerate(REASONS):
+        on = np.flatnonzero(logs["safety_reasons"][:, i] > 0.5)
+        if name not in LIMITING and on.size:
+            lines.append(f"{name} from {t[on[0]]:.3f} s")
+    words = logs["ft_status"][:, 1]
+    for word in np.unique(words[np.isfinite(words) & (words != 0)]):
+        first = t[np.argmax(words == word)]
+        lines.append(f"Net F/T status word 0x{int(word):08x} from {first:.3f} s: "
+                     + "; ".join(describe_status(int(word))))
+    return lines
 
 
 COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,

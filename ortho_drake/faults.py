@@ -42,7 +42,10 @@ from ortho_drake.systems.drill_bone import layer_tops
 
 GRID = 0.001  # s: every fault acts on the 1 ms grid
 COMMAND_TIMEOUT = 0.1  # s: the control box stops an arm whose commands stopped (speedj's t)
-ACK_TOLERANCE = 1e-3  # rad/s: as drivers/ur5_lcm.py counts an executed command as different
+# rad/s: an executed command this far from the sent one counts as not executed. (The real
+# driver's rule, drivers/ur5_lcm.follows, is relative to the command's size and looks at the
+# commands of the last few periods; the campaign's figures are this simpler one's.)
+ACK_TOLERANCE = 1e-3
 HAND_SPIKE_LENGTH = 0.05  # s
 GAZE_NOISE_STREAM = 301
 
@@ -189,7 +192,7 @@ class PortFault(LeafSystem):
             u = self._executed(context, state)
         elif name == "ur5.status":
             since = state[self._n]
-            if since >= 0.0:  # as the driver: a command changed less than a period ago is new
+            if since >= 0.0:  # the simulated driver: how long the arm has not executed it
                 u[4] = max(u[4], t - since)
         elif self.active(t):
             elapsed = t - fault.start

@@ -262,3 +262,66 @@ def test_the_fit_is_exact_on_noiseless_readings_and_refuses_poses_that_do_not_ti
 
 def _rotation(q):
     return RotationMatrix(Quaternion(q)).matrix()
+
+
+def test_home_dry_run_prints_q0_and_moves_nothing(capsys):
+    from ortho_drake.cli import main
+
+    assert main(["home", "--dry-run"]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    q0 = task_geometry(load_scenario()).q0
+    assert line.startswith("q0 (rad): shoulder_pan_joint ")
+    values = [float(part.split()[1]) for part in line.split(": ", 1)[1].split(", ")]
+    np.testing.assert_allclose(values, q0, atol=1e-6)
+
+
+@pytest.mark.parametrize("argv, why", [
+    (["home"], "home: hardware.ur5.driver is 'sim'"),
+    (["ft-calibrate"], "ft-calibrate: hardware.ur5.driver is 'sim'"),
+    (["simulate", "--scenario_text", "{tool: {calibration: no_such_file.yaml}}"],
+     "tool.calibration = 'no_such_file.yaml': cannot be read"),
+])
+def test_hardware_commands_refuse_what_cannot_work_in_one_line(capsys, tmp_path, argv, why):
+    from ortho_drake.cli import main
+
+    assert main([*argv, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert why in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_ft_calibrate_refuses_poses_that_are_not_joint_configurations(capsys, tmp_path):
+    from ortho_drake.cli import main
+
+    poses = tmp_path / "poses.yaml"
+    poses.write_text("[[0.1, 0.2, 0.3]]\n")
+    assert main(["ft-calibrate", "--poses", str(poses), "--out", str(tmp_path)]) == 2
+    assert "each pose must be 6 finite joint angles" in capsys.readouterr().err
+
+
+def test_a_calibration_file_that_is_not_one_is_named_with_what_is_wrong(tmp_path):
+    from ortho_drake.scenario import ScenarioError
+
+    bad = tmp_path / "cal.yaml"
+    bad.write_text("mass: 0.6\ncom_S: [0, 0]\noffset_S: [0, 0, 0, 0, 0, 0]\n")
+    with pytest.raises(ScenarioError, match=r"com_S = \[0, 0\]: must be 3 finite number"):
+        tool_parameters(ToolConfig(calibration=str(bad)))
+    bad.write_bytes(b"\xff\xfe\x00binary")
+    with pytest.raises(ScenarioError, match="not a YAML calibration file"):
+        tool_parameters(ToolConfig(calibration=str(bad)))
+
+
+def test_a_hardware_run_reports_what_latched_and_each_status_bit_the_box_sent():
+    from ortho_drake.cli import _safety_report
+    from ortho_drake.drivers.netft_rdt import SATURATED_WORD
+
+    t = np.arange(0.0, 3.0, 0.01)
+    reasons = np.zeros((t.size, len(REASONS)))
+    reasons[t >= 1.0, REASONS.index("ur5_not_running")] = 1.0
+    reasons[:, REASONS.index("feed_lead")] = 1.0  # a limit acting: not a latch
+    ft_status = np.zeros((t.size, 6))
+    ft_status[t >= 2.0, 1] = SATURATED_WORD
+    lines = _safety_report({"t": t, "safety_reasons": reasons, "ft_status": ft_status})
+    assert lines == ["ur5_not_running from 1.000 s",
+                     "Net F/T status word 0x80020000 from 2.000 s: bit 31: error summary "
+                     "(another bit is set) (reported); bit 17: transducer saturation or A/D "
+                     "error (fault)"]
