@@ -51,6 +51,7 @@ class UsageError(ValueError):
 def _user_errors() -> tuple[type[BaseException], ...]:
     """The exceptions that are the user's mistakes, not the program's."""
     from ortho_drake.drivers.omega_sdk import HardwareUnavailableError
+    from ortho_drake.drivers.raw_lcm import LcmUnavailableError
     from ortho_drake.drivers.ur5_link import HardwareError
     from ortho_drake.resources import MissingFileError
     from ortho_drake.results import ResultsError
@@ -60,7 +61,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from ortho_drake.workers import SchedulerError
 
     return (ScenarioError, GazeCsvError, StudyError, UnreachablePlanError, MissingFileError,
-            UsageError, HardwareUnavailableError, ResultsError, SchedulerError, HardwareError)
+            UsageError, HardwareUnavailableError, ResultsError, SchedulerError, HardwareError,
+            LcmUnavailableError)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -168,7 +170,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="comma-separated campaign faults to run (default: all)")
     faults.add_argument("--settings", default="robot,human,shared",
                         help="comma-separated settings (default: robot,human,shared)")
-    faults.add_argument("--workers", type=int, default=None,
+    faults.add_argument("--workers", type=_at_least_one, default=None,
                         help="parallel worker processes (default: one per core)")
     faults.add_argument("--start", type=float, default=20.0,
                         help="simulated time at which the faults begin, s (default 20: mid-hole)")
@@ -473,6 +475,9 @@ def _emulate(args: argparse.Namespace) -> int:
                          "and hardware.ft.driver: netft (the hardware process uses the same)")
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration = {args.duration}: must be > 0")
+    from ortho_drake.drivers.raw_lcm import check_lcm
+
+    check_lcm(hardware.ur5.lcm_url, "hardware.ur5.lcm_url")
     try:
         diagram = build_emulator(scenario)
     except OSError as e:
@@ -542,11 +547,13 @@ def _hardware_arm(scenario: Scenario, command: str):
     """A link to the scenario's real UR5 (HardwareError unless hardware.ur5.driver is lcm)."""
     from pydrake.lcm import DrakeLcm
 
+    from ortho_drake.drivers.raw_lcm import check_lcm
     from ortho_drake.drivers.ur5_link import HardwareError, Ur5Link
 
     if scenario.hardware.ur5.driver == "sim":
         raise HardwareError(f"{command}: hardware.ur5.driver is 'sim': set it to lcm (and "
                             "hardware.ft.driver to netft) to reach the arm")
+    check_lcm(scenario.hardware.ur5.lcm_url, "hardware.ur5.lcm_url")
     return Ur5Link(scenario, DrakeLcm(scenario.hardware.ur5.lcm_url))
 
 
@@ -615,11 +622,17 @@ def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> d
     first: every compiled step warmed up on a simulated copy, the Diagram built, the arm's
     start-up check (drivers/ur5_link.py: the driver executes our commands, the arm is at q0),
     then the run at once."""
+    from ortho_drake.drivers.raw_lcm import check_lcm
     from ortho_drake.drivers.ur5_link import startup_check
     from ortho_drake.logs import write_npz
     from ortho_drake.metrics import trial_summary
     from ortho_drake.trial import build_trial, simulate_trial, warm_up
 
+    hardware = scenario.hardware
+    for name, device in (("ur5", hardware.ur5), ("gaze", hardware.gaze)):
+        if device.driver == "lcm":
+            check_lcm(device.lcm_url, f"hardware.{name}.lcm_url")
+    check_lcm(hardware.operator.lcm_url, "hardware.operator.lcm_url")
     warm_up(scenario)
     trial = build_trial(scenario)
     if scenario.hardware.ur5.driver != "sim":

@@ -100,7 +100,9 @@ class ResultsTable:
                         raise ResultsError(f"{self.path}: row of trial {row.get('key')!r} "
                                            f"cannot be read ({e}); --fresh to start over") from None
                     self.rows[parsed["key"]] = parsed
-        base.write_text(base_text)
+        # Written with the first trial: a run that fails before any (a scheduler that cannot
+        # be reached) leaves the folder as it was.
+        self.base, self.base_text = base, base_text
 
     def done(self, key: str) -> bool:
         return key in self.rows
@@ -109,6 +111,8 @@ class ResultsTable:
         """Writes the trial's logs to ``row["log"]`` (a path in the folder), then appends its
         row. A new column (e.g. a field varied in a later sweep into the same folder) rewrites
         the table with it."""
+        if not self.base.exists():
+            self.base.write_text(self.base_text)
         log = self.out_dir / row["log"]
         partial = log.with_name(log.name + ".partial")
         write_npz(partial, logs)

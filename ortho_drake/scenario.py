@@ -12,6 +12,7 @@ v_drill = 0.001 m/s, T = 2 s, k_scale = 3, alpha0 = 0.1, alpha1 = 0.9.
 
 
 import dataclasses as dc
+import difflib
 import math
 import typing
 from pathlib import Path
@@ -19,7 +20,7 @@ from typing import Any
 
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 
 class ScenarioError(ValueError):
@@ -425,8 +426,8 @@ class Spread:
 
     mean: float = 0.0
     sd: float = 0.0
-    lo: float = -math.inf
-    hi: float = math.inf
+    lo: float = dc.field(default=-math.inf, metadata=dict(infinite_ok=True))
+    hi: float = dc.field(default=math.inf, metadata=dict(infinite_ok=True))
 
 
 @dc.dataclass
@@ -677,6 +678,8 @@ class HardwareConfig:
         return any(d.driver != "sim" for d in (self.ur5, self.gaze, self.omega))
 
 
+# The URL schemes LCM has providers for (lcm's lcm.c: udpm, mpudpm, file, memq, tcpq).
+LCM_PROVIDERS = ("udpm", "mpudpm", "memq", "file", "tcpq")
 UR5_DRIVERS = ("sim", "lcm")
 FT_DRIVERS = ("sim", "netft")
 GAZE_DRIVERS = ("sim", "lcm")
@@ -776,6 +779,14 @@ def validate(s: Scenario) -> Scenario:
     if h.ur5.driver not in UR5_DRIVERS:
         raise ScenarioError(f"hardware.ur5.driver = {h.ur5.driver!r}: must be one of "
                             f"{UR5_DRIVERS}")
+    for path, url in (("hardware.ur5.lcm_url", h.ur5.lcm_url),
+                      ("hardware.gaze.lcm_url", h.gaze.lcm_url),
+                      ("hardware.operator.lcm_url", h.operator.lcm_url)):
+        scheme = url.split("://", 1)[0] if "://" in url else ""
+        if scheme not in LCM_PROVIDERS:
+            raise ScenarioError(f"{path} = {url!r}: the scheme must be one of LCM's providers "
+                                f"{[p + '://' for p in LCM_PROVIDERS]} (e.g. "
+                                "udpm://239.255.76.67:7667?ttl=0)")
     if h.ur5.command_stop_limit < 1:
         raise ScenarioError(f"hardware.ur5.command_stop_limit = {h.ur5.command_stop_limit!r}: "
                             "must be >= 1 (drake-ur-driver's cycles without a command)")
@@ -932,6 +943,15 @@ def validate(s: Scenario) -> Scenario:
     sim = s.simulator
     if sim.max_step_size <= 0 or not math.isfinite(sim.max_step_size):
         raise ScenarioError(f"simulator.max_step_size = {sim.max_step_size!r}: must be > 0 (s)")
+    schemes = GetIntegrationSchemes()
+    if sim.integration_scheme not in schemes:
+        raise ScenarioError(f"simulator.integration_scheme = {sim.integration_scheme!r}: must "
+                            f"be one of {schemes}")
+    if not sim.target_realtime_rate >= 0.0:
+        raise ScenarioError(f"simulator.target_realtime_rate = {sim.target_realtime_rate!r}: "
+                            "must be >= 0 (0: as fast as possible)")
+    if not sim.accuracy > 0.0:
+        raise ScenarioError(f"simulator.accuracy = {sim.accuracy!r}: must be > 0")
     return s
 
 
@@ -972,15 +992,20 @@ def _check_yaml_against_schema(data: Any, schema: Any, path: str) -> None:
     hints = typing.get_type_hints(schema)
     if not isinstance(data, dict):
         raise ScenarioError(f"{path.rstrip('.') or 'scenario'}: expected a mapping, got {data!r}")
-    names = {f.name for f in dc.fields(schema)}
+    fields = {f.name: f for f in dc.fields(schema)}
     for key, value in data.items():
         where = f"{path}{key}"
-        if key not in names:
-            raise ScenarioError(f"{where}: unknown key (known: {sorted(names)})")
-        _check_value(value, hints[key], where)
+        if key not in fields:
+            close = difflib.get_close_matches(str(key), fields, n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            raise ScenarioError(f"{where}: unknown key ({hint}known: {sorted(fields)})")
+        _check_value(value, hints[key], where, fields[key].metadata)
 
 
-def _check_value(value: Any, hint: Any, where: str) -> None:
+def _check_value(value: Any, hint: Any, where: str, metadata=None) -> None:
+    """One raw YAML value against its field's type: the number rules every field shares (a
+    float is finite, infinite only where the field says so; an integer is not negative)."""
+    metadata = metadata or {}
     origin = typing.get_origin(hint)
     if dc.is_dataclass(hint):
         _check_yaml_against_schema(value, hint, where + ".")
@@ -989,13 +1014,17 @@ def _check_value(value: Any, hint: Any, where: str) -> None:
             raise ScenarioError(f"{where} = {value!r}: expected a list")
         (item,) = typing.get_args(hint)
         for i, v in enumerate(value):
-            _check_value(v, item, f"{where}[{i}]")
+            _check_value(v, item, f"{where}[{i}]", metadata)
     elif hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ScenarioError(f"{where} = {value!r}: expected a number")
+        if math.isnan(value) or (math.isinf(value) and not metadata.get("infinite_ok")):
+            raise ScenarioError(f"{where} = {value!r}: must be a finite number")
     elif hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(f"{where} = {value!r}: expected an integer")
+        if value < 0:
+            raise ScenarioError(f"{where} = {value!r}: must be a non-negative integer")
     elif hint is bool:
         if not isinstance(value, bool):
             raise ScenarioError(f"{where} = {value!r}: expected true or false")
@@ -1061,6 +1090,9 @@ def load_scenario(filename: str | Path | None = None, scenario_name: str | None 
             text = path.read_text()
         except (MissingFileError, OSError) as e:
             raise ScenarioError(str(e)) from None
+        except UnicodeDecodeError as e:
+            raise ScenarioError(f"scenario file {str(filename)!r}: not a text (YAML) file "
+                                f"(byte {e.start} is not UTF-8)") from None
         raw = _parse_yaml(text, str(filename)) or {}
         if not isinstance(raw, dict):
             raise ScenarioError(f"{filename}: expected a mapping of scenario names")

@@ -118,6 +118,9 @@ def load_spec(path: str | Path | None = None, vary: list[str] = (),
             text = Path(path).read_text()
         except OSError as e:
             raise SweepError(f"{where}: cannot read it ({e.strerror or e})") from None
+        except UnicodeDecodeError as e:
+            raise SweepError(f"{where}: not a text (YAML) file (byte {e.start} is not "
+                             "UTF-8)") from None
         try:
             raw = yaml.safe_load(text) or {}
         except yaml.YAMLError as e:

@@ -27,10 +27,30 @@ class SchedulerError(RuntimeError):
     reached; the message says which address and why."""
 
 
+# The comm schemes of distributed's schedulers (distributed.comm: tcp, tls, inproc, ucx, ws,
+# wss); an address without one is tcp.
+SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ucx", "ws", "wss")
+
+
 def scheduler_address(scheduler: str | None) -> str | None:
     """The scheduler to use: ``scheduler`` if given, else Dask's ``scheduler-address`` setting
-    (the environment's ``DASK_SCHEDULER_ADDRESS``), else None (a LocalCluster)."""
-    return scheduler or dask.config.get("scheduler-address", None) or None
+    (the environment's ``DASK_SCHEDULER_ADDRESS``), else None (a LocalCluster). SchedulerError,
+    naming where the address came from, if its scheme is not a scheduler's."""
+    address = scheduler or dask.config.get("scheduler-address", None) or None
+    if address is not None and "://" in address:
+        scheme = address.split("://", 1)[0]
+        if scheme not in SCHEDULER_SCHEMES:
+            hint = (" (that is the dashboard's web page; the scheduler listens on tcp://, by "
+                    "default port 8786)" if scheme in ("http", "https") else "")
+            raise SchedulerError(f"{_source(scheduler)} {address!r}: not a Dask scheduler "
+                                 f"address: the scheme must be one of "
+                                 f"{[s + '://' for s in SCHEDULER_SCHEMES]}{hint}")
+    return address
+
+
+def _source(scheduler: str | None) -> str:
+    """Where the scheduler's address came from, as a user would name it."""
+    return "--scheduler" if scheduler else "DASK_SCHEDULER_ADDRESS"
 
 
 def run_tasks(function: Callable, jobs: Iterable, workers: int | None = None,
@@ -68,8 +88,8 @@ def run_tasks(function: Callable, jobs: Iterable, workers: int | None = None,
         try:
             client = Client(address, timeout=timeout or CONNECT_TIMEOUT)
         except (OSError, TimeoutError) as e:
-            raise SchedulerError(f"--scheduler {address!r}: cannot connect to a Dask scheduler "
-                                 f"there ({e})") from None
+            raise SchedulerError(f"{_source(scheduler)} {address!r}: cannot connect to a Dask "
+                                 f"scheduler there ({e})") from None
     try:
         # pure=False: every job is its own task even if two are equal (the caller keys them).
         futures = [client.submit(function, job, pure=False) for job in jobs]

@@ -14,7 +14,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.drivers.raw_lcm import DECODE_ERRORS, RawLcmMessage
+from ortho_drake.drivers.raw_lcm import DECODE_ERRORS, RawLcmMessage, check_lcm
 from ortho_drake.lcmtypes.ortho_drake_lcm import lcmt_operator_command
 from ortho_drake.scenario import OperatorConfig
 
@@ -55,4 +55,7 @@ def send_reset(config: OperatorConfig, lcm: DrakeLcm | None = None) -> None:
     message = lcmt_operator_command()
     message.utime = int(math.floor(time.time() * 1e6))
     message.reset = True
-    (lcm or DrakeLcm(config.lcm_url)).Publish(config.channel, message.encode())
+    if lcm is None:  # the console's own: it must not claim a reset it could not send
+        check_lcm(config.lcm_url, "hardware.operator.lcm_url")
+        lcm = DrakeLcm(config.lcm_url)
+    lcm.Publish(config.channel, message.encode())

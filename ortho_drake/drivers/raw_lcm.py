@@ -9,13 +9,42 @@ decodes the bytes itself and counts the messages that do not decode.
 from __future__ import annotations
 
 import itertools
+import os
 import struct
+import sys
 import time
 
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import LcmSubscriberSystem
 
 _serials = itertools.count(1)
+
+
+class LcmUnavailableError(RuntimeError):
+    """LCM cannot be opened on a URL (no provider, no multicast route); the message says
+    which URL and what to check."""
+
+
+def check_lcm(url: str, what: str) -> None:
+    """Opens LCM on ``url`` once, as the real run will: LcmUnavailableError naming ``what`` if
+    it cannot (Drake's DrakeLcm only prints the problem and goes on, deaf and mute)."""
+    import lcm
+
+    # LCM's C library explains a failure on the process's stderr, a dozen lines; the one
+    # line below says it.
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 2)
+            lcm.LCM(url)
+    except RuntimeError:
+        raise LcmUnavailableError(
+            f"{what} = {url!r}: LCM cannot be opened there (for udpm://, a multicast route: "
+            "`ip route add 224.0.0.0/4 dev lo` on a machine alone)") from None
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 # What an lcm-gen type's decode raises on bytes that are not one of its messages: another
 # type's fingerprint (ValueError), too few bytes (struct.error), and the like.
 DECODE_ERRORS = (ValueError, struct.error, IndexError, TypeError, OverflowError)
