@@ -15,6 +15,8 @@ beside the patient. The default (1e-3 g/cm^3 per HU, 0) puts dense cortical bone
 from __future__ import annotations
 
 import dataclasses as dc
+import math
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -72,13 +74,34 @@ def load_ct(path) -> CtVolume:
         image = nibabel.load(str(path))
     except Exception as e:  # nibabel raises several types for files it cannot read
         raise CtError(f"CT '{path}': not a NIfTI file nibabel can read ({e})") from e
-    data = np.asanyarray(image.dataobj)
+    zooms = _stored_voxel_sizes(path, image)
+    if not np.all(np.isfinite(zooms)) or np.any(zooms <= 0.0):
+        raise CtError(f"CT '{path}': its voxel sizes (pixdim) are {zooms.tolist()} mm: each "
+                      "must be a finite number > 0")
+    try:
+        data = np.asanyarray(image.dataobj)
+    except (EOFError, OSError, ValueError, zlib.error) as e:
+        raise CtError(f"CT '{path}': its voxels cannot be read, the file is truncated or "
+                      f"damaged ({type(e).__name__}: {str(e).splitlines()[0]})") from None
     if data.ndim == 4 and data.shape[3] == 1:
         data = data[..., 0]
     if data.ndim != 3:
         raise CtError(f"CT '{path}': a 3-D volume is needed, the file holds shape "
                       f"{data.shape}")
     return _checked(path, np.asarray(data, dtype=np.float32), _mm_to_m(image.affine))
+
+
+def _stored_voxel_sizes(path: Path, image) -> np.ndarray:
+    """The voxel sizes as the file stores them (pixdim 1-3): nibabel's header replaces a zero
+    with 1 mm on loading, which would make a broken file a plausible one."""
+    from nibabel.openers import ImageOpener
+
+    try:
+        with ImageOpener(str(path)) as f:
+            raw = type(image.header).from_fileobj(f, check=False)
+        return np.asarray(raw["pixdim"][1:4], dtype=float)
+    except Exception:  # not a header nibabel reads raw (another format): its own sizes
+        return np.asarray(image.header.get_zooms()[:3], dtype=float)
 
 
 def write_nifti(ct: CtVolume, path) -> Path:
@@ -105,10 +128,24 @@ def _checked(path: Path, hu: np.ndarray, affine: np.ndarray) -> CtVolume:
     if min(hu.shape) < 2:
         raise CtError(f"CT '{path}': shape {hu.shape} has fewer than 2 voxels along an axis")
     if not np.all(np.isfinite(affine)) or abs(np.linalg.det(affine[:3, :3])) < 1e-15:
-        raise CtError(f"CT '{path}': its affine is singular or not finite:\n{affine}")
+        det = np.linalg.det(affine[:3, :3]) if np.all(np.isfinite(affine)) else math.nan
+        raise CtError(f"CT '{path}': its affine (voxel to patient) is singular or not finite "
+                      f"(determinant {det:.3g}): the file's qform/sform is not a scan's")
     if not np.all(np.isfinite(hu)):
         raise CtError(f"CT '{path}': {int(np.sum(~np.isfinite(hu)))} voxels are not finite")
     return CtVolume(hu, affine)
+
+
+def _pixels(ds) -> np.ndarray:
+    """A slice's pixels; CtError naming the file and its transfer syntax if they cannot be
+    decoded (cut short, or compressed with no decoder installed)."""
+    try:
+        return ds.pixel_array.astype(np.float32)
+    except Exception as e:  # pydicom's pixel handlers raise several types
+        syntax = getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", None)
+        name = getattr(syntax, "name", str(syntax))
+        raise CtError(f"DICOM '{ds.filename}': its pixels cannot be decoded (transfer "
+                      f"syntax {name}: {str(e).splitlines()[0]})") from None
 
 
 def _load_dicom(folder: Path) -> CtVolume:
@@ -142,7 +179,7 @@ def _load_dicom(folder: Path) -> CtVolume:
         raise CtError(f"CT folder '{folder}': slices are not evenly spaced (spacings "
                       f"{np.round(steps, 4).tolist()} mm)")
     dr, dc_ = (float(v) for v in slices[0].PixelSpacing)  # between rows, between columns
-    hu = np.stack([s.pixel_array.astype(np.float32) * float(s.get("RescaleSlope", 1.0))
+    hu = np.stack([_pixels(s) * float(s.get("RescaleSlope", 1.0))
                    + float(s.get("RescaleIntercept", 0.0)) for s in slices], axis=-1)
     hu = np.transpose(hu, (1, 0, 2))  # index (column i, row j, slice k)
     affine_lps = np.eye(4)

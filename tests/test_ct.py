@@ -134,3 +134,45 @@ def test_bad_ct_input_says_what_and_where(tmp_path):
     with pytest.raises(CtError, match=r"CT: no voxel at or above the bone threshold 300 HU "
                                       r"\(the volume's HU range 40 to 40\)"):
         bone_surface(soft, 300.0)
+
+
+def test_damaged_scans_are_one_line_naming_the_file_and_what_is_wrong(tmp_path):
+    """A truncated NIfTI (compressed or not), one whose affine or voxel sizes are zero, and a
+    DICOM series with one slice cut in half: each a CtError of one line."""
+    # Noise, so the compressed file is long and a cut leaves its header whole.
+    hu = np.random.default_rng(0).integers(-1000, 2000, (32, 32, 16)).astype(np.float32)
+    cases = []
+    for name in ("scan.nii.gz", "scan.nii"):
+        whole = tmp_path / name
+        nibabel.save(nibabel.Nifti1Image(hu.astype(np.int16), np.diag([0.5, 0.5, 1.0, 1.0])),
+                     str(whole))
+        cut = tmp_path / f"cut_{name}"
+        cut.write_bytes(whole.read_bytes()[:len(whole.read_bytes()) * 2 // 3])
+        cases.append((cut, "its voxels cannot be read, the file is truncated or damaged"))
+    zero = tmp_path / "zero_affine.nii"
+    header = nibabel.Nifti1Image(hu.astype(np.int16), np.eye(4)).header
+    for row in ("srow_x", "srow_y", "srow_z"):  # an sform of zeros, in use; no qform
+        header[row] = 0.0
+    header["sform_code"], header["qform_code"] = 1, 0
+    nibabel.save(nibabel.Nifti1Image(hu.astype(np.int16), None, header=header), str(zero))
+    cases.append((zero, "affine"))
+    pixdim = tmp_path / "zero_pixdim.nii"
+    header = nibabel.Nifti1Image(hu.astype(np.int16), np.eye(4)).header
+    header["sform_code"], header["qform_code"] = 0, 0
+    nibabel.save(nibabel.Nifti1Image(hu.astype(np.int16), None, header=header), str(pixdim))
+    data = bytearray(pixdim.read_bytes())  # nibabel will not write zero sizes: patch them
+    data[80:92] = bytes(12)  # pixdim[1:4], float32 at byte 76 of the NIfTI-1 header
+    pixdim.write_bytes(bytes(data))
+    cases.append((pixdim, r"its voxel sizes \(pixdim\) are \[0.0, 0.0, 0.0\] mm"))
+    series = tmp_path / "series"
+    series.mkdir()
+    _write_dicom_series(series, hu[:6, :5, :4] * 10.0, (0.8, 0.7), 1.5, (10.0, 20.0, 30.0))
+    sliced = series / "slice2.dcm"
+    sliced.write_bytes(sliced.read_bytes()[:-30])
+    cases.append((series, r"DICOM '.*slice2.dcm': its pixels cannot be decoded \(transfer "
+                          r"syntax Explicit VR Little Endian"))
+    for path, says in cases:
+        with pytest.raises(CtError, match=says) as error:
+            load_ct(path)
+            pytest.fail(f"{path.name} loaded")
+        assert "\n" not in str(error.value), path
