@@ -296,10 +296,16 @@ def _check_gaze_use(scenario: Scenario, interactive: bool) -> None:
         raise UsageError(f"gaze_replay = {scenario.gaze_replay!r} is given but setting = "
                          f"{scenario.setting!r} does not use the gaze (only 'shared' does): "
                          "use --setting shared, or drop gaze_replay")
-    from ortho_drake.systems.gaze_replay import coverage_warning, load_gaze_csv
+    from ortho_drake.systems.gaze_replay import coverage_error, coverage_warning, load_gaze_csv
 
-    warning = coverage_warning(load_gaze_csv(scenario.gaze_replay), scenario.protocol.duration,
-                               scenario.eye_tracker.rate)
+    samples = load_gaze_csv(scenario.gaze_replay)
+    protocol = scenario.protocol
+    timed = protocol.distraction_onset == "time" and protocol.distraction_duration > 0
+    error = coverage_error(samples, protocol.duration, protocol.distraction_start
+                           + protocol.distraction_duration if timed else None)
+    if error:
+        raise UsageError(f"gaze_replay = {scenario.gaze_replay!r}: {error}")
+    warning = coverage_warning(samples, protocol.duration, scenario.eye_tracker.rate)
     if warning:
         print(f"ortho-drake: warning: {warning}", file=sys.stderr)
 

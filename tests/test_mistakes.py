@@ -103,3 +103,20 @@ def test_reset_never_claims_a_reset_it_could_not_send(capsys):
         "ortho-drake: hardware.operator.lcm_url = 'udpm://239.255.76.67:7667?ttl=0': LCM "
         "cannot be opened there (for udpm://, a multicast route: `ip route add 224.0.0.0/4 "
         "dev lo` on a machine alone)"]
+
+
+def test_a_gaze_recording_on_another_clock_is_refused_with_both_ranges(capsys, tmp_path):
+    """Timestamps in Unix seconds (a headset's clock): no sample falls in the run, so w would
+    stay 0 the whole trial; refused, saying both time ranges."""
+    from ortho_drake.systems.gaze_replay import load_gaze_csv, write_gaze_csv
+
+    samples = load_gaze_csv("example_gaze.csv")
+    samples[:, 0] += 1.7e9
+    path = tmp_path / "epoch.csv"
+    write_gaze_csv(path, samples)
+    out = tmp_path / "out"
+    assert main(["simulate", "--setting", "shared", "--scenario_text",
+                 f"{{gaze_replay: {path}}}", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "timestamps run from 1.7e+09 to 1.7e+09 s and the run from 0 to 120 s" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()

@@ -140,6 +140,22 @@ def coverage_warning(samples: np.ndarray, duration: float, rate: float) -> str |
             "its last sample no new gaze arrives, so attention and w keep their last values")
 
 
+def coverage_error(samples: np.ndarray, duration: float, distraction_end: float | None) -> \
+        str | None:
+    """Why a recording cannot steer a run of ``duration`` s (None if it can): none of its
+    samples falls in the run (timestamps on another clock, e.g. Unix seconds), or it ends
+    before ``distraction_end`` s (the end of a distraction phase set by time)."""
+    first, last = float(samples[0, 0]), float(samples[-1, 0])
+    if last < 0.0 or first > duration:
+        return (f"the gaze recording's timestamps run from {first:.6g} to {last:.6g} s and "
+                f"the run from 0 to {duration:.6g} s: no sample falls in it (timestamps are "
+                "seconds from the run's start; subtract the first one from a headset's clock)")
+    if distraction_end is not None and last < distraction_end:
+        return (f"the gaze recording ends at {last:.6g} s, before the distraction phase does "
+                f"({distraction_end:.6g} s): attention during it would be the last sample's")
+    return None
+
+
 def write_gaze_csv(path: str | Path, samples: np.ndarray) -> None:
     """Writes gaze samples (N x 15) in the direction form of the format."""
     with open(path, "w", newline="") as f:
