@@ -27,13 +27,13 @@ good messages, bad messages, unexecuted]:
 
 - age (s): since the newest good status arrived, on the clock; never less than its own stamp
   says (``now - utime``), so a status that arrives late is as old as it is;
-- unexecuted (s): how long the arm has not followed a non-zero command (:func:`follows`): its
-  target_qd neither within ``ACK_RELATIVE`` of one of the commands of the last
-  ``ACK_WINDOW`` command periods, plus how late the status came after the one before (relative
-  to the command's size, so it holds at drilling's 0.003 rad/s as at 1 rad/s), nor moving toward the
-  newest. The timer restarts only when the arm
-  is seen following, or when there is nothing to follow (every recent command zero), not when
-  the command changes.
+- unexecuted (s): how long the arm, as of the newest status, has not followed a non-zero
+  command (:func:`follows`): its target_qd neither within ``ACK_RELATIVE`` of one of the
+  commands of the last ``ACK_WINDOW`` command periods, plus how late the status came after the
+  one before (relative to the command's size, so it holds at drilling's 0.003 rad/s as at
+  1 rad/s), nor moving toward the newest. The timer restarts only when the arm is seen
+  following, or when there is nothing to follow (every recent command zero), not when the
+  command changes; when the statuses stop it stops too (that is the stale rule's).
 
 A message that does not decode as ``lcmt_ur_status`` (another type's fingerprint, truncated) or
 carries a non-finite joint value is counted as bad and dropped; before the first good status q
@@ -156,7 +156,9 @@ class Ur5StatusReceiver(LeafSystem):
                                                    target_qd, previous_qd])
         discrete_state.set_value(self._recent, np.r_[commands.ravel(), replaced])
         age = max(now - arrived, now - stamp)
-        discrete_state.set_value(self._status, [age, mode, good, bad, now - followed])
+        # As of the newest status: a stream that stops is the stale rule's, not this one's.
+        unexecuted = max(arrived - followed, 0.0) if math.isfinite(arrived) else 0.0
+        discrete_state.set_value(self._status, [age, mode, good, bad, unexecuted])
 
 
 def _decode_status(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, float,
