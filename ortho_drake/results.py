@@ -28,6 +28,9 @@ from ortho_drake.metrics import METRICS
 
 TABLE = "trials.csv"
 BASE = "scenario.yaml"
+# The files of the folder this project wrote (one name a line): only these are ever replaced
+# or removed (--fresh). A scenario.yaml of the user's own in --out is never touched.
+MANIFEST = ".ortho-drake-files"
 # How each column reads back: text, integers, floats; any other column is a varied field,
 # written as JSON (empty where a trial did not vary it: read as None).
 TEXT = ("key", "version", "setting", "log")
@@ -69,6 +72,38 @@ def _parse(column: str, text: str):
     return json.loads(text) if text != "" else None
 
 
+def _written_here(out_dir: Path) -> set[str]:
+    try:
+        return set((out_dir / MANIFEST).read_text().split())
+    except OSError:
+        return set()
+
+
+def _record(out_dir: Path, name: str) -> None:
+    """Adds ``name`` to the folder's manifest (written whole, then renamed)."""
+    names = _written_here(out_dir)
+    if name not in names:
+        partial = out_dir / (MANIFEST + ".partial")
+        partial.write_text("".join(f"{n}\n" for n in sorted(names | {name})))
+        os.replace(partial, out_dir / MANIFEST)
+
+
+def _ours(out_dir: Path, name: str) -> bool:
+    """Whether the project wrote ``out_dir/name``: listed in the manifest, or (a folder of a
+    version before the manifest) a dump of one whole scenario as this project writes it."""
+    if name in _written_here(out_dir):
+        return True
+    if name != BASE:
+        return False
+    try:
+        import yaml
+
+        data = yaml.safe_load((out_dir / name).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(data, dict) and {"seed", "setting", "hardware", "simulator"} <= set(data)
+
+
 class ResultsTable:
     """The trials already in ``out_dir`` (by key), and the writer of new ones."""
 
@@ -76,7 +111,11 @@ class ResultsTable:
         self.out_dir = Path(out_dir)
         self.path = self.out_dir / TABLE
         base = self.out_dir / BASE
-        if fresh:
+        if base.exists() and not _ours(self.out_dir, BASE):
+            raise ResultsError(
+                f"--out {str(self.out_dir)!r} holds a {BASE} this project did not write (your "
+                "own scenario file?): it is never replaced or removed; give another --out")
+        if fresh:  # (the base, if there, is the project's: checked above)
             for stale in (self.path, base):
                 stale.unlink(missing_ok=True)
         if base.exists() and base.read_text() != base_text:
@@ -112,7 +151,10 @@ class ResultsTable:
         row. A new column (e.g. a field varied in a later sweep into the same folder) rewrites
         the table with it."""
         if not self.base.exists():
-            self.base.write_text(self.base_text)
+            _record(self.out_dir, BASE)
+            partial = self.base.with_name(BASE + ".partial")
+            partial.write_text(self.base_text)
+            os.replace(partial, self.base)
         log = self.out_dir / row["log"]
         partial = log.with_name(log.name + ".partial")
         write_npz(partial, logs)

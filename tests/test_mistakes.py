@@ -120,3 +120,26 @@ def test_a_gaze_recording_on_another_clock_is_refused_with_both_ranges(capsys, t
     err = capsys.readouterr().err
     assert "timestamps run from 1.7e+09 to 1.7e+09 s and the run from 0 to 120 s" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_a_scenario_file_of_the_users_inside_out_is_never_replaced_or_removed(tmp_path):
+    """`study --scenario_file exp/scenario.yaml --out exp [--fresh]`: refused both ways, the
+    file byte for byte as it was; a folder the project wrote (manifest, or an earlier
+    version's dump of a whole scenario) is still its own to resume or refresh."""
+    from ortho_drake.results import BASE, ResultsError, ResultsTable
+    from ortho_drake.scenario import Scenario, dump_scenario
+
+    mine = tmp_path / "exp"
+    mine.mkdir()
+    text = "mine:\n  setting: shared\n  seed: 4\n"
+    (mine / BASE).write_text(text)
+    for fresh in (False, True):
+        with pytest.raises(ResultsError, match="holds a scenario.yaml this project did not "
+                                               "write .* never replaced or removed"):
+            ResultsTable(mine, dump_scenario(Scenario()), fresh=fresh)
+        assert (mine / BASE).read_text() == text
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / BASE).write_text(dump_scenario(Scenario(seed=3)))
+    ResultsTable(old, dump_scenario(Scenario()), fresh=True)  # its own: replaced
+    assert not (old / BASE).exists()
