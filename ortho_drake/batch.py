@@ -8,6 +8,7 @@ already applied), so a worker needs nothing else and the job's key is the trial'
 from __future__ import annotations
 
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,6 +74,9 @@ def run_batch(jobs: list[TrialJob], out_dir: Path, base: Scenario, workers: int 
     if len(set(keys)) != len(keys):
         raise ValueError("two jobs of the batch are the same trial")
     table = ResultsTable(out_dir, dump_scenario(base), fresh)
+    for loss in table.dropped:
+        print(f"ortho-drake: warning: --out {str(out_dir)!r}: {loss}: dropped, its trial runs "
+              "again", file=sys.stderr)
     todo = [job for job in jobs if not table.done(job.key)]
     address = scheduler_address(scheduler)
     count = workers or os.cpu_count() or 1

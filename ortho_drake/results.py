@@ -18,6 +18,7 @@ import csv
 import hashlib
 import json
 import os
+import zipfile
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -104,6 +105,15 @@ def _ours(out_dir: Path, name: str) -> bool:
     return isinstance(data, dict) and {"seed", "setting", "hardware", "simulator"} <= set(data)
 
 
+def _whole(path: Path) -> bool:
+    """Whether a trial's .npz is complete (its zip directory, written last, reads back)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return archive.testzip() is None
+    except (OSError, zipfile.BadZipFile, EOFError):
+        return False
+
+
 class ResultsTable:
     """The trials already in ``out_dir`` (by key), and the writer of new ones."""
 
@@ -124,24 +134,52 @@ class ResultsTable:
                 f"{BASE} differs from this run's); give another --out, or --fresh to replace "
                 "them")
         self.rows: dict[str, dict] = {}
+        self.dropped: list[str] = []  # what a torn table or log lost (the rerun redoes it)
         if self.path.exists():
-            with open(self.path, newline="") as f:
-                reader = csv.DictReader(f)
-                if "key" not in (reader.fieldnames or []):
-                    raise ResultsError(
-                        f"{self.path}: not a table of trials by key (no 'key' column: an "
-                        "earlier version's output, or another file); give another --out, or "
-                        "--fresh to replace it")
-                for row in reader:
-                    try:
-                        parsed = {k: _parse(k, v) for k, v in row.items()}
-                    except (ValueError, TypeError) as e:
-                        raise ResultsError(f"{self.path}: row of trial {row.get('key')!r} "
-                                           f"cannot be read ({e}); --fresh to start over") from None
-                    self.rows[parsed["key"]] = parsed
+            self._recover()
         # Written with the first trial: a run that fails before any (a scheduler that cannot
         # be reached) leaves the folder as it was.
         self.base, self.base_text = base, base_text
+
+    def _recover(self) -> None:
+        """Reads the table, keeping every complete row whose log is whole: a crash (power
+        loss, a full disk) mid-write leaves at most a torn last line and a log being written
+        (``.partial``, never renamed); those are dropped, said in ``dropped``, and the table
+        is rewritten without them so new rows append to a clean file."""
+        text = self.path.read_bytes().decode("utf-8", errors="replace")
+        lines = text.splitlines(keepends=True)
+        torn = bool(lines) and not lines[-1].endswith("\n")
+        complete = lines[:-1] if torn else lines
+        if not complete:  # not even the header survived
+            self.dropped.append(f"{self.path.name}: its header was cut short")
+            self.rewrite([])
+            return
+        reader = csv.reader(complete)
+        header = next(reader)
+        if "key" not in header:
+            raise ResultsError(
+                f"{self.path}: not a table of trials by key (no 'key' column: an earlier "
+                "version's output, or another file); give another --out, or --fresh to "
+                "replace it")
+        if torn:
+            self.dropped.append(f"{self.path.name}: a row cut short at the end")
+        for number, cells in enumerate(reader, start=2):
+            if len(cells) != len(header):
+                self.dropped.append(f"{self.path.name} line {number}: {len(cells)} cells, "
+                                    f"the header has {len(header)}")
+                continue
+            row = dict(zip(header, cells, strict=True))
+            try:
+                parsed = {k: _parse(k, v) for k, v in row.items()}
+            except (ValueError, TypeError) as e:
+                self.dropped.append(f"{self.path.name} line {number}: cannot be read ({e})")
+                continue
+            if not _whole(self.out_dir / parsed.get("log", "")):
+                self.dropped.append(f"{parsed.get('log')}: missing or cut short")
+                continue
+            self.rows[parsed["key"]] = parsed
+        if self.dropped:
+            self.rewrite([])
 
     def done(self, key: str) -> bool:
         return key in self.rows
@@ -174,6 +212,9 @@ class ResultsTable:
         sorted), then any other trial the folder held."""
         keys = {r["key"] for r in rows}
         ordered = list(rows) + [r for k, r in self.rows.items() if k not in keys]
+        if not ordered:  # nothing kept: no table (a header alone would have no columns)
+            self.path.unlink(missing_ok=True)
+            return
         columns = self._columns()
         partial = self.path.with_name(TABLE + ".partial")
         with open(partial, "w", newline="") as f:

@@ -93,8 +93,9 @@ class Station:
         starts from the newest (the socket holds what came while the trial was built and the
         arm checked; the oldest is the one a subscriber's first wait would take)."""
         for lcm in self.lcms:
-            while lcm.HandleSubscriptions(0) > 0:
-                pass
+            for _ in range(10000):  # bounded: messages keep coming at 125 Hz and more
+                if lcm.HandleSubscriptions(0) == 0:
+                    break
 
 
 @dataclass

@@ -66,6 +66,7 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
     python = sys.executable
     script = textwrap.dedent(f"""
         set -e
+        trap 'kill $EMULATOR 2> /dev/null' EXIT  # whatever ends the script
         ip link set lo up
         ip route add 224.0.0.0/4 dev lo
         {python} -m ortho_drake.cli emulate --scenario_text "{text}" \
@@ -110,6 +111,8 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     python = sys.executable
     emulate = f'{python} -m ortho_drake.cli emulate --scenario_text "{text}"'
     script = textwrap.dedent(f"""
+        # Whatever ends the script (a wait that timed out included), nothing is left running.
+        trap 'kill $EMULATOR $HARDWARE 2> /dev/null' EXIT
         ip link set lo up
         ip route add 224.0.0.0/4 dev lo
         {emulate} > {tmp_path}/emulator1.log 2>&1 &

@@ -143,3 +143,58 @@ def test_a_scenario_file_of_the_users_inside_out_is_never_replaced_or_removed(tm
     (old / BASE).write_text(dump_scenario(Scenario(seed=3)))
     ResultsTable(old, dump_scenario(Scenario()), fresh=True)  # its own: replaced
     assert not (old / BASE).exists()
+
+
+def _results_folder(folder, rows: int = 4) -> tuple[str, list[str]]:
+    """A results folder of ``rows`` small trials, as the batch writes it: (base, keys)."""
+    import numpy as np
+
+    from ortho_drake.metrics import METRICS
+    from ortho_drake.results import ResultsTable
+    from ortho_drake.scenario import Scenario, dump_scenario
+
+    base = dump_scenario(Scenario())
+    table = ResultsTable(folder, base)
+    (folder / "trials").mkdir(parents=True, exist_ok=True)
+    keys = []
+    for i in range(rows):
+        key = f"{i:064x}"
+        row = {"key": key, "version": "test", "setting": "robot", "participant": i,
+               "order": 0, "seed": i, **dict.fromkeys(METRICS, 0.25 * i), "sim_time_s": 1.0,
+               "wall_s": 2.0, "log": f"trials/p{i}.npz"}
+        table.add(row, {"t": np.arange(50.0) * i})
+        keys.append(key)
+    return base, keys
+
+
+@pytest.mark.parametrize("what", ["trials.csv", "trials/p2.npz"])
+def test_a_results_file_cut_at_any_byte_resumes_with_every_complete_trial(tmp_path, what):
+    """A crash (power loss, a full disk) leaves trials.csv or a trial's log cut at any byte:
+    the rerun keeps every complete row whose log is whole, says what it dropped, and appends
+    to a clean table (50 seeded offsets each)."""
+    import shutil
+
+    import numpy as np
+
+    from ortho_drake.results import ResultsTable
+
+    whole = tmp_path / "whole"
+    base, keys = _results_folder(whole)
+    data = (whole / what).read_bytes()
+    lines = (whole / "trials.csv").read_bytes().splitlines(keepends=True)
+    ends = np.cumsum([len(line) for line in lines])  # byte after each line
+    for offset in np.random.default_rng(7).integers(0, len(data), 50):
+        cut = tmp_path / f"cut{offset}"
+        shutil.copytree(whole, cut)
+        (cut / what).write_bytes(data[:offset])
+        table = ResultsTable(cut, base)
+        if what == "trials.csv":
+            complete_rows = int(np.sum(ends[1:] <= offset))  # rows whose newline survived
+            expected = set(keys[:complete_rows])
+        else:
+            expected = set(keys) - {keys[2]}
+        assert set(table.rows) == expected, offset
+        assert table.dropped or offset in ends, offset
+        # What is left reads back again and takes new rows.
+        assert set(ResultsTable(cut, base).rows) == expected
+        shutil.rmtree(cut)

@@ -29,11 +29,12 @@ good messages, bad messages, unexecuted]:
   says (``now - utime``), so a status that arrives late is as old as it is;
 - unexecuted (s): how long the arm, as of the newest status, has not followed a non-zero
   command (:func:`follows`): its target_qd neither within ``ACK_RELATIVE`` of one of the
-  commands of the last ``ACK_WINDOW`` command periods, plus how late the status came after the
-  one before (relative to the command's size, so it holds at drilling's 0.003 rad/s as at
-  1 rad/s), nor moving toward the newest. The timer restarts only when the arm is seen
-  following, or when there is nothing to follow (every recent command zero), not when the
-  command changes; when the statuses stop it stops too (that is the stale rule's).
+  commands of the last ``ACK_WINDOW`` command periods and ``status_timeout`` (a status that
+  old is still fresh), plus how late the status came after the one before, nor moving toward
+  the newest. The tolerance is relative to the command's size, so it holds at drilling's
+  0.003 rad/s as at 1 rad/s. The timer restarts only when the arm is seen following, or when
+  there is nothing to follow (every recent command zero), not when the command changes; when
+  the statuses stop it stops too (that is the stale rule's).
 
 A message that does not decode as ``lcmt_ur_status`` (another type's fingerprint, truncated) or
 carries a non-finite joint value is counted as bad and dropped; before the first good status q
@@ -69,7 +70,7 @@ ACK_FLOOR = 1e-6
 # that comes late after the one before (a loaded PC, a network hiccup) shows a command that
 # much older, so the window grows by how much more than a period the gap between them was.
 ACK_WINDOW = 3
-RECENT = 16  # commands remembered (the servo changes it at most once a period)
+RECENT = 32  # commands remembered (the servo changes it at most once a period)
 
 
 def follows(target_qd: np.ndarray, previous_qd: np.ndarray, commands: np.ndarray) -> bool:
@@ -93,9 +94,11 @@ class Ur5StatusReceiver(LeafSystem):
     every ``period`` and at initialization; ages on ``clock``."""
 
     def __init__(self, period: float, command_period: float = 0.008,
-                 clock: Clock | None = None):
+                 clock: Clock | None = None, status_timeout: float = 0.05):
         super().__init__()
         self.command_period = command_period
+        # A status is fresh up to status_timeout old: it may show a command that much older.
+        self.window = ACK_WINDOW * command_period + status_timeout
         self.clock = clock or WallClock()
         self._message = self.DeclareAbstractInputPort("status_message",
                                                       AbstractValue.Make(RawLcmMessage()))
@@ -148,7 +151,7 @@ class Ur5StatusReceiver(LeafSystem):
                 previous_qd, target_qd = target_qd, executing
                 discrete_state.set_value(self._q, q)
                 discrete_state.set_value(self._v, v)
-        in_effect = commands[replaced >= now - ACK_WINDOW * self.command_period - gap]
+        in_effect = commands[replaced >= now - self.window - gap]
         if np.max(np.abs(in_effect)) <= ACK_FLOOR or math.isnan(followed) or (
                 fresh and follows(target_qd, previous_qd, in_effect)):
             followed = now  # nothing to follow, or the arm follows
@@ -220,7 +223,8 @@ def add_ur5_lcm_driver(builder: DiagramBuilder, config: Ur5DriverConfig, lcm,
     Messages are stamped and aged on ``clock`` (default the wall clock)."""
     clock = clock or WallClock()
     receiver = add_raw_receiver(builder, "ur5_status", config.status_channel, lcm,
-                                Ur5StatusReceiver(period, config.command_period, clock),
+                                Ur5StatusReceiver(period, config.command_period, clock,
+                                                  config.status_timeout),
                                 wait=config.startup_timeout)
     sender = builder.AddNamedSystem("ur5_command", Ur5CommandSender(clock))
     # One entry for v_cmd: what is sent is also what the status is checked against.
