@@ -38,17 +38,21 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
              check: Callable[[Context], bool] | None = None,
              progress: Callable[[float], None] | None = None,
              check_every: float = 0.01, progress_every: float = 1.0,
-             realtime: dict | None = None) -> Simulator:
+             realtime: dict | None = None,
+             before_start: Callable[[], None] | None = None) -> Simulator:
     """Simulates ``diagram`` from the scenario's seed until ``duration`` (s; ``math.inf``: until
     interrupted), or until ``check(context)`` (called every ``check_every`` s) returns True,
-    calling ``progress(t)`` every ``progress_every`` s and at the end if given; returns the
-    Simulator (its context holds the logs)."""
+    calling ``progress(t)`` every ``progress_every`` s and at the end if given, and
+    ``before_start()`` right before the Simulator initializes; returns the Simulator (its
+    context holds the logs)."""
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     if scenario.hardware.any_real():
         simulator.set_target_realtime_rate(1.0)  # real devices: the loop runs at their time
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+    if before_start is not None:  # last thing before the run's clock starts
+        before_start()
     simulator.Initialize()
     if scenario.hardware.any_real():
         # Pace from here: the time Initialize took is not owed to the devices (the Simulator

@@ -44,6 +44,7 @@ Simulation only:
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,14 +89,16 @@ class Station:
     geometry: TaskGeometry
     lcms: tuple[DrakeLcm, ...] = ()  # the LCMs the drivers read, one per URL
 
-    def drain(self) -> None:
-        """Hands every message that waited in the drivers' LCMs to their subscribers, so a run
-        starts from the newest (the socket holds what came while the trial was built and the
-        arm checked; the oldest is the one a subscriber's first wait would take)."""
-        for lcm in self.lcms:
-            for _ in range(10000):  # bounded: messages keep coming at 125 Hz and more
-                if lcm.HandleSubscriptions(0) == 0:
-                    break
+    def drain(self, seconds: float = 0.02) -> None:
+        """Hands the drivers' subscribers the newest messages before a run starts: LCM keeps
+        what waited while the trial was built and the arm checked (on udpm, measured, a status
+        0.13 s old, which a subscriber's first wait takes and the stale rule then latches), so
+        the LCMs are pumped for ``seconds`` (2.5 of the arm's status periods) to let fresh ones
+        in."""
+        end = time.monotonic() + seconds
+        while self.lcms and time.monotonic() < end:
+            for lcm in self.lcms:
+                lcm.HandleSubscriptions(1)
 
 
 @dataclass

@@ -208,10 +208,12 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
         return bool(done_at) and ctx.get_time() >= done_at[0] + SETTLE - 1e-9
 
     realtime = {} if scenario.hardware.any_real() else None
-    trial.station.drain()
+    # The drivers start from the newest messages: those that queued while the Diagram, its
+    # context and the arm's check were made are handed over right before the run starts.
     simulator = simulate(trial.diagram, scenario,
                          scenario.protocol.duration if duration is None else duration,
-                         finished, progress, realtime=realtime)
+                         finished, progress, realtime=realtime,
+                         before_start=trial.station.drain)
     logs = read_logs(trial.loggers, simulator.get_context())
     logs["completion_time"] = np.array([done_at[0] if done_at else np.nan])
     for name, value in (realtime or {}).items():  # how a hardware run kept real time
