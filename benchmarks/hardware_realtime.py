@@ -3,14 +3,16 @@
     python -m benchmarks.hardware_realtime [--duration 600] [--beside-study] [--json FILE]
 
 Runs, inside a private network namespace it makes (``unshare -n``; root, as CI has), the
-emulator (``ortho-drake emulate``: drake-ur-driver's rules, the Net F/T box) and a hardware-mode
-trial (``ortho-drake simulate``, robot setting, the drill fed slowly enough that the hole lasts
-the whole run), and records every ``lcmt_ur_command`` as it arrives. Prints, as JSON: the
-trial's own report of its lag behind the wall clock at each 10 ms chunk (p50, p99, max) and
-its overruns (chunks that took more than 1.5 times their simulated time), and the commands'
-intervals on the wire (p50, p99, max, how many exceed 12 ms, the first ten). With
-``--beside-study`` a one-worker study runs in the same namespace for the whole time, as a
-loaded PC would be. Nothing leaves the namespace (LCM ``ttl=0`` on its own loopback).
+emulator (``ortho-drake emulate``: drake-ur-driver's rules, the Net F/T box) and hardware-mode
+trials (``ortho-drake simulate``, robot setting: the whole 30 mm hole, about a minute each) one
+after the other until ``--duration`` s have been drilled, and records every
+``lcmt_ur_command`` as it arrives. Prints, as JSON: each trial's own report of its lag behind
+the wall clock at each 10 ms chunk (p50, p99, max; over the trials: the median p50, the worst
+p99 and max) and its overruns (chunks that took more than 1.5 times their simulated time), and
+the commands' intervals on the wire within the trials (p50, p99, max, how many exceed 12 ms,
+each trial's first ten after its start-up check). With ``--beside-study`` a one-worker study
+runs in the same namespace the whole time, as a loaded PC would be. Nothing leaves the
+namespace (LCM ``ttl=0`` on its own loopback).
 """
 
 from __future__ import annotations
@@ -31,12 +33,9 @@ import numpy as np
 URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
-def _scenario(duration: float) -> str:
-    # The robot's feed slowed so the 30 mm hole is not finished before the run ends.
-    v_drill = 0.02 / duration
-    return (f"{{setting: robot, haptic: {{v_drill: {v_drill:.8f}}}, protocol: {{duration: "
-            f"{duration}, distraction_duration: 1.0}}, hardware: {{ur5: {{driver: lcm, "
-            f"lcm_url: '{URL}'}}, ft: {{driver: netft, address: 127.0.0.1, port: 49152}}}}}}")
+def _scenario() -> str:
+    return (f"{{setting: robot, hardware: {{ur5: {{driver: lcm, lcm_url: '{URL}'}}, ft: "
+            "{driver: netft, address: 127.0.0.1, port: 49152}}}")
 
 
 def _listen(times: list[float], stop: threading.Event) -> None:
@@ -52,7 +51,7 @@ def _inside(args: argparse.Namespace) -> dict:
     """The measurement, once inside the namespace."""
     subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
     subprocess.run(["ip", "route", "add", "224.0.0.0/4", "dev", "lo"], check=True)
-    text = _scenario(args.duration)
+    text = _scenario()
     cli = [sys.executable, "-m", "ortho_drake.cli"]
     out = Path(tempfile.mkdtemp(prefix="hardware_realtime_"))
     emulator = subprocess.Popen([*cli, "emulate", "--scenario_text", text],
@@ -66,43 +65,59 @@ def _inside(args: argparse.Namespace) -> dict:
     listener = threading.Thread(target=_listen, args=(times, stop), daemon=True)
     listener.start()
     time.sleep(3.0)  # the emulator's world is built
+    trials, drilled = [], 0.0
     try:
-        trial = subprocess.run([*cli, "simulate", "--quiet", "--scenario_text", text, "--out",
-                                str(out / "hw")], capture_output=True, text=True)
+        while drilled < args.duration:
+            folder = out / f"hw{len(trials)}"
+            start = time.time()
+            trial = subprocess.run([*cli, "simulate", "--quiet", "--scenario_text", text,
+                                    "--out", str(folder)], capture_output=True, text=True)
+            if trial.returncode != 0:
+                raise SystemExit(f"hardware trial {len(trials)} failed:\n{trial.stderr}")
+            summary = json.loads((folder / "summary.json").read_text())
+            trials.append((start, time.time(), summary))
+            drilled += summary["simulated_s"]
     finally:
         stop.set()
         for process in (emulator, study):
             if process is not None:
                 process.terminate()
                 process.wait(timeout=30)
-    if trial.returncode != 0:
-        raise SystemExit(f"the hardware trial failed:\n{trial.stderr}")
-    summary = json.loads((out / "hw" / "summary.json").read_text())
-    gaps = np.diff(np.array(times)) * 1e3
-    # The start-up check's probe sends its own commands first: the trial's begin after the
-    # largest gap of the first second (the check ends, the run's Initialize).
-    first = int(np.argmax(gaps[:200])) + 1 if gaps.size > 200 else 0
-    trial_gaps = gaps[first:]
+    arrivals = np.array(times)
+    gaps, first_tens = [], []
+    for start, end, _ in trials:
+        mine = arrivals[(arrivals >= start) & (arrivals <= end)]
+        intervals = np.diff(mine) * 1e3
+        # The start-up check's probe comes first: the run begins after the largest gap of
+        # its first few hundred commands (the check ends, the run's Initialize).
+        first = int(np.argmax(intervals[:300])) + 1
+        gaps.append(intervals[first:])
+        first_tens.append([round(float(g), 2) for g in intervals[first:first + 10]])
+    gaps = np.concatenate(gaps)
+    summaries = [s for _, _, s in trials]
     return {
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                     "python": platform.python_version()},
         "date": time.strftime("%Y-%m-%d %H:%M"),
-        "duration_s": args.duration, "beside_study": args.beside_study,
-        "lag_ms": {"p50": 1e3 * summary["lag_p50_s"], "p99": 1e3 * summary["lag_p99_s"],
-                   "max": 1e3 * summary["max_lag_s"]},
-        "overruns": summary["overruns"], "realtime_rate": summary["realtime_rate"],
-        "commands": int(trial_gaps.size + 1),
-        "command_interval_ms": {"p50": float(np.percentile(trial_gaps, 50)),
-                                "p99": float(np.percentile(trial_gaps, 99)),
-                                "max": float(trial_gaps.max()),
-                                "over_12ms": int((trial_gaps > 12.0).sum()),
-                                "first_ten": [round(float(g), 2) for g in trial_gaps[:10]]},
+        "drilled_s": drilled, "trials": len(trials), "beside_study": args.beside_study,
+        "lag_ms": {"p50": 1e3 * float(np.median([s["lag_p50_s"] for s in summaries])),
+                   "p99": 1e3 * max(s["lag_p99_s"] for s in summaries),
+                   "max": 1e3 * max(s["max_lag_s"] for s in summaries)},
+        "overruns": sum(s["overruns"] for s in summaries),
+        "realtime_rate": [round(s["realtime_rate"], 4) for s in summaries],
+        "commands": int(gaps.size + len(trials)),
+        "command_interval_ms": {"p50": float(np.percentile(gaps, 50)),
+                                "p99": float(np.percentile(gaps, 99)),
+                                "max": float(gaps.max()),
+                                "over_12ms": int((gaps > 12.0).sum()),
+                                "first_ten": first_tens},
     }
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--duration", type=float, default=600.0, help="simulated s (600)")
+    parser.add_argument("--duration", type=float, default=600.0,
+                        help="s of drilling, in whole trials (600)")
     parser.add_argument("--beside-study", action="store_true",
                         help="a one-worker study runs beside the trial")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")

@@ -114,7 +114,8 @@ def _cases(tmp_path):
                               "--start = 500.0: must be in [0, protocol.duration = 120.0) s"),
         "sweep: unknown field": (["sweep", "--vary", "attention.alpha00=0.1,0.2"],
                                  "sweep point 0 (attention.alpha00 = 0.1): attention.alpha00: "
-                                 "unknown key (known: ['T', 'alpha0', 'alpha1', 'ema_time'])"),
+                                 "unknown key (did you mean 'alpha0'? known: ['T', 'alpha0', "
+                                 "'alpha1', 'ema_time'])"),
         "sweep: value out of range": (["sweep", "--vary", "attention.alpha0=0.1,1.5"],
                                       "sweep point 1 (attention.alpha0 = 1.5): attention.alpha0 "
                                       "= 1.5: must be <= 1.0"),

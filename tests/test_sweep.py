@@ -21,7 +21,8 @@ def test_overrides_set_dotted_fields_and_are_checked():
     assert (t.attention.alpha0, t.haptic.v_drill) == (0.2, 0.002)
     assert s.attention.alpha0 == 0.1  # the base is not changed
     for overrides, message in (
-            ({"attention.alpha00": 1.0}, r"attention.alpha00: unknown key \(known: \['T', "),
+            ({"attention.alpha00": 1.0},
+             r"attention.alpha00: unknown key \(did you mean 'alpha0'\? known: \['T', "),
             ({"attention": 1.0}, r"attention: a section, not a field \(its fields: \['T', "),
             ({"attention.alpha0": -1.0}, r"attention.alpha0 = -1.0: must be >= 0.0"),
             ({"attention.alpha0": "x"}, r"attention.alpha0 = 'x': expected a number")):
