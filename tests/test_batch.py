@@ -104,9 +104,23 @@ def test_an_interrupted_run_resumes_with_only_the_missing_trials(short_serial, t
     assert ResultsTable(tmp_path, dump_scenario(s), fresh=True).rows == {}
 
 
+def _one_trial(table: ResultsTable) -> None:
+    """A row and its log in the table, as a finished trial leaves them."""
+    import numpy as np
+
+    from ortho_drake.metrics import METRICS
+
+    (table.out_dir / "trials").mkdir(exist_ok=True)
+    table.add({"key": "abc", "version": "test", "setting": "robot", "participant": 0,
+               "order": 0, "seed": 1, **dict.fromkeys(METRICS, 0.0), "sim_time_s": 1.0,
+               "wall_s": 1.0, "log": "trials/p0.npz"}, {"t": np.zeros(2)})
+
+
 def test_a_folder_of_another_scenario_is_refused_and_keys_follow_the_scenario(tmp_path):
     s = load_scenario(scenario_text=SHORT)
-    ResultsTable(tmp_path, dump_scenario(s))
+    table = ResultsTable(tmp_path, dump_scenario(s))
+    assert not (tmp_path / "scenario.yaml").exists()  # written with the first trial
+    _one_trial(table)
     other = load_scenario(scenario_text="{attention: {alpha0: 0.2}}")
     with pytest.raises(ResultsError, match="holds trials of another base scenario"):
         ResultsTable(tmp_path, dump_scenario(other))
@@ -115,12 +129,13 @@ def test_a_folder_of_another_scenario_is_refused_and_keys_follow_the_scenario(tm
     assert results.trial_key(a) == results.trial_key(a) != results.trial_key(b)
 
 
-def test_an_unreadable_table_says_which_row(tmp_path):
+def test_an_unreadable_row_is_dropped_and_said_and_its_trial_runs_again(tmp_path):
     s = dump_scenario(load_scenario())
-    ResultsTable(tmp_path, s)
-    (tmp_path / "trials.csv").write_text("key,seed\nabc,not-a-number\n")
-    with pytest.raises(ResultsError, match="row of trial 'abc' cannot be read"):
-        ResultsTable(tmp_path, s)
+    _one_trial(ResultsTable(tmp_path, s))
+    (tmp_path / "trials.csv").write_text("key,seed,log\nabc,not-a-number,trials/p0.npz\n")
+    table = ResultsTable(tmp_path, s)
+    assert table.rows == {} and len(table.dropped) == 1
+    assert "trials.csv line 2: cannot be read (invalid literal for int()" in table.dropped[0]
 
 
 def test_a_table_without_keys_is_refused_by_name(tmp_path):

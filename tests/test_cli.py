@@ -164,9 +164,11 @@ def _keyless_study(tmp_path) -> str:
 
 
 def _other_study(tmp_path) -> str:
+    from ortho_drake.scenario import Scenario, dump_scenario
+
     folder = tmp_path / "other_study"
     folder.mkdir()
-    (folder / "scenario.yaml").write_text("seed: 7\n")
+    (folder / "scenario.yaml").write_text(dump_scenario(Scenario(seed=7)))  # as a study wrote
     return str(folder)
 
 
