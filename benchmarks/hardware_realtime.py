@@ -5,7 +5,8 @@
 Runs, inside a private network namespace it makes (``unshare -n``; root, as CI has), the
 emulator (``ortho-drake emulate``: drake-ur-driver's rules, the Net F/T box) and hardware-mode
 trials (``ortho-drake simulate``, robot setting: the whole 30 mm hole, about a minute each) one
-after the other until ``--duration`` s have been drilled, and records every
+after the other, each against a freshly started emulator, until ``--duration`` s have been
+drilled, and records every
 ``lcmt_ur_command`` as it arrives. Prints, as JSON: each trial's own report of its lag behind
 the wall clock at each 10 ms chunk (p50, p99, max; over the trials: the median p50, the worst
 p99 and max) and its overruns (chunks that took more than 1.5 times their simulated time), and
@@ -54,8 +55,7 @@ def _inside(args: argparse.Namespace) -> dict:
     text = _scenario()
     cli = [sys.executable, "-m", "ortho_drake.cli"]
     out = Path(tempfile.mkdtemp(prefix="hardware_realtime_"))
-    emulator = subprocess.Popen([*cli, "emulate", "--scenario_text", text],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    emulator = None
     study = None
     if args.beside_study:
         study = subprocess.Popen([*cli, "study", "-n", "30", "--workers", "1", "--quiet",
@@ -64,10 +64,17 @@ def _inside(args: argparse.Namespace) -> dict:
     times, stop = [], threading.Event()
     listener = threading.Thread(target=_listen, args=(times, stop), daemon=True)
     listener.start()
-    time.sleep(3.0)  # the emulator's world is built
     trials, drilled = [], 0.0
     try:
         while drilled < args.duration:
+            # A fresh emulated world for each trial: the arm at q0, the bone not yet drilled
+            # (the start-up check refuses an arm left at the bottom of the last hole).
+            if emulator is not None:
+                emulator.terminate()
+                emulator.wait(timeout=30)
+            emulator = subprocess.Popen([*cli, "emulate", "--scenario_text", text],
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            time.sleep(3.0)  # the emulator's world is built
             folder = out / f"hw{len(trials)}"
             start = time.time()
             trial = subprocess.run([*cli, "simulate", "--quiet", "--scenario_text", text,
