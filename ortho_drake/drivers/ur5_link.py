@@ -114,12 +114,9 @@ class Ur5Link:
         """Sends ``v`` (rad/s) for one command period and checks the arm; on a fault, zero
         commands and HardwareError."""
         v = np.asarray(v, float)
-        self.lcm.Publish(self.config.command_channel,
-                         Ur5CommandSender.command(self.now(), v).encode())
         if not np.array_equal(v, self.recent[0]):
             self.recent = [v, *self.recent][:3]
-        self.pace()
-        self.lcm.HandleSubscriptions(0)
+        self.send(v)
         problem = self.problem()
         if problem:
             self.stop()
@@ -150,10 +147,15 @@ class Ur5Link:
     def stop(self, periods: int = 3) -> None:
         """Zero commands for a few periods (no checks: the arm is being stopped)."""
         for _ in range(periods):
-            self.lcm.Publish(self.config.command_channel,
-                             Ur5CommandSender.command(self.now(), np.zeros(6)).encode())
-            self.pace()
-            self.lcm.HandleSubscriptions(0)
+            self.send(np.zeros(6))
+
+    def send(self, v: np.ndarray) -> None:
+        """Sends ``v`` (rad/s), waits one command period and reads the statuses that came;
+        checks nothing (``tick`` does)."""
+        self.lcm.Publish(self.config.command_channel,
+                         Ur5CommandSender.command(self.now(), v).encode())
+        self.pace()
+        self.lcm.HandleSubscriptions(0)
 
     def settle(self, seconds: float) -> None:
         """Zero commands for ``seconds``, checked."""
@@ -222,10 +224,7 @@ def probe(link: Ur5Link) -> None:
         v = np.zeros(6)
         v[5] = sign * speed
         for _ in range(PROBE_PERIODS):
-            link.lcm.Publish(link.config.command_channel,
-                             Ur5CommandSender.command(link.now(), v).encode())
-            link.pace()
-            link.lcm.HandleSubscriptions(0)
+            link.send(v)
             seen = max(seen, sign * link.target_qd()[5])
     link.stop()
     if seen < 0.5 * speed:
