@@ -110,7 +110,7 @@ class Ur5StatusReceiver(LeafSystem):
         # (s), when the arm was last seen following (NaN: not yet), its target_qd (6) and the
         # one before (6)]
         self._seen = self.DeclareDiscreteState(
-            np.r_[0.0, -math.inf, -math.inf, math.nan, np.zeros(12)])
+            np.concatenate(([0.0, -math.inf, -math.inf, math.nan], np.zeros(12))))
         # The recent commands, newest first (RECENT x 6), and when each was replaced (RECENT).
         self._recent = self.DeclareDiscreteState(np.r_[np.zeros(6 * RECENT), math.inf,
                                                        np.full(RECENT - 1, -math.inf)])
@@ -123,18 +123,25 @@ class Ur5StatusReceiver(LeafSystem):
     def _poll(self, context, discrete_state):
         now = self.clock.now(context)
         seen = context.get_discrete_state(self._seen).value()
+        recent = context.get_discrete_state(self._recent).value()
+        v_cmd = self._v_cmd.Eval(context)
+        message = self._message.Eval(context)
+        if message.serial == seen[0] and np.array_equal(v_cmd, recent[:6]):
+            # Seven polls in eight: no new status, the same command. Only the clock moves, so
+            # only the age and the "nothing to follow" restart can change; done with the
+            # state as it is (a poll costs a fifth of the full one, which a 1 kHz loop feels).
+            self._keep_time(context, discrete_state, now, seen, recent)
+            return
         serial, arrived, stamp, followed = seen[:4]
         target_qd, previous_qd = seen[4:10], seen[10:16]
-        recent = context.get_discrete_state(self._recent).value()
         commands = recent[:6 * RECENT].reshape(RECENT, 6).copy()
         replaced = recent[6 * RECENT:].copy()
-        v_cmd = np.asarray(self._v_cmd.Eval(context), float)
+        v_cmd = np.asarray(v_cmd, float)
         if not np.array_equal(v_cmd, commands[0]):
             commands[1:], replaced[1:] = commands[:-1], replaced[:-1]
             commands[0], replaced[0], replaced[1] = v_cmd, math.inf, now
         _, mode, good, bad, _ = context.get_discrete_state(self._status).value()
         fresh, gap = False, 0.0
-        message = self._message.Eval(context)
         if message.serial != serial:
             serial = message.serial
             status = _decode_status(message.data)
@@ -155,9 +162,27 @@ class Ur5StatusReceiver(LeafSystem):
         if np.max(np.abs(in_effect)) <= ACK_FLOOR or math.isnan(followed) or (
                 fresh and follows(target_qd, previous_qd, in_effect)):
             followed = now  # nothing to follow, or the arm follows
-        discrete_state.set_value(self._seen, np.r_[serial, arrived, stamp, followed,
-                                                   target_qd, previous_qd])
-        discrete_state.set_value(self._recent, np.r_[commands.ravel(), replaced])
+        discrete_state.set_value(self._seen, np.concatenate(
+            ([serial, arrived, stamp, followed], target_qd, previous_qd)))
+        discrete_state.set_value(self._recent, np.concatenate((commands.ravel(), replaced)))
+        self._set_status(discrete_state, now, arrived, stamp, followed, mode, good, bad)
+
+    def _keep_time(self, context, discrete_state, now, seen, recent) -> None:
+        """The poll when neither the status nor the command changed (the full poll's rule,
+        without a new status: the gap after the one before is zero)."""
+        arrived, stamp, followed = seen[1], seen[2], seen[3]
+        in_effect = recent[:6 * RECENT].reshape(RECENT, 6)[
+            recent[6 * RECENT:] >= now - self.window]
+        if math.isnan(followed) or np.max(np.abs(in_effect)) <= ACK_FLOOR:
+            followed = now
+            kept = seen.copy()
+            kept[3] = now
+            discrete_state.set_value(self._seen, kept)
+        _, mode, good, bad, _ = context.get_discrete_state(self._status).value()
+        self._set_status(discrete_state, now, arrived, stamp, followed, mode, good, bad)
+
+    def _set_status(self, discrete_state, now, arrived, stamp, followed, mode, good,
+                    bad) -> None:
         age = max(now - arrived, now - stamp)
         # As of the newest status: a stream that stops is the stale rule's, not this one's.
         unexecuted = max(arrived - followed, 0.0) if math.isfinite(arrived) else 0.0
