@@ -134,11 +134,14 @@ def load_spec(path: str | Path | None = None, vary: list[str] = (),
     if not isinstance(grid, dict):
         raise SweepError(f"{where}: grid = {grid!r}: expected a mapping of field: [values]")
     grid = {f: _values(f, v, f"{where}: grid") for f, v in grid.items()}
+    origin = dict.fromkeys(grid, f"{where}'s grid")
     for item in vary:
         field, values = parse_vary(item)
         if field in grid:
-            raise SweepError(f"--vary {item!r}: {field} is varied twice (also in {where})")
+            raise SweepError(f"--vary {item!r}: {field} is varied twice (also in "
+                             f"{origin[field]})")
         grid[field] = _values(field, values, "--vary")
+        origin[field] = f"--vary {item!r}"
     listed = raw.get("points") or []
     if not isinstance(listed, list) or not all(isinstance(p, dict) and p for p in listed):
         raise SweepError(f"{where}: points = {listed!r}: expected a list of non-empty mappings "

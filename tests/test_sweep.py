@@ -80,6 +80,16 @@ def test_bad_specs_fail_before_any_simulation_with_the_rule(tmp_path, spec, vary
         load_spec(path, vary)
 
 
+def test_a_field_varied_twice_names_where_it_was_varied_first(tmp_path):
+    with pytest.raises(SweepError, match=r"attention.T is varied twice \(also in --vary "
+                                         r"'attention.T=1'\)"):
+        load_spec(None, ["attention.T=1", "attention.T=2"])
+    path = tmp_path / "spec.yaml"
+    path.write_text("grid: {attention.T: [1.0]}")
+    with pytest.raises(SweepError, match=r"\(also in sweep spec '.*spec.yaml''s grid\)"):
+        load_spec(path, ["attention.T=2"])
+
+
 @pytest.mark.parametrize("vary, message", [
     ("attention.alpha00=0.1", r"sweep point 0 \(attention.alpha00 = 0.1\): attention.alpha00: "
                               r"unknown key"),
