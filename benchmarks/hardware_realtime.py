@@ -112,6 +112,10 @@ def _inside(args: argparse.Namespace) -> dict:
                    "max": 1e3 * max(s["max_lag_s"] for s in summaries)},
         "overruns": sum(s["overruns"] for s in summaries),
         "realtime_rate": [round(s["realtime_rate"], 4) for s in summaries],
+        # Each trial's own figures: one disturbed trial shows as one, not as the run's worst.
+        "per_trial": [{"lag_p99_ms": round(1e3 * s["lag_p99_s"], 2),
+                       "max_lag_ms": round(1e3 * s["max_lag_s"], 2),
+                       "overruns": s["overruns"]} for s in summaries],
         "commands": int(gaps.size + len(trials)),
         "command_interval_ms": {"p50": float(np.percentile(gaps, 50)),
                                 "p99": float(np.percentile(gaps, 99)),
