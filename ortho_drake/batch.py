@@ -22,6 +22,10 @@ from ortho_drake.scenario import Scenario, dump_scenario, load_scenario
 from ortho_drake.workers import run_tasks, scheduler_address
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during a batch; the message says how many trials are kept where."""
+
+
 @dataclass(frozen=True)
 class TrialJob:
     """One trial: ``labels`` (varied fields, participant, setting, order: the row's leading
@@ -83,9 +87,14 @@ def run_batch(jobs: list[TrialJob], out_dir: Path, base: Scenario, workers: int 
     where = address or f"{min(count, max(len(todo), 1))} workers"
     with bar(len(jobs), f"{name} ({where})", "trials", progress) as shown:
         shown.update(len(jobs) - len(todo))
-        for row, logs in run_tasks(run_job, todo, workers, address):
-            table.add(row, logs)
-            shown.update(1)
+        try:
+            for row, logs in run_tasks(run_job, todo, workers, address):
+                table.add(row, logs)
+                shown.update(1)
+        except KeyboardInterrupt:
+            kept = sum(map(table.done, keys))
+            raise Interrupted(f"interrupted; {kept} of {len(jobs)} trials kept in {out_dir}; "
+                              "rerun the same command to resume") from None
     rows = [table.rows[key] for key in keys]
     table.rewrite(rows)
     return Batch(rows, ran=len(todo), skipped=len(jobs) - len(todo))

@@ -98,10 +98,20 @@ def _single_run(parser: argparse.ArgumentParser) -> None:
                         help="with --graphviz: simulate after writing the wiring")
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ortho-drake")
+    except PackageNotFoundError:  # a source tree that is not installed
+        return "(not installed)"
+
+
 def _parser() -> argparse.ArgumentParser:
     formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(prog="ortho-drake", description=__doc__,
                                      epilog=EXAMPLES, formatter_class=formatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sim = sub.add_parser("simulate", parents=[_common("out")], formatter_class=formatter,
                          help="simulate one drilling trial (the whole loop)",
@@ -686,6 +696,9 @@ def main(argv: list[str] | None = None) -> int:
         kind = "scenario error: " if isinstance(e, ScenarioError) else ""
         print(f"ortho-drake: {kind}{e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as e:  # Ctrl-C: one line, and the shell's code for SIGINT
+        print(f"ortho-drake: {e or 'interrupted'}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

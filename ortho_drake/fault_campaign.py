@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ortho_drake.batch import Interrupted
 from ortho_drake.faults import COMMAND_TIMEOUT
 from ortho_drake.logs import write_npz
 from ortho_drake.progress import bar
@@ -178,9 +179,14 @@ def run_campaign(scenario: Scenario, out_dir: Path, faults: tuple[str, ...] | No
     with bar(len(jobs), f"fault campaign ({min(workers, len(jobs))} workers)", "trials",
              progress) as shown:
         rows = []
-        for row in run_tasks(_run_one, jobs, workers):
-            rows.append(row)
-            shown.update(1)
+        try:
+            for row in run_tasks(_run_one, jobs, workers):
+                rows.append(row)
+                shown.update(1)
+        except KeyboardInterrupt:
+            raise Interrupted(f"interrupted after {len(rows)} of {len(jobs)} campaign trials; "
+                              f"faults.csv is written when the campaign ends, so rerun it "
+                              "whole") from None
     order = {(job[1], job[2]): i for i, job in enumerate(jobs)}
     rows.sort(key=lambda r: order[(r["fault"], r["setting"])])
     with open(out_dir / "faults.csv", "w", newline="") as f:

@@ -13,13 +13,18 @@ its task again on another (up to ``distributed.scheduler.allowed-failures`` time
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
+import signal
 from collections.abc import Callable, Iterable, Iterator
 
 import dask
 
 # How long to try reaching a named scheduler before saying it cannot be reached, s.
 CONNECT_TIMEOUT = 10.0
+# How long a LocalCluster has to shut down, s (its workers are killed after that).
+CLOSE_TIMEOUT = 3.0
 
 
 class SchedulerError(RuntimeError):
@@ -79,7 +84,11 @@ def run_tasks(function: Callable, jobs: Iterable, workers: int | None = None,
     if address is None:
         # Without the statistical profiler: it samples the task thread's stack every 10 ms
         # under the GIL, for a dashboard a local run does not show.
-        with dask.config.set({"distributed.worker.profile.enabled": False}):
+        # The worker processes ignore Ctrl-C (a disposition a child keeps across exec, and
+        # Python keeps an ignored SIGINT ignored): the terminal sends it to the whole process
+        # group, and each worker would print its own KeyboardInterrupt. This process takes it
+        # and shuts the cluster down.
+        with dask.config.set({"distributed.worker.profile.enabled": False}), _sigint_ignored():
             cluster = LocalCluster(n_workers=min(workers, len(jobs)), threads_per_worker=1,
                                    processes=True, dashboard_address="127.0.0.1:0")
         client = Client(cluster)
@@ -90,13 +99,60 @@ def run_tasks(function: Callable, jobs: Iterable, workers: int | None = None,
         except (OSError, TimeoutError) as e:
             raise SchedulerError(f"{_source(scheduler)} {address!r}: cannot connect to a Dask "
                                  f"scheduler there ({e})") from None
+    interrupted = False
     try:
         # pure=False: every job is its own task even if two are equal (the caller keys them).
         futures = [client.submit(function, job, pure=False) for job in jobs]
         for future in as_completed(futures):
             yield future.result()
             future.release()
+    except (KeyboardInterrupt, GeneratorExit):
+        interrupted = True
+        raise
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        if interrupted and cluster is not None:
+            _kill_workers(cluster)
+        # Stopped midway: what distributed then reports (tasks cancelled, a close that times
+        # out) is the shutdown the user asked for, not news.
+        with _quiet(interrupted):
+            client.close()
+            if cluster is not None:
+                cluster.close(timeout=CLOSE_TIMEOUT)
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored in this process (and so in the processes it starts) while inside."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _kill_workers(cluster) -> None:
+    """Ends a LocalCluster's worker processes at once (their trials are lost anyway): a
+    graceful close would cancel each running task in its worker, which logs a warning per task
+    and waits up to its timeout for the trial's current Drake step. The nannies are told first
+    not to start new ones."""
+    for nanny in list(cluster.workers.values()):
+        pid = getattr(nanny, "pid", None)
+        if pid:
+            nanny.close_gracefully()
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+
+
+@contextlib.contextmanager
+def _quiet(on: bool) -> Iterator[None]:
+    """If ``on``: distributed's log silenced, and a close that times out is not an error."""
+    logger = logging.getLogger("distributed")
+    level = logger.level
+    if on:
+        logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    except TimeoutError:
+        if not on:
+            raise
+    finally:
+        logger.setLevel(level)

@@ -168,3 +168,45 @@ def test_tasks_run_in_this_process_with_one_worker_and_in_a_cluster_with_two():
     assert list(run_tasks(_pid, [1, 2], workers=1)) == [os.getpid()] * 2
     pids = list(run_tasks(_pid, range(6), workers=2))
     assert len(pids) == 6 and os.getpid() not in pids and len(set(pids)) <= 2
+
+
+def _group_alive(pgid: int) -> list[int]:
+    """The processes of process group ``pgid`` still alive (zombies are gone)."""
+    alive = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                alive.append(int(entry.name))
+    return alive
+
+
+def test_ctrl_c_during_a_study_is_one_line_exit_130_and_no_worker_left(tmp_path):
+    """Ctrl-C as a terminal sends it: SIGINT to the study's whole process group (the CLI,
+    the Dask nanny and worker processes), once the first trial is in."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "res"
+    study = subprocess.Popen(
+        [sys.executable, "-m", "ortho_drake.cli", "study", "-n", "1", "--workers", "2",
+         "--quiet", "--scenario_text", SHORT, "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while not ((out / "trials.csv").exists() and _rows(out / "trials.csv")):
+        assert study.poll() is None, study.communicate()
+        assert time.monotonic() < deadline, "the first trial never arrived"
+        time.sleep(0.05)
+    os.killpg(study.pid, signal.SIGINT)
+    _, err = study.communicate(timeout=60)
+    gone = time.monotonic()
+    while _group_alive(study.pid) and time.monotonic() < gone + 5.0:
+        time.sleep(0.05)
+    assert _group_alive(study.pid) == [], "workers left running 5 s after the study ended"
+    assert study.returncode == 130
+    kept = len(_rows(out / "trials.csv"))
+    assert err.splitlines() == [f"ortho-drake: interrupted; {kept} of 3 trials kept in {out}; "
+                                "rerun the same command to resume"], err

@@ -186,3 +186,20 @@ def test_the_campaign_fails_a_row_that_breaks_a_limit():
     row = evaluate("ft_spikes_100N", s, logs)
     assert not row["pass"] and "past the limit" in row["why"]
     assert set(CAMPAIGN) >= {"far_cortex_20mm", "blinks", "hand_release_5s"}
+
+
+def test_ctrl_c_during_the_campaign_says_what_ran_and_that_nothing_is_kept(tmp_path,
+                                                                           monkeypatch):
+    import ortho_drake.fault_campaign as campaign
+    from ortho_drake.batch import Interrupted
+
+    def one_then_ctrl_c(function, jobs, workers):
+        yield {"fault": jobs[0][1], "setting": jobs[0][2]}
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(campaign, "run_tasks", one_then_ctrl_c)
+    only = ("ft_spikes_100N", "ft_dropout_0.5s")
+    with pytest.raises(Interrupted, match=r"interrupted after 1 of 6 campaign trials; "
+                                          r"faults.csv is written when the campaign ends"):
+        campaign.run_campaign(load_scenario(), tmp_path / "out", only, workers=1)
+    assert not (tmp_path / "out" / "faults.csv").exists()
