@@ -55,10 +55,10 @@ def bare_reference(scenario) -> object:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, Saturation
 
-    from ortho_drake.geometry import task_geometry
+    from ortho_drake.builders.station import add_ur5_plant
     from ortho_drake.models.ur5 import EFFORT_LIMITS, add_ur5, kinematic_ur5
-    from ortho_drake.station import add_ur5_plant
-    from ortho_drake.systems.ur5_joint_controller import JointController
+    from ortho_drake.patient.geometry import task_geometry
+    from ortho_drake.systems.station.ur5_joint_controller import JointController
 
     builder = DiagramBuilder()
     plant, _ = add_ur5_plant(builder, scenario.robot.time_step)
@@ -87,9 +87,9 @@ def real_time_factor(duration: float, repeats: int) -> dict:
     simulator steps per simulated second of the trial."""
     from pydrake.systems.analysis import Simulator
 
-    from ortho_drake.scenario import load_scenario
-    from ortho_drake.simulation import simulate
-    from ortho_drake.trial import build_trial, simulate_trial
+    from ortho_drake.builders.simulation import simulate
+    from ortho_drake.builders.trial import build_trial, simulate_trial
+    from ortho_drake.config.scenario import load_scenario
 
     s = load_scenario(scenario_text="{setting: shared}")
     full, bare = [], []
@@ -118,8 +118,8 @@ def callback_costs(duration: float) -> dict:
     from benchmarks import timers
 
     timers.install()
-    from ortho_drake.scenario import load_scenario
-    from ortho_drake.trial import build_trial, simulate_trial
+    from ortho_drake.builders.trial import build_trial, simulate_trial
+    from ortho_drake.config.scenario import load_scenario
 
     s = load_scenario(scenario_text="{setting: shared}")
     trial = build_trial(s)
@@ -137,11 +137,11 @@ def interaction_path(ticks: int) -> dict:
     change each tick: the weight (eq. 2, C++ ``AllocationWeight``) evaluated, the
     controller's discrete update (eq. 9 with the feedback filter, C++) forced, and the affine
     map (eq. 3, C++ ``HapticToRobotMap``) evaluated; the inputs written from Python."""
-    from ortho_drake.geometry import task_geometry
-    from ortho_drake.scenario import Scenario
-    from ortho_drake.systems.affine_map import HapticToRobotMap
-    from ortho_drake.systems.shared_impedance import SharedImpedanceController
-    from ortho_drake.systems.weight import AllocationWeight
+    from ortho_drake.config.scenario import Scenario
+    from ortho_drake.patient.geometry import task_geometry
+    from ortho_drake.systems.controller.affine_map import HapticToRobotMap
+    from ortho_drake.systems.controller.shared_impedance import SharedImpedanceController
+    from ortho_drake.systems.controller.weight import AllocationWeight
 
     s = Scenario()
     ctrl = SharedImpedanceController(s.haptic)
@@ -175,9 +175,9 @@ def interaction_path(ticks: int) -> dict:
 def supervisor_tick(ticks: int) -> dict:
     """One 1 kHz tick of the safety supervisor's rules (``SupervisorLaw``: the packed input,
     the compiled step, the state written), with the handle moving each tick."""
-    from ortho_drake.geometry import task_geometry
-    from ortho_drake.scenario import Scenario
-    from ortho_drake.systems.safety import FRESH, INPUTS, SafetySupervisor
+    from ortho_drake.config.scenario import Scenario
+    from ortho_drake.patient.geometry import task_geometry
+    from ortho_drake.systems.controller.safety import FRESH, INPUTS, SafetySupervisor
 
     s = Scenario()
     geometry = task_geometry(s)
@@ -203,9 +203,9 @@ def supervisor_tick(ticks: int) -> dict:
 
 
 def gmm_refit(repeats: int) -> dict:
-    from ortho_drake.attention_pipeline import run_gaze_only
-    from ortho_drake.fixation import OnlineFixationSegmenter
-    from ortho_drake.scenario import load_scenario
+    from ortho_drake.builders.attention_pipeline import run_gaze_only
+    from ortho_drake.config.scenario import load_scenario
+    from ortho_drake.gaze.fixation import OnlineFixationSegmenter
 
     out = {}
     for rate in (30.0, 90.0):
@@ -226,9 +226,9 @@ def gmm_refit(repeats: int) -> dict:
 
 
 def ray_cast(casts: int) -> dict:
-    from ortho_drake.geometry import task_geometry
-    from ortho_drake.scenario import Scenario
-    from ortho_drake.scene import GazeScene
+    from ortho_drake.config.scenario import Scenario
+    from ortho_drake.gaze.scene import GazeScene
+    from ortho_drake.patient.geometry import task_geometry
 
     s = Scenario()
     scene = GazeScene(s.scene, task_geometry(s))
@@ -244,8 +244,8 @@ def ray_cast(casts: int) -> dict:
 
 
 def study_throughput() -> dict:
-    from ortho_drake.scenario import load_scenario
-    from ortho_drake.study import run_trials
+    from ortho_drake.config.scenario import load_scenario
+    from ortho_drake.study.study import run_trials
 
     s = load_scenario(scenario_text=(
         "{haptic: {v_drill: 0.003}, protocol: {target_depth: 0.01, distraction_depth: 0.004, "

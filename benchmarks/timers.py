@@ -13,9 +13,10 @@ import time
 
 # The modules whose systems have Python callbacks (the affine map, impedance law, weight and
 # speedj ramp are Drake C++ systems).
-MODULES = ("haptic_plant", "drill_bone", "ft_sensor", "ur5_servo", "surgeon_hand",
-           "surgeon_gaze", "eye_tracker", "gaze_ray_caster", "attention", "distraction",
-           "safety", "measured_depth")
+MODULES = ("station.haptic_plant", "station.drill_bone", "station.ft_sensor",
+           "controller.ur5_servo", "participant.surgeon_hand", "participant.surgeon_gaze",
+           "station.eye_tracker", "controller.gaze_ray_caster", "controller.attention",
+           "participant.distraction", "controller.safety", "controller.measured_depth")
 PREFIXES = ("_step", "_update", "_calc", "_poll")
 
 totals: dict[str, float] = collections.defaultdict(float)

@@ -14,7 +14,7 @@ import traceback
 from collections.abc import Callable
 from pathlib import Path
 
-from ortho_drake.scenario import Scenario, ScenarioError, load_scenario, validate
+from ortho_drake.config.scenario import Scenario, ScenarioError, load_scenario, validate
 
 EXAMPLES = """examples:
   ortho-drake study                                     # the paper's study, 3 participants
@@ -50,15 +50,15 @@ class UsageError(ValueError):
 
 def _user_errors() -> tuple[type[BaseException], ...]:
     """The exceptions that are the user's mistakes, not the program's."""
-    from ortho_drake.drivers.omega_sdk import HardwareUnavailableError
-    from ortho_drake.drivers.raw_lcm import LcmUnavailableError
-    from ortho_drake.drivers.ur5_link import HardwareError
-    from ortho_drake.resources import MissingFileError
-    from ortho_drake.results import ResultsError
-    from ortho_drake.study import StudyError
-    from ortho_drake.systems.gaze_replay import GazeCsvError
-    from ortho_drake.ur5_ik import UnreachablePlanError
-    from ortho_drake.workers import SchedulerError
+    from ortho_drake.config.resources import MissingFileError
+    from ortho_drake.hardware.omega_sdk import HardwareUnavailableError
+    from ortho_drake.hardware.raw_lcm import LcmUnavailableError
+    from ortho_drake.hardware.ur5_link import HardwareError
+    from ortho_drake.robot.ur5_ik import UnreachablePlanError
+    from ortho_drake.study.results import ResultsError
+    from ortho_drake.study.study import StudyError
+    from ortho_drake.study.workers import SchedulerError
+    from ortho_drake.systems.station.gaze_replay import GazeCsvError
 
     return (ScenarioError, GazeCsvError, StudyError, UnreachablePlanError, MissingFileError,
             UsageError, HardwareUnavailableError, ResultsError, SchedulerError, HardwareError,
@@ -172,7 +172,7 @@ def _parser() -> argparse.ArgumentParser:
     faults = sub.add_parser(
         "faults", parents=[_common("out/faults")], formatter_class=formatter,
         help="the fault campaign: every injected fault in every setting, against the limits",
-        description="Runs each fault of the campaign (ortho_drake/fault_campaign.py) in the "
+        description="Runs each fault of the campaign (ortho_drake/study/fault_campaign.py) in the "
                     "robot, human and shared settings, prints and writes (OUT/faults.csv) "
                     "the table of depth, lateral deviation, time to stop, finished and the "
                     "rules fired, with pass/fail; exits 1 if any row fails.")
@@ -306,7 +306,11 @@ def _check_gaze_use(scenario: Scenario, interactive: bool) -> None:
         raise UsageError(f"gaze_replay = {scenario.gaze_replay!r} is given but setting = "
                          f"{scenario.setting!r} does not use the gaze (only 'shared' does): "
                          "use --setting shared, or drop gaze_replay")
-    from ortho_drake.systems.gaze_replay import coverage_error, coverage_warning, load_gaze_csv
+    from ortho_drake.systems.station.gaze_replay import (
+        coverage_error,
+        coverage_warning,
+        load_gaze_csv,
+    )
 
     samples = load_gaze_csv(scenario.gaze_replay)
     protocol = scenario.protocol
@@ -331,9 +335,9 @@ def _print_summary(title: str, summary: dict) -> None:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from ortho_drake.metrics import trial_summary
-    from ortho_drake.progress import bar, wanted
-    from ortho_drake.trial import build_trial, run_trial
+    from ortho_drake.analysis.metrics import trial_summary
+    from ortho_drake.builders.trial import build_trial, run_trial
+    from ortho_drake.study.progress import bar, wanted
 
     scenario = _scenario(args)
     _check_gaze_use(scenario, args.meshcat)
@@ -361,12 +365,12 @@ def _simulate(args: argparse.Namespace) -> int:
 def _simulate_with_meshcat(args: argparse.Namespace, scenario: Scenario, progress) -> dict:
     """The trial drawn in Meshcat (live with ``--meshcat``, recorded with ``--record``);
     writes and returns its logs."""
-    from ortho_drake.logs import write_npz
-    from ortho_drake.replay import local_meshcat, simulate_with_meshcat
+    from ortho_drake.builders.logs import write_npz
+    from ortho_drake.study.replay import local_meshcat, simulate_with_meshcat
 
     stop = None
     if args.meshcat:
-        from ortho_drake.meshcat_controls import MeshcatDistraction
+        from ortho_drake.visual.meshcat_controls import MeshcatDistraction
 
         # Live: the usual port from 7000, a URL to open.
         meshcat = local_meshcat(port=None)
@@ -397,7 +401,7 @@ def _simulate_with_meshcat(args: argparse.Namespace, scenario: Scenario, progres
 
 
 def _haptic_demo(args: argparse.Namespace) -> int:
-    from ortho_drake.haptic_demo import build_haptic_demo, run_haptic_demo
+    from ortho_drake.builders.haptic_demo import build_haptic_demo, run_haptic_demo
 
     scenario = _scenario(args)
     if scenario.gaze_replay:
@@ -414,8 +418,8 @@ def _haptic_demo(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from ortho_drake.progress import wanted
-    from ortho_drake.study import format_table, parse_replay, replay_path, run_study
+    from ortho_drake.study.progress import wanted
+    from ortho_drake.study.study import format_table, parse_replay, replay_path, run_study
 
     scenario = _scenario(args)
     if args.replay is not None:
@@ -442,8 +446,8 @@ def _print_batch(batch, out: Path) -> None:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from ortho_drake.progress import wanted
-    from ortho_drake.sweep import format_sweep, load_spec, run_sweep
+    from ortho_drake.study.progress import wanted
+    from ortho_drake.study.sweep import format_sweep, load_spec, run_sweep
 
     scenario = _scenario(args)
     settings = (tuple(n.strip() for n in args.settings.split(",")) if args.settings is not None
@@ -460,8 +464,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _faults(args: argparse.Namespace) -> int:
-    from ortho_drake.fault_campaign import format_table, run_campaign
-    from ortho_drake.progress import wanted
+    from ortho_drake.study.fault_campaign import format_table, run_campaign
+    from ortho_drake.study.progress import wanted
 
     scenario = _scenario(args)
     only = tuple(n.strip() for n in args.only.split(",")) if args.only else None
@@ -480,8 +484,8 @@ def _faults(args: argparse.Namespace) -> int:
 def _emulate(args: argparse.Namespace) -> int:
     import math
 
-    from ortho_drake.emulator import build_emulator
-    from ortho_drake.simulation import simulate
+    from ortho_drake.builders.emulator import build_emulator
+    from ortho_drake.builders.simulation import simulate
 
     scenario = _scenario(args)
     hardware = scenario.hardware
@@ -491,7 +495,7 @@ def _emulate(args: argparse.Namespace) -> int:
                          "and hardware.ft.driver: netft (the hardware process uses the same)")
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration = {args.duration}: must be > 0")
-    from ortho_drake.drivers.raw_lcm import check_lcm
+    from ortho_drake.hardware.raw_lcm import check_lcm
 
     check_lcm(hardware.ur5.lcm_url, "hardware.ur5.lcm_url")
     try:
@@ -512,7 +516,7 @@ def _emulate(args: argparse.Namespace) -> int:
 
 
 def _reset(args: argparse.Namespace) -> int:
-    from ortho_drake.drivers.operator_lcm import send_reset
+    from ortho_drake.hardware.operator_lcm import send_reset
 
     scenario = _scenario(args)
     operator = scenario.hardware.operator
@@ -522,10 +526,10 @@ def _reset(args: argparse.Namespace) -> int:
 
 
 def _patient(args: argparse.Namespace) -> int:
-    from ortho_drake.ct import write_nifti
-    from ortho_drake.patient import bone_layers, patient_ct, surface_V
-    from ortho_drake.plan_check import check_plan
-    from ortho_drake.registration import register_fiducials
+    from ortho_drake.patient.ct import write_nifti
+    from ortho_drake.patient.patient import bone_layers, patient_ct, surface_V
+    from ortho_drake.patient.plan_check import check_plan
+    from ortho_drake.patient.registration import register_fiducials
 
     scenario = _scenario(args)  # loading it reads the CT and checks the plan
     _writable_dir(args.out, "--out")
@@ -563,8 +567,8 @@ def _hardware_arm(scenario: Scenario, command: str):
     """A link to the scenario's real UR5 (HardwareError unless hardware.ur5.driver is lcm)."""
     from pydrake.lcm import DrakeLcm
 
-    from ortho_drake.drivers.raw_lcm import check_lcm
-    from ortho_drake.drivers.ur5_link import HardwareError, Ur5Link
+    from ortho_drake.hardware.raw_lcm import check_lcm
+    from ortho_drake.hardware.ur5_link import HardwareError, Ur5Link
 
     if scenario.hardware.ur5.driver == "sim":
         raise HardwareError(f"{command}: hardware.ur5.driver is 'sim': set it to lcm (and "
@@ -574,9 +578,9 @@ def _hardware_arm(scenario: Scenario, command: str):
 
 
 def _home(args: argparse.Namespace) -> int:
-    from ortho_drake.drivers.ur5_link import check_clock
-    from ortho_drake.geometry import task_geometry
+    from ortho_drake.hardware.ur5_link import check_clock
     from ortho_drake.models.ur5 import JOINT_NAMES
+    from ortho_drake.patient.geometry import task_geometry
 
     scenario = _scenario(args)
     q0 = task_geometry(scenario).q0
@@ -600,10 +604,10 @@ def _ft_calibrate(args: argparse.Namespace) -> int:
     import numpy as np
     import yaml
 
-    from ortho_drake.drivers.ur5_link import check_clock, check_home
-    from ortho_drake.ft_calibration import NetFtReader, calibrate
-    from ortho_drake.geometry import task_geometry
-    from ortho_drake.tool import tool_parameters
+    from ortho_drake.config.tool import tool_parameters
+    from ortho_drake.hardware.ft_calibration import NetFtReader, calibrate
+    from ortho_drake.hardware.ur5_link import check_clock, check_home
+    from ortho_drake.patient.geometry import task_geometry
 
     scenario = _scenario(args)
     poses = None
@@ -636,13 +640,13 @@ def _ft_calibrate(args: argparse.Namespace) -> int:
 def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> dict:
     """A trial with real devices, in the order that keeps its commands at 125 Hz from the
     first: every compiled step warmed up on a simulated copy, the Diagram built, the arm's
-    start-up check (drivers/ur5_link.py: the driver executes our commands, the arm is at q0),
+    start-up check (hardware/ur5_link.py: the driver executes our commands, the arm is at q0),
     then the run at once."""
-    from ortho_drake.drivers.raw_lcm import check_lcm
-    from ortho_drake.drivers.ur5_link import startup_check
-    from ortho_drake.logs import write_npz
-    from ortho_drake.metrics import trial_summary
-    from ortho_drake.trial import build_trial, simulate_trial, warm_up
+    from ortho_drake.analysis.metrics import trial_summary
+    from ortho_drake.builders.logs import write_npz
+    from ortho_drake.builders.trial import build_trial, simulate_trial, warm_up
+    from ortho_drake.hardware.raw_lcm import check_lcm
+    from ortho_drake.hardware.ur5_link import startup_check
 
     hardware = scenario.hardware
     for name, device in (("ur5", hardware.ur5), ("gaze", hardware.gaze)):
@@ -662,11 +666,11 @@ def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> d
 
 def _safety_report(logs: dict) -> list[str]:
     """What latched during a hardware run, when, and every Net F/T status word the box sent,
-    bit by bit (drivers/netft_rdt.py)."""
+    bit by bit (hardware/netft_rdt.py)."""
     import numpy as np
 
-    from ortho_drake.drivers.netft_rdt import describe_status
-    from ortho_drake.systems.safety import LIMITING, REASONS
+    from ortho_drake.hardware.netft_rdt import describe_status
+    from ortho_drake.systems.controller.safety import LIMITING, REASONS
 
     t, lines = logs["t"], []
     for i, name in enumerate(REASONS):

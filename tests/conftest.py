@@ -12,9 +12,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from ortho_drake.scenario import Scenario, load_scenario
-from ortho_drake.systems.haptic_plant import HapticPlant
-from ortho_drake.systems.shared_impedance import SharedImpedanceController
+from ortho_drake.config.scenario import Scenario, load_scenario
+from ortho_drake.systems.controller.shared_impedance import SharedImpedanceController
+from ortho_drake.systems.station.haptic_plant import HapticPlant
 
 # A short study for the reproducibility checks: a 6 mm hole, fast feeds, a 3 s distraction.
 SHORT = ("{haptic: {v_drill: 0.003}, protocol: {target_depth: 0.006, distraction_depth: 0.002, "
@@ -26,7 +26,7 @@ SHORT = ("{haptic: {v_drill: 0.003}, protocol: {target_depth: 0.006, distraction
 def short_serial(tmp_path_factory) -> Path:
     """The short study of one participant, run serially in this process: the reference the
     parallel, killed-worker and resumed runs are compared with."""
-    from ortho_drake.study import run_study
+    from ortho_drake.study.study import run_study
 
     out = tmp_path_factory.mktemp("short_serial")
     run_study(load_scenario(scenario_text=SHORT), 1, out, workers=1)
@@ -82,8 +82,8 @@ def supervisor_alone(scenario: Scenario | None = None, hardware=None, watch_gaze
     every input fixed to a healthy value: the handle at the entry, the arm at the entry pose,
     no force, fresh streams, commands w = 1, v = 0.1 rad/s, f = 1 N down. Returns
     (supervisor, simulator, context, fix) with ``fix(name, value)`` setting an input."""
-    from ortho_drake.geometry import task_geometry
-    from ortho_drake.systems.safety import FRESH, INPUTS, SafetySupervisor
+    from ortho_drake.patient.geometry import task_geometry
+    from ortho_drake.systems.controller.safety import FRESH, INPUTS, SafetySupervisor
 
     scenario = copy.deepcopy(scenario or load_scenario())
     if hardware is not None:
@@ -112,7 +112,7 @@ class Gates:
                  max_force=12.0, period=0.001, release_time=0.5):
         from pydrake.systems.analysis import Simulator as _Simulator
 
-        from ortho_drake.systems.safety import GATE_INPUTS, gates
+        from ortho_drake.systems.controller.safety import GATE_INPUTS, gates
 
         self.system = gates(hold_stiffness, damping, wall_stiffness, max_force, period,
                             release_time)
@@ -125,7 +125,7 @@ class Gates:
 
     def __call__(self, until: float | None = None, **values) -> dict[str, np.ndarray]:
         """Sets the named inputs, advances to ``until`` if given, returns the outputs."""
-        from ortho_drake.systems.safety import GATE_OUTPUTS
+        from ortho_drake.systems.controller.safety import GATE_OUTPUTS
 
         self.values.update(values)
         u = np.concatenate([np.asarray(self.values[n], float) for n, _ in self.layout])

@@ -6,14 +6,14 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram
 
-from ortho_drake.controller import DEVICE_COMMANDS, make_controller
-from ortho_drake.geometry import task_geometry
+from ortho_drake.builders.controller import DEVICE_COMMANDS, make_controller
+from ortho_drake.builders.participant import make_participant
+from ortho_drake.builders.station import make_station
+from ortho_drake.builders.trial import build_trial
+from ortho_drake.config.scenario import load_scenario
 from ortho_drake.models.ur5 import SENSOR_LENGTH, TOOL_TIP_OFFSET, dh_forward, ur5_model
-from ortho_drake.participant import make_participant
-from ortho_drake.scenario import load_scenario
-from ortho_drake.station import make_station
-from ortho_drake.systems.safety import FRESH
-from ortho_drake.trial import build_trial
+from ortho_drake.patient.geometry import task_geometry
+from ortho_drake.systems.controller.safety import FRESH
 
 # No feedback filter: the law's output is then a function of its inputs after the first tick.
 # No feedback filter, and the supervisor's tool speed and lead limits above what the 1 mm

@@ -5,8 +5,9 @@ import pytest
 from sklearn.metrics import cohen_kappa_score
 from sklearn.mixture import GaussianMixture
 
-from ortho_drake.attention_pipeline import run_gaze_only
-from ortho_drake.fixation import (
+from ortho_drake.builders.attention_pipeline import run_gaze_only
+from ortho_drake.config.scenario import AttentionConfig, SegmenterConfig, load_scenario
+from ortho_drake.gaze.fixation import (
     FIXATION,
     INVALID,
     SACCADE,
@@ -17,11 +18,10 @@ from ortho_drake.fixation import (
     most_likely_component,
     segment_fixations,
 )
-from ortho_drake.gaze_behavior import TRUTH_FIXATION
-from ortho_drake.scenario import AttentionConfig, SegmenterConfig, load_scenario
-from ortho_drake.scene import label_id
-from ortho_drake.systems.gaze_sample import sample_period
-from ortho_drake.systems.weight import AllocationWeight
+from ortho_drake.gaze.gaze_behavior import TRUTH_FIXATION
+from ortho_drake.gaze.sample import sample_period
+from ortho_drake.gaze.scene import label_id
+from ortho_drake.systems.controller.weight import AllocationWeight
 
 
 def _aligned(logs):

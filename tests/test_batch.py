@@ -13,11 +13,11 @@ import pytest
 from conftest import SHORT
 from distributed import Client, LocalCluster
 
-import ortho_drake.results as results
-from ortho_drake.results import ResultsError, ResultsTable
-from ortho_drake.scenario import dump_scenario, load_scenario
-from ortho_drake.study import run_trials
-from ortho_drake.workers import SchedulerError, run_tasks, scheduler_address
+import ortho_drake.study.results as results
+from ortho_drake.config.scenario import dump_scenario, load_scenario
+from ortho_drake.study.results import ResultsError, ResultsTable
+from ortho_drake.study.study import run_trials
+from ortho_drake.study.workers import SchedulerError, run_tasks, scheduler_address
 
 
 def _rows(path: Path) -> list[dict]:
@@ -90,7 +90,7 @@ def test_an_interrupted_run_resumes_with_only_the_missing_trials(short_serial, t
         ran.extend(job.key for job in jobs)
         yield from run_tasks_(function, jobs, *args, **kwargs)
 
-    monkeypatch.setattr("ortho_drake.batch.run_tasks", counting)
+    monkeypatch.setattr("ortho_drake.study.batch.run_tasks", counting)
     batch = run_trials(s, 1, tmp_path, workers=1, settings=two)
     assert (batch.ran, batch.skipped) == (1, 1)
     assert len(ran) == 1 and written[0] not in ran  # only the missing trial ran
@@ -108,7 +108,7 @@ def _one_trial(table: ResultsTable) -> None:
     """A row and its log in the table, as a finished trial leaves them."""
     import numpy as np
 
-    from ortho_drake.metrics import METRICS
+    from ortho_drake.analysis.metrics import METRICS
 
     (table.out_dir / "trials").mkdir(exist_ok=True)
     table.add({"key": "abc", "version": "test", "setting": "robot", "participant": 0,

@@ -16,14 +16,14 @@ ROW = "0.0,1,0,-0.5,1.45,1,0,0,0,0,0,0,0,0.8,-0.6"
 @pytest.fixture
 def no_simulation(monkeypatch):
     """Fails the test if anything is simulated."""
-    import ortho_drake.haptic_demo
-    import ortho_drake.trial
+    import ortho_drake.builders.haptic_demo
+    import ortho_drake.builders.trial
 
     def refuse(*args, **kwargs):
         raise AssertionError("simulated before the mistake was reported")
 
-    monkeypatch.setattr(ortho_drake.trial, "simulate", refuse)
-    monkeypatch.setattr(ortho_drake.haptic_demo, "simulate", refuse)
+    monkeypatch.setattr(ortho_drake.builders.trial, "simulate", refuse)
+    monkeypatch.setattr(ortho_drake.builders.haptic_demo, "simulate", refuse)
 
 
 def _csv(tmp_path, *rows: str) -> str:
@@ -164,7 +164,7 @@ def _keyless_study(tmp_path) -> str:
 
 
 def _other_study(tmp_path) -> str:
-    from ortho_drake.scenario import Scenario, dump_scenario
+    from ortho_drake.config.scenario import Scenario, dump_scenario
 
     folder = tmp_path / "other_study"
     folder.mkdir()
@@ -207,7 +207,7 @@ def test_zero_workers_is_refused_by_study_and_sweep(command, capsys):
 
 
 def test_an_unreachable_scheduler_is_named(capsys, monkeypatch, tmp_path, no_simulation):
-    monkeypatch.setattr("ortho_drake.workers.CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr("ortho_drake.study.workers.CONNECT_TIMEOUT", 1.0)
     # Nothing listens on port 9 of the loopback: the connection is refused, nothing leaves.
     assert main(["study", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
@@ -277,7 +277,7 @@ def test_simulate_shows_progress_in_simulated_time_on_a_terminal(tmp_path, capsy
 def test_study_shows_progress_before_its_first_trial_ends(tmp_path, capsys, monkeypatch):
     from conftest import SHORT
 
-    import ortho_drake.batch as batch
+    import ortho_drake.study.batch as batch
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     seen = []
@@ -307,8 +307,8 @@ def test_help_carries_the_examples(capsys):
 
 
 def test_progress_chunks_change_no_simulated_value():
-    from ortho_drake.scenario import load_scenario
-    from ortho_drake.trial import run_trial
+    from ortho_drake.builders.trial import run_trial
+    from ortho_drake.config.scenario import load_scenario
 
     s = load_scenario(scenario_text="{setting: shared, protocol: {duration: 2.5, "
                                     "distraction_duration: 0.0}}")

@@ -1,5 +1,5 @@
-"""CT volumes (ortho_drake/ct.py), the lumbar phantom (ortho_drake/phantom.py) and its bone
-surface (ortho_drake/bone_mesh.py)."""
+"""CT volumes (ortho_drake/patient/ct.py), the lumbar phantom (ortho_drake/patient/phantom.py) and
+its bone surface (ortho_drake/patient/bone_mesh.py)."""
 
 import math
 
@@ -10,9 +10,9 @@ import pytest
 from pydicom.dataset import Dataset, FileMetaDataset
 from pydicom.uid import ExplicitVRLittleEndian, generate_uid
 
-from ortho_drake import phantom
-from ortho_drake.bone_mesh import bone_surface
-from ortho_drake.ct import CtError, CtVolume, density, load_ct, write_nifti
+from ortho_drake.patient import phantom
+from ortho_drake.patient.bone_mesh import bone_surface
+from ortho_drake.patient.ct import CtError, CtVolume, density, load_ct, write_nifti
 
 
 @pytest.fixture(scope="module")

@@ -19,9 +19,12 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-import ortho_drake.lcmtypes as lcmtypes
-from ortho_drake.drivers.clock import SimulatedClock
-from ortho_drake.drivers.netft_rdt import (
+import ortho_drake.hardware.lcmtypes as lcmtypes
+from ortho_drake.builders.station import add_ur5_hardware
+from ortho_drake.config.scenario import EmulatorConfig, ScenarioError, load_scenario
+from ortho_drake.hardware.clock import SimulatedClock
+from ortho_drake.hardware.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
+from ortho_drake.hardware.netft_rdt import (
     RECORD,
     REQUEST,
     SATURATED_WORD,
@@ -29,12 +32,9 @@ from ortho_drake.drivers.netft_rdt import (
     NetFtReceiver,
     describe_status,
 )
-from ortho_drake.drivers.ur5_emulator import COUNTS, add_ur5_lcm_emulator, emulated_arm
-from ortho_drake.drivers.ur5_lcm import Ur5CommandSender, add_ur5_lcm_driver
-from ortho_drake.geometry import task_geometry
-from ortho_drake.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
-from ortho_drake.scenario import EmulatorConfig, ScenarioError, load_scenario
-from ortho_drake.station import add_ur5_hardware
+from ortho_drake.hardware.ur5_emulator import COUNTS, add_ur5_lcm_emulator, emulated_arm
+from ortho_drake.hardware.ur5_lcm import Ur5CommandSender, add_ur5_lcm_driver
+from ortho_drake.patient.geometry import task_geometry
 
 LCM_DIR = Path(lcmtypes.__file__).parent
 # Both sides of an in-process test on the Simulator's clock, at today's wall-clock epoch (the
@@ -190,7 +190,7 @@ def test_non_finite_velocity_is_sent_as_zero():
 def test_net_ft_status_words_name_each_bit_as_the_manual_does():
     """ATI's system status code: saturation (17) and the gauge faults are faults; the summary
     bit (31), a latched monitor (16) and the other interfaces' errors are reported."""
-    from ortho_drake.drivers.netft_rdt import FAULT_BITS
+    from ortho_drake.hardware.netft_rdt import FAULT_BITS
 
     assert describe_status(0) == []
     assert describe_status(SATURATED_WORD) == [
@@ -361,11 +361,11 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     """The hardware station (UR5 over LCM, Mini40 over RDT) under the unchanged controller at
     w = 1: the emulated arm (memq LCM, in the same Diagram) follows the affine map's target,
     and the controller reads the device ports the drivers fill."""
-    from ortho_drake.controller import make_controller
-    from ortho_drake.station import make_station
-    from ortho_drake.systems.ft_sensor import FtTransducer
-    from ortho_drake.systems.gaze_sample import EYE_STATE_SIZE
-    from ortho_drake.trial import connect_by_name
+    from ortho_drake.builders.controller import make_controller
+    from ortho_drake.builders.station import make_station
+    from ortho_drake.builders.trial import connect_by_name
+    from ortho_drake.gaze.sample import EYE_STATE_SIZE
+    from ortho_drake.systems.station.ft_sensor import FtTransducer
 
     server = _RdtServer()
     s = load_scenario(scenario_text=(
@@ -413,7 +413,7 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
         station.GetSubsystemByName("ft").socket.close()
     f_sensor = controller.GetOutputPort("f_sensor_T").Eval(controller.GetMyContextFromRoot(ctx))
     np.testing.assert_allclose(f_sensor, 0.0, atol=1e-5)  # the weight compensated, no bone
-    from ortho_drake.ur5_fk import tip_state
+    from ortho_drake.robot.ur5_fk import tip_state
 
     x = arm.FindLog(ctx).data().T
     p_des = target.FindLog(ctx).data().T
@@ -428,7 +428,7 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
 
 
 def test_supervisor_latches_each_stale_stream_until_reset():
-    from ortho_drake.systems.safety import REASONS
+    from ortho_drake.systems.controller.safety import REASONS
 
     hardware = load_scenario(scenario_text="{hardware: {ft: {timeout: 0.01}}}").hardware
     watchdog, sim, ctx, _ = supervisor_alone(hardware=hardware)
@@ -477,9 +477,9 @@ def test_supervisor_latches_each_stale_stream_until_reset():
 def test_gaze_over_lcm_reaches_the_port_and_bad_samples_are_dropped():
     from pydrake.systems.lcm import LcmSubscriberSystem
 
-    from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver, gaze_message
-    from ortho_drake.drivers.raw_lcm import RawLcmMessage
-    from ortho_drake.systems.gaze_replay import load_gaze_csv
+    from ortho_drake.hardware.gaze_lcm import GazeLcmReceiver, gaze_message
+    from ortho_drake.hardware.raw_lcm import RawLcmMessage
+    from ortho_drake.systems.station.gaze_replay import load_gaze_csv
 
     samples = load_gaze_csv("example_gaze.csv")  # the shipped recording
     lcm = DrakeLcm("memq://")
@@ -511,8 +511,8 @@ def test_gaze_over_lcm_reaches_the_port_and_bad_samples_are_dropped():
 
 
 def test_shared_station_with_the_headset_over_lcm_has_its_ports():
-    from ortho_drake.controller import make_controller
-    from ortho_drake.station import make_station
+    from ortho_drake.builders.controller import make_controller
+    from ortho_drake.builders.station import make_station
 
     s = load_scenario(scenario_text="{setting: shared, hardware: {gaze: {driver: lcm}}}")
     station = make_station(s, lcm=DrakeLcm("memq://")).diagram
@@ -536,8 +536,8 @@ def test_omega_driver_on_the_delta_model_moves_as_the_simulated_device():
     """The driver's frames and timing, with the project's delta model behind the device
     interface (reporting in the omega.3's own frame, z up): the handle moves as the simulated
     station device does under the same command."""
-    from ortho_drake.drivers.omega_sdk import OmegaDriver, SimulatedDeltaDevice
-    from ortho_drake.systems.haptic_plant import HapticPlant
+    from ortho_drake.hardware.omega_sdk import OmegaDriver, SimulatedDeltaDevice
+    from ortho_drake.systems.station.haptic_plant import HapticPlant
 
     s = load_scenario(scenario_text="{hardware: {omega: {driver: sdk}}}")
     command = np.array([0.5, -0.3, 1.0])
@@ -559,8 +559,8 @@ def test_omega_driver_on_the_delta_model_moves_as_the_simulated_device():
 
 
 def test_omega_sdk_missing_says_what_to_install():
-    from ortho_drake.drivers.omega_sdk import ForceDimensionDevice, HardwareUnavailableError
-    from ortho_drake.station import make_station
+    from ortho_drake.builders.station import make_station
+    from ortho_drake.hardware.omega_sdk import ForceDimensionDevice, HardwareUnavailableError
 
     # The SDK is not on the CI machine: building an sdk station must fail at once, saying why.
     try:
@@ -578,8 +578,8 @@ def test_omega_sdk_missing_says_what_to_install():
 def test_operator_reset_is_one_pulse_per_request():
     from pydrake.systems.lcm import LcmSubscriberSystem
 
-    from ortho_drake.drivers.operator_lcm import OperatorReceiver, send_reset
-    from ortho_drake.drivers.raw_lcm import RawLcmMessage
+    from ortho_drake.hardware.operator_lcm import OperatorReceiver, send_reset
+    from ortho_drake.hardware.raw_lcm import RawLcmMessage
 
     config = load_scenario().hardware.operator
     lcm = DrakeLcm("memq://")
@@ -703,12 +703,12 @@ def test_every_lcm_receiver_counts_wrong_and_truncated_messages(channel):
     LCM channel the project reads: counted as bad, the loop goes on, the port unchanged."""
     from pydrake.systems.lcm import LcmSubscriberSystem
 
-    from ortho_drake.drivers.gaze_lcm import GazeLcmReceiver, gaze_message
-    from ortho_drake.drivers.operator_lcm import OperatorReceiver
-    from ortho_drake.drivers.raw_lcm import RawLcmMessage
-    from ortho_drake.drivers.ur5_emulator import DrakeUrDriverEmulator
-    from ortho_drake.lcmtypes.ortho_drake_lcm import lcmt_operator_command
-    from ortho_drake.systems.gaze_sample import placeholder_sample
+    from ortho_drake.gaze.sample import placeholder_sample
+    from ortho_drake.hardware.gaze_lcm import GazeLcmReceiver, gaze_message
+    from ortho_drake.hardware.lcmtypes.ortho_drake_lcm import lcmt_operator_command
+    from ortho_drake.hardware.operator_lcm import OperatorReceiver
+    from ortho_drake.hardware.raw_lcm import RawLcmMessage
+    from ortho_drake.hardware.ur5_emulator import DrakeUrDriverEmulator
 
     lcm = DrakeLcm("memq://")
     receiver, good, counts, value = {
@@ -752,11 +752,11 @@ def test_a_console_reset_clears_the_latch_whatever_millisecond_it_arrives(period
     in-process LCM: a latched safe state, then the operator's reset request arriving at each
     millisecond of a safety period. The supervisor ticks every ``safety.period``; each request
     must reach it (a 1 ms pulse was missed at every other millisecond of the 2 ms default)."""
-    from ortho_drake.controller import make_controller
-    from ortho_drake.drivers.operator_lcm import send_reset
-    from ortho_drake.station import make_station
-    from ortho_drake.systems.safety import LIMITING, MODES, R_UR5_STALE, REASONS, S_FLAGS
-    from ortho_drake.trial import connect_by_name
+    from ortho_drake.builders.controller import make_controller
+    from ortho_drake.builders.station import make_station
+    from ortho_drake.builders.trial import connect_by_name
+    from ortho_drake.hardware.operator_lcm import send_reset
+    from ortho_drake.systems.controller.safety import LIMITING, MODES, R_UR5_STALE, REASONS, S_FLAGS
 
     s = load_scenario(scenario_text=f"{{setting: robot, safety: {{period: {period}}}, "
                                     "hardware: {gaze: {driver: lcm}}}")

@@ -1,14 +1,22 @@
-"""The evaluation eye data (ortho_drake/eye_movements.py) against the published statistics it
+"""The evaluation eye data (ortho_drake/gaze/eye_movements.py) against the published statistics it
 is built from, and the I-VT baseline."""
 
 import numpy as np
 import pytest
 
-from ortho_drake.eye_movements import BLINK, DT, FIXATION, SACCADE, pink_noise, record, simulate_eye
-from ortho_drake.fixation import FIXATION as FIX
-from ortho_drake.fixation import INVALID, IVT_THRESHOLD, segment_fixations, without_filters
-from ortho_drake.fixation import SACCADE as SAC
-from ortho_drake.scenario import SegmenterConfig
+from ortho_drake.config.scenario import SegmenterConfig
+from ortho_drake.gaze.eye_movements import (
+    BLINK,
+    DT,
+    FIXATION,
+    SACCADE,
+    pink_noise,
+    record,
+    simulate_eye,
+)
+from ortho_drake.gaze.fixation import FIXATION as FIX
+from ortho_drake.gaze.fixation import INVALID, IVT_THRESHOLD, segment_fixations, without_filters
+from ortho_drake.gaze.fixation import SACCADE as SAC
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

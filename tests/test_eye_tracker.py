@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from pydrake.math import RollPitchYaw
 
-from ortho_drake.scenario import EyeTrackerConfig
-from ortho_drake.systems.eye_tracker import EyeTracker, TrackerError
-from ortho_drake.systems.gaze_sample import sample_ray
+from ortho_drake.config.scenario import EyeTrackerConfig
+from ortho_drake.gaze.sample import sample_ray
+from ortho_drake.systems.station.eye_tracker import EyeTracker, TrackerError
 
 
 def _angle_deg(a, b) -> float:

@@ -1,5 +1,5 @@
-"""Fault injection (ortho_drake/faults.py): each kind does to its ports what it says, only in
-its window; and the fault campaign (ortho_drake/fault_campaign.py) on a short hole."""
+"""Fault injection (ortho_drake/builders/faults.py): each kind does to its ports what it says, only
+in its window; and the fault campaign (ortho_drake/study/fault_campaign.py) on a short hole."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from ortho_drake.fault_campaign import CAMPAIGN, evaluate
-from ortho_drake.faults import COMMAND_TIMEOUT, PORT_SIZES, PortFault, world_scenario
-from ortho_drake.scenario import FaultConfig, ScenarioError, load_scenario
-from ortho_drake.systems.safety import FRESH, REASONS
+from ortho_drake.builders.faults import COMMAND_TIMEOUT, PORT_SIZES, PortFault, world_scenario
+from ortho_drake.config.scenario import FaultConfig, ScenarioError, load_scenario
+from ortho_drake.study.fault_campaign import CAMPAIGN, evaluate
+from ortho_drake.systems.controller.safety import FRESH, REASONS
 
 SAMPLE = np.r_[1.0, 1.0, 0.0, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
 HEALTHY = {"gaze.sample": SAMPLE, "ft.wrench_S": np.array([0.1, 0.2, -3.0, 0.0, 0.0, 0.0]),
@@ -141,7 +141,7 @@ def test_bad_fault_specs_are_named(text, message):
 
 
 def test_port_sizes_match_the_station():
-    from ortho_drake.station import make_station
+    from ortho_drake.builders.station import make_station
 
     station = make_station(load_scenario()).diagram
     for name, size in PORT_SIZES.items():
@@ -190,8 +190,8 @@ def test_the_campaign_fails_a_row_that_breaks_a_limit():
 
 def test_ctrl_c_during_the_campaign_says_what_ran_and_that_nothing_is_kept(tmp_path,
                                                                            monkeypatch):
-    import ortho_drake.fault_campaign as campaign
-    from ortho_drake.batch import Interrupted
+    import ortho_drake.study.fault_campaign as campaign
+    from ortho_drake.study.batch import Interrupted
 
     def one_then_ctrl_c(function, jobs, workers):
         yield {"fault": jobs[0][1], "setting": jobs[0][2]}

@@ -1,15 +1,16 @@
-"""The event filters around the fixation classifier (ortho_drake/fixation_filters.py), the
+"""The event filters around the fixation classifier (ortho_drake/gaze/fixation_filters.py), the
 pipeline that chains them, its decision delay, and the GMM pipeline against I-VT on eye data
-from published statistics (ortho_drake/eye_movements.py)."""
+from published statistics (ortho_drake/gaze/eye_movements.py)."""
 
 import dataclasses as dc
 
 import numpy as np
 import pytest
 
-from ortho_drake.attention_pipeline import run_gaze_only
-from ortho_drake.eye_movements import record
-from ortho_drake.fixation import (
+from ortho_drake.builders.attention_pipeline import run_gaze_only
+from ortho_drake.config.scenario import SegmenterConfig, load_scenario
+from ortho_drake.gaze.eye_movements import record
+from ortho_drake.gaze.fixation import (
     FIXATION,
     INVALID,
     SACCADE,
@@ -19,10 +20,9 @@ from ortho_drake.fixation import (
     allocation_weight,
     without_filters,
 )
-from ortho_drake.fixation_evaluation import RATES, kappa
-from ortho_drake.fixation_filters import GapFill, MergeAndDiscard, MovingMedian, Sample
-from ortho_drake.scenario import SegmenterConfig, load_scenario
-from ortho_drake.scene import is_surgery
+from ortho_drake.gaze.fixation_evaluation import RATES, kappa
+from ortho_drake.gaze.fixation_filters import GapFill, MergeAndDiscard, MovingMedian, Sample
+from ortho_drake.gaze.scene import is_surgery
 
 P = 1.0 / 30.0  # the HoloLens 2's sample period
 

@@ -5,17 +5,17 @@ import pytest
 import trimesh
 from pydrake.math import RollPitchYaw
 
-from ortho_drake.geometry import task_geometry
-from ortho_drake.scenario import Scenario, ScenarioError, load_scenario
-from ortho_drake.scene import LABELS, NONE, GazeScene, LabelledRayCaster, label_id
-from ortho_drake.systems.gaze_ray_caster import GazeRayCaster
-from ortho_drake.systems.gaze_replay import (
+from ortho_drake.config.scenario import Scenario, ScenarioError, load_scenario
+from ortho_drake.gaze.sample import direction_from_quaternion, make_sample, sample_ray
+from ortho_drake.gaze.scene import LABELS, NONE, GazeScene, LabelledRayCaster, label_id
+from ortho_drake.patient.geometry import task_geometry
+from ortho_drake.systems.controller.gaze_ray_caster import GazeRayCaster
+from ortho_drake.systems.station.gaze_replay import (
     GazeCsvError,
     GazeReplaySource,
     load_gaze_csv,
     write_gaze_csv,
 )
-from ortho_drake.systems.gaze_sample import direction_from_quaternion, make_sample, sample_ray
 
 
 def test_ray_hits_a_plane_a_sphere_and_misses_analytically():
@@ -206,8 +206,8 @@ def test_replay_source_holds_the_last_sample():
 
 
 def test_the_shipped_example_recording_is_the_generators_output(tmp_path):
-    from ortho_drake.example_gaze import write_example
-    from ortho_drake.resources import EXAMPLE_GAZE
+    from ortho_drake.builders.example_gaze import write_example
+    from ortho_drake.config.resources import EXAMPLE_GAZE
 
     # The shipped file was written on another processor: its numbers agree to 1e-9 relative
     # (libm's and numba's kernels differ in the last bits between CPUs), its header, sample

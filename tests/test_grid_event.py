@@ -1,4 +1,4 @@
-"""Grid updates (ortho_drake/systems/grid_event.py): their instants are the 1 ms systems'
+"""Grid updates (ortho_drake/framework/grid_event.py): their instants are the 1 ms systems'
 instants to the bit, so the Simulator takes one step per millisecond."""
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 
-from ortho_drake.systems.grid_event import declare_grid_update, grid_tick_ms
+from ortho_drake.framework.grid_event import declare_grid_update, grid_tick_ms
 
 
 class _Clock(LeafSystem):

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from ortho_drake.builders.haptic_demo import build_haptic_demo, simulate_demo
 from ortho_drake.cli import main
-from ortho_drake.haptic_demo import build_haptic_demo, simulate_demo
-from ortho_drake.scenario import load_scenario
+from ortho_drake.config.scenario import load_scenario
 
 SHORT = "{setting: schedule, demo: {duration: 3.0, w_times: [0.0, 1.5], w_values: [1.0, 0.0]}}"
 

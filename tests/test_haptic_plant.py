@@ -6,9 +6,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from pydrake.systems.analysis import Simulator
 
-from ortho_drake.scenario import DeviceConfig, load_scenario
-from ortho_drake.systems.delta_kinematics import DeltaMechanism
-from ortho_drake.systems.haptic_plant import HapticPlant
+from ortho_drake.config.scenario import DeviceConfig, load_scenario
+from ortho_drake.robot.delta_kinematics import DeltaMechanism
+from ortho_drake.systems.station.haptic_plant import HapticPlant
 
 MECH = DeltaMechanism(DeviceConfig())
 CFG = DeviceConfig()

@@ -13,9 +13,9 @@ import time
 import numpy as np
 import pytest
 
-from ortho_drake.scenario import load_scenario
-from ortho_drake.systems.safety import LIMITING, REASONS
-from ortho_drake.trial import run_trial
+from ortho_drake.builders.trial import run_trial
+from ortho_drake.config.scenario import load_scenario
+from ortho_drake.systems.controller.safety import LIMITING, REASONS
 
 # Staleness limits of 0.1 s: two processes on a loaded CI machine may pause for tens of ms.
 URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -28,7 +28,7 @@ def _wait_for(channel: str, accept: str = "True", seconds: float = 60.0, count: 
     for which ``accept`` (an expression in the message's bytes ``d``) holds, 1 after
     ``seconds`` without: the script waits for the processes' states, not for fixed times that
     a slow machine overruns."""
-    return ("import lcm, sys, time; from ortho_drake.lcmtypes.drake_ur_driver import "
+    return ("import lcm, sys, time; from ortho_drake.hardware.lcmtypes.drake_ur_driver import "
             f"lcmt_ur_command; l = lcm.LCM('{URL}'); run = [0]; "
             f"end = time.monotonic() + {seconds}; "
             f"l.subscribe('{channel}', lambda c, d: run.__setitem__(0, run[0] + 1 "

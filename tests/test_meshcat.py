@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from ortho_drake.builders.logs import read_logs
+from ortho_drake.builders.trial import build_trial
 from ortho_drake.cli import main
-from ortho_drake.logs import read_logs
-from ortho_drake.meshcat_controls import MeshcatDistraction, MeshcatPush, MeshcatSetting
-from ortho_drake.replay import local_meshcat
-from ortho_drake.scenario import load_scenario
-from ortho_drake.trial import build_trial
-from ortho_drake.visualization import ROOM_IN_WORLD
+from ortho_drake.config.scenario import load_scenario
+from ortho_drake.study.replay import local_meshcat
+from ortho_drake.visual.meshcat_controls import MeshcatDistraction, MeshcatPush, MeshcatSetting
+from ortho_drake.visual.visualization import ROOM_IN_WORLD
 
 
 @pytest.fixture(scope="module")
@@ -132,8 +132,8 @@ def test_record_writes_an_offline_replay_that_chromium_renders(tmp_path, capfd):
 
 
 def test_the_camera_opens_on_the_surgical_site():
-    from ortho_drake.geometry import task_geometry
-    from ortho_drake.visualization import camera_view
+    from ortho_drake.patient.geometry import task_geometry
+    from ortho_drake.visual.visualization import camera_view
 
     geometry = task_geometry(load_scenario())
     target, camera = camera_view(geometry)
@@ -217,7 +217,7 @@ def test_meshcat_setting_refuses_an_unknown_initial_setting(meshcat):
 def test_the_reset_button_clears_a_latched_safe_state(meshcat, safety, clicks, after):
     """A sensor dropout latches the safe state in a live run; the browser's "reset safety"
     clears it once the stream is back, whatever the click's phase against the supervisor."""
-    from ortho_drake.meshcat_controls import MeshcatReset
+    from ortho_drake.visual.meshcat_controls import MeshcatReset
 
     s = load_scenario(scenario_text=f"{{setting: robot, {safety}faults: ["
                                     "{kind: ft_dropout, start: 0.05, duration: 0.1}, "

@@ -108,7 +108,7 @@ def test_reset_never_claims_a_reset_it_could_not_send(capsys):
 def test_a_gaze_recording_on_another_clock_is_refused_with_both_ranges(capsys, tmp_path):
     """Timestamps in Unix seconds (a headset's clock): no sample falls in the run, so w would
     stay 0 the whole trial; refused, saying both time ranges."""
-    from ortho_drake.systems.gaze_replay import load_gaze_csv, write_gaze_csv
+    from ortho_drake.systems.station.gaze_replay import load_gaze_csv, write_gaze_csv
 
     samples = load_gaze_csv("example_gaze.csv")
     samples[:, 0] += 1.7e9
@@ -126,8 +126,8 @@ def test_a_scenario_file_of_the_users_inside_out_is_never_replaced_or_removed(tm
     """`study --scenario_file exp/scenario.yaml --out exp [--fresh]`: refused both ways, the
     file byte for byte as it was; a folder the project wrote (manifest, or an earlier
     version's dump of a whole scenario) is still its own to resume or refresh."""
-    from ortho_drake.results import BASE, ResultsError, ResultsTable
-    from ortho_drake.scenario import Scenario, dump_scenario
+    from ortho_drake.config.scenario import Scenario, dump_scenario
+    from ortho_drake.study.results import BASE, ResultsError, ResultsTable
 
     mine = tmp_path / "exp"
     mine.mkdir()
@@ -149,9 +149,9 @@ def _results_folder(folder, rows: int = 4) -> tuple[str, list[str]]:
     """A results folder of ``rows`` small trials, as the batch writes it: (base, keys)."""
     import numpy as np
 
-    from ortho_drake.metrics import METRICS
-    from ortho_drake.results import ResultsTable
-    from ortho_drake.scenario import Scenario, dump_scenario
+    from ortho_drake.analysis.metrics import METRICS
+    from ortho_drake.config.scenario import Scenario, dump_scenario
+    from ortho_drake.study.results import ResultsTable
 
     base = dump_scenario(Scenario())
     table = ResultsTable(folder, base)
@@ -176,7 +176,7 @@ def test_a_results_file_cut_at_any_byte_resumes_with_every_complete_trial(tmp_pa
 
     import numpy as np
 
-    from ortho_drake.results import ResultsTable
+    from ortho_drake.study.results import ResultsTable
 
     whole = tmp_path / "whole"
     base, keys = _results_folder(whole)

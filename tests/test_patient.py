@@ -1,18 +1,18 @@
-"""The patient from a CT in a scenario (ortho_drake/patient.py): the bone along the plan, the
-registration, the scene's vertebra, and a trial drilling the phantom."""
+"""The patient from a CT in a scenario (ortho_drake/patient/patient.py): the bone along the plan,
+the registration, the scene's vertebra, and a trial drilling the phantom."""
 
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from ortho_drake import phantom
-from ortho_drake.ct import write_nifti
-from ortho_drake.faults import entry_cortex, world_scenario
-from ortho_drake.geometry import task_geometry, vertebra_pose
-from ortho_drake.patient import bone_layers, surface_V
-from ortho_drake.scenario import ScenarioError, load_scenario
-from ortho_drake.scene import vertebra_mesh
-from ortho_drake.trial import run_trial
+from ortho_drake.builders.faults import entry_cortex, world_scenario
+from ortho_drake.builders.trial import run_trial
+from ortho_drake.config.scenario import ScenarioError, load_scenario
+from ortho_drake.gaze.scene import vertebra_mesh
+from ortho_drake.patient import phantom
+from ortho_drake.patient.ct import write_nifti
+from ortho_drake.patient.geometry import task_geometry, vertebra_pose
+from ortho_drake.patient.patient import bone_layers, surface_V
 
 
 def _phantom(text="{}"):

@@ -1,12 +1,12 @@
-"""The planned hole against the CT (ortho_drake/plan_check.py), on the lumbar phantom."""
+"""The planned hole against the CT (ortho_drake/patient/plan_check.py), on the lumbar phantom."""
 
 import math
 
 import numpy as np
 import pytest
 
-from ortho_drake import phantom
-from ortho_drake.plan_check import PlanError, check_plan
+from ortho_drake.patient import phantom
+from ortho_drake.patient.plan_check import PlanError, check_plan
 
 RADIUS = 1.25e-3  # a 2.5 mm pilot drill
 THRESHOLD = 150.0

@@ -1,5 +1,5 @@
 """The first run on the real kit, in one process: the hardware station and the controller
-against the emulated drake-ur-driver (its own rules, drivers/ur5_emulator.py) and Net F/T box,
+against the emulated drake-ur-driver (its own rules, hardware/ur5_emulator.py) and Net F/T box,
 on an in-process LCM and RDT on 127.0.0.1, every clock the Simulator's at today's epoch. The
 failures a lab meets (a protective stop, a driver that skips commands, late statuses, an
 unsynchronized clock, the wrong control mode, an arm away from q0, an unknown tool) each get
@@ -18,20 +18,20 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
-from ortho_drake.controller import make_controller
-from ortho_drake.drivers.clock import SimulatedClock
-from ortho_drake.drivers.operator_lcm import send_reset
-from ortho_drake.drivers.ur5_link import HardwareError, Ur5Link, check_home, startup_check
-from ortho_drake.emulator import build_emulator
-from ortho_drake.ft_calibration import NetFtReader, calibrate, fit
-from ortho_drake.geometry import task_geometry
+from ortho_drake.builders.controller import make_controller
+from ortho_drake.builders.emulator import build_emulator
+from ortho_drake.builders.station import make_station
+from ortho_drake.builders.trial import connect_by_name
+from ortho_drake.config.scenario import ToolConfig, load_scenario
+from ortho_drake.config.tool import tool_parameters
+from ortho_drake.hardware.clock import SimulatedClock
+from ortho_drake.hardware.ft_calibration import NetFtReader, calibrate, fit
+from ortho_drake.hardware.operator_lcm import send_reset
+from ortho_drake.hardware.ur5_link import HardwareError, Ur5Link, check_home, startup_check
 from ortho_drake.models.ur5 import ur5_model
-from ortho_drake.scenario import ToolConfig, load_scenario
-from ortho_drake.station import make_station
-from ortho_drake.systems.safety import MODES, REASONS
-from ortho_drake.tool import tool_parameters
-from ortho_drake.trial import connect_by_name
-from ortho_drake.ur5_fk import tip_state
+from ortho_drake.patient.geometry import task_geometry
+from ortho_drake.robot.ur5_fk import tip_state
+from ortho_drake.systems.controller.safety import MODES, REASONS
 
 EPOCH = 1.8e9  # s: the clocks' epoch, as drake-ur-driver's system_clock
 STATUS_PERIOD = 0.008
@@ -299,7 +299,7 @@ def test_ft_calibrate_refuses_poses_that_are_not_joint_configurations(capsys, tm
 
 
 def test_a_calibration_file_that_is_not_one_is_named_with_what_is_wrong(tmp_path):
-    from ortho_drake.scenario import ScenarioError
+    from ortho_drake.config.scenario import ScenarioError
 
     bad = tmp_path / "cal.yaml"
     bad.write_text("mass: 0.6\ncom_S: [0, 0]\noffset_S: [0, 0, 0, 0, 0, 0]\n")
@@ -312,7 +312,7 @@ def test_a_calibration_file_that_is_not_one_is_named_with_what_is_wrong(tmp_path
 
 def test_a_hardware_run_reports_what_latched_and_each_status_bit_the_box_sent():
     from ortho_drake.cli import _safety_report
-    from ortho_drake.drivers.netft_rdt import SATURATED_WORD
+    from ortho_drake.hardware.netft_rdt import SATURATED_WORD
 
     t = np.arange(0.0, 3.0, 0.01)
     reasons = np.zeros((t.size, len(REASONS)))

@@ -1,10 +1,10 @@
-"""Fiducial registration of the CT frame to the robot base (ortho_drake/registration.py)."""
+"""Fiducial registration of the CT frame to the robot base (ortho_drake/patient/registration.py)."""
 
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from ortho_drake.registration import RegistrationError, register_fiducials
+from ortho_drake.patient.registration import RegistrationError, register_fiducials
 
 X_TRUE = RigidTransform(RollPitchYaw(0.3, -1.1, 2.4), [0.42, 0.12, 0.05])
 FIDUCIALS_V = np.array([[0.0, 0.0, 0.0], [0.04, 0.0, 0.01], [0.0, 0.05, -0.02],

@@ -16,9 +16,8 @@ from pydrake.systems.primitives import (
     VectorLogSink,
 )
 
-from ortho_drake.geometry import plan_rotation, task_frame, task_geometry, vertebra_pose
-from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
-from ortho_drake.scenario import (
+from ortho_drake.builders.station import add_ur5_hardware
+from ortho_drake.config.scenario import (
     FtSensorConfig,
     PatientConfig,
     Scenario,
@@ -26,13 +25,14 @@ from ortho_drake.scenario import (
     ToolConfig,
     load_scenario,
 )
-from ortho_drake.station import add_ur5_hardware
-from ortho_drake.systems.affine_map import HapticToRobotMap, pose_vector
-from ortho_drake.systems.drill_bone import feed_for_thrust, layer_at, thrust_steady
-from ortho_drake.systems.ft_sensor import FtToTaskForce, FtTransducer
-from ortho_drake.systems.ur5_servo import Ur5CartesianServo
-from ortho_drake.tool import tool_parameters
-from ortho_drake.ur5_fk import sensor_rotation
+from ortho_drake.config.tool import tool_parameters
+from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
+from ortho_drake.patient.geometry import plan_rotation, task_frame, task_geometry, vertebra_pose
+from ortho_drake.robot.ur5_fk import sensor_rotation
+from ortho_drake.systems.controller.affine_map import HapticToRobotMap, pose_vector
+from ortho_drake.systems.controller.ur5_servo import Ur5CartesianServo
+from ortho_drake.systems.station.drill_bone import feed_for_thrust, layer_at, thrust_steady
+from ortho_drake.systems.station.ft_sensor import FtToTaskForce, FtTransducer
 
 
 def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
@@ -237,7 +237,7 @@ def test_joint_controller_computes_the_inverse_dynamics_pid_law():
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.multibody.tree import SpatialInertia
 
-    from ortho_drake.systems.ur5_joint_controller import JointController
+    from ortho_drake.systems.station.ur5_joint_controller import JointController
 
     plant = kinematic_ur5()
     kp, ki, kd, h = 400.0, 8000.0, 40.0, 0.001
@@ -325,7 +325,7 @@ def test_ft_model_equals_the_plants_weld_reaction_and_saturates_at_its_range():
 
 
 def test_speedj_ramp_in_cpp_equals_its_python_reference():
-    from ortho_drake.systems.ur5_speedj import SpeedjIntegrator, speedj_update
+    from ortho_drake.systems.station.ur5_speedj import SpeedjIntegrator, speedj_update
 
     rng = np.random.default_rng(3)
     q0 = rng.normal(size=6)

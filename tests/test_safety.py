@@ -1,5 +1,5 @@
-"""The safety supervisor (ortho_drake/systems/safety.py): each rule driven in the whole trial
-Diagram, with the safe response and the reason; the gates and the law alone; and properties
+"""The safety supervisor (ortho_drake/systems/controller/safety.py): each rule driven in the whole
+trial Diagram, with the safe response and the reason; the gates and the law alone; and properties
 for any finite inputs (hypothesis)."""
 
 from __future__ import annotations
@@ -12,18 +12,18 @@ from conftest import Gates, supervisor_alone
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ortho_drake.geometry import task_geometry
-from ortho_drake.scenario import load_scenario
-from ortho_drake.systems.safety import (
+from ortho_drake.builders.trial import run_trial
+from ortho_drake.config.scenario import load_scenario
+from ortho_drake.patient.geometry import task_geometry
+from ortho_drake.robot.ur5_fk import tip_pose_jacobian
+from ortho_drake.systems.controller.safety import (
     LIMITING,
     MODES,
     REASONS,
     limit_joint_command,
 )
-from ortho_drake.systems.shared_impedance import shared_impedance_force
-from ortho_drake.systems.ur5_servo import Ur5CartesianServo
-from ortho_drake.trial import run_trial
-from ortho_drake.ur5_fk import tip_pose_jacobian
+from ortho_drake.systems.controller.shared_impedance import shared_impedance_force
+from ortho_drake.systems.controller.ur5_servo import Ur5CartesianServo
 
 # A 4 mm hole with no distraction: long enough for the cortex and some cancellous bone.
 SHORT = "protocol: {target_depth: 0.004, distraction_duration: 0.0}"

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ortho_drake.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
+from ortho_drake.config.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

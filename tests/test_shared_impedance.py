@@ -5,8 +5,8 @@ import pytest
 from conftest import run_device_loop, slope
 from pydrake.systems.analysis import Simulator
 
-from ortho_drake.scenario import HapticControllerConfig, load_scenario
-from ortho_drake.systems.shared_impedance import (
+from ortho_drake.config.scenario import HapticControllerConfig, load_scenario
+from ortho_drake.systems.controller.shared_impedance import (
     SharedImpedanceController,
     shared_impedance_force,
 )

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from ortho_drake.builders.trial import run_trial
 from ortho_drake.cli import main
-from ortho_drake.scenario import load_scenario
-from ortho_drake.trial import run_trial
+from ortho_drake.config.scenario import load_scenario
 
 START, LENGTH = 10.0, 20.0
 
@@ -58,8 +58,8 @@ def test_cli_runs_the_shared_setting(tmp_path, capsys):
 
 
 def test_recorded_gaze_replays_through_the_whole_loop(tmp_path):
-    from ortho_drake.attention_pipeline import run_gaze_only
-    from ortho_drake.systems.gaze_replay import write_gaze_csv
+    from ortho_drake.builders.attention_pipeline import run_gaze_only
+    from ortho_drake.systems.station.gaze_replay import write_gaze_csv
 
     s = load_scenario(scenario_text="{protocol: {distraction_duration: 0.0}}")
     recorded = run_gaze_only(s, 3.0)["sample"]

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from conftest import slope
 
+from ortho_drake.analysis.metrics import trial_summary
+from ortho_drake.builders.trial import run_trial
 from ortho_drake.cli import main
-from ortho_drake.metrics import trial_summary
-from ortho_drake.patient import bone_layers
-from ortho_drake.scenario import ScenarioError, load_scenario
-from ortho_drake.trial import run_trial
+from ortho_drake.config.scenario import ScenarioError, load_scenario
+from ortho_drake.patient.patient import bone_layers
 
 FAST_ROBOT = ("{setting: robot, hand: {present: false}, haptic: {v_drill: 0.003}, "
               "protocol: {distraction_duration: 0.0}}")

@@ -1,5 +1,5 @@
-"""The study's paired statistics (ortho_drake/statistics.py) against hand-computed values and
-scipy's own tests."""
+"""The study's paired statistics (ortho_drake/analysis/statistics.py) against hand-computed values
+and scipy's own tests."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.stats import wilcoxon
 
-from ortho_drake.metrics import METRICS
-from ortho_drake.statistics import holm, mean_interval, paired_comparison, rank_biserial
-from ortho_drake.study import SETTINGS, format_table, json_safe, summarize
+from ortho_drake.analysis.metrics import METRICS
+from ortho_drake.analysis.statistics import holm, mean_interval, paired_comparison, rank_biserial
+from ortho_drake.study.study import SETTINGS, format_table, json_safe, summarize
 
 
 def test_rank_biserial_by_hand():

@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 from conftest import SHORT
 
+from ortho_drake.analysis.metrics import trial_metrics
+from ortho_drake.analysis.plots import metrics_figure, overview_figure
 from ortho_drake.cli import main
-from ortho_drake.metrics import trial_metrics
-from ortho_drake.plots import metrics_figure, overview_figure
-from ortho_drake.population import SETTINGS, participant, setting_order, trial_scenario
-from ortho_drake.replay import write_replay
-from ortho_drake.results import ResultsTable
-from ortho_drake.scenario import ScenarioError, dump_scenario, load_scenario
-from ortho_drake.study import StudyError, run_study, run_trials, summarize
+from ortho_drake.config.scenario import ScenarioError, dump_scenario, load_scenario
+from ortho_drake.study.population import SETTINGS, participant, setting_order, trial_scenario
+from ortho_drake.study.replay import write_replay
+from ortho_drake.study.results import ResultsTable
+from ortho_drake.study.study import StudyError, run_study, run_trials, summarize
 
 
 def test_participants_are_seeded_and_differ():
@@ -148,8 +148,8 @@ def test_figures_have_units_legends_and_shaded_phases_and_a_replay_is_written(sh
         "drill movement in distraction (mm)", "SD of drill position in distraction (mm)",
         "drill path length in distraction (mm)", "impulse of the participant (N·s)",
         "completion time (s)", "max lateral deviation (mm)", "peak thrust (N)"]
-    from ortho_drake.metrics import METRICS
-    from ortho_drake.plots import COLORS, METRIC_PANELS
+    from ortho_drake.analysis.metrics import METRICS
+    from ortho_drake.analysis.plots import COLORS, METRIC_PANELS
 
     assert {key for key, _, _ in METRIC_PANELS} == set(METRICS)
     impulse = panels[3]

@@ -5,9 +5,9 @@ import pytest
 from conftest import slope
 from pydrake.systems.analysis import Simulator
 
-from ortho_drake.haptic_demo import build_haptic_demo, simulate_demo
-from ortho_drake.scenario import load_scenario
-from ortho_drake.systems.surgeon_hand import SurgeonHand
+from ortho_drake.builders.haptic_demo import build_haptic_demo, simulate_demo
+from ortho_drake.config.scenario import load_scenario
+from ortho_drake.systems.participant.surgeon_hand import SurgeonHand
 
 
 def demo(text: str, duration: float):

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from conftest import SHORT
 
-import ortho_drake.batch as batch
+import ortho_drake.study.batch as batch
 from ortho_drake.cli import main
-from ortho_drake.population import DRAWN
-from ortho_drake.scenario import ScenarioError, load_scenario, with_overrides
-from ortho_drake.sweep import SweepError, load_spec, parse_vary, sweep_jobs
+from ortho_drake.config.scenario import ScenarioError, load_scenario, with_overrides
+from ortho_drake.study.population import DRAWN
+from ortho_drake.study.sweep import SweepError, load_spec, parse_vary, sweep_jobs
 
 
 def test_overrides_set_dotted_fields_and_are_checked():

@@ -6,15 +6,15 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from ortho_drake.geometry import task_frame
+from ortho_drake.config.scenario import load_scenario
 from ortho_drake.models.ur5 import dh_forward, kinematic_ur5, ur5_model, ur5_urdf_text
-from ortho_drake.scenario import load_scenario
-from ortho_drake.systems.ur5_servo import damped_pseudoinverse, rotation_error
-from ortho_drake.ur5_ik import (
+from ortho_drake.patient.geometry import task_frame
+from ortho_drake.robot.ur5_ik import (
     UnreachablePlanError,
     elbow_up,
     solve_initial_configuration,
 )
+from ortho_drake.systems.controller.ur5_servo import damped_pseudoinverse, rotation_error
 
 
 def test_shipped_urdf_is_the_generators_output():
@@ -108,7 +108,7 @@ def test_rotation_error_is_the_axis_angle_between():
 
 
 def test_compiled_dh_kinematics_equal_the_parsed_model():
-    from ortho_drake.ur5_fk import sensor_rotation, tip_state
+    from ortho_drake.robot.ur5_fk import sensor_rotation, tip_state
 
     plant = kinematic_ur5()
     ctx = plant.CreateDefaultContext()
@@ -133,7 +133,7 @@ def test_compiled_dh_kinematics_equal_the_parsed_model():
 def test_compiled_tip_generalized_force_is_drakes_jacobian_transpose():
     """The drill-bone wrench reaches the plant as J_tip^T F: Drake's spatial Jacobian of the
     tip frame (rows [omega; v]) transposed, applied to [torque; force]."""
-    from ortho_drake.ur5_fk import tip_generalized_force
+    from ortho_drake.robot.ur5_fk import tip_generalized_force
 
     plant = kinematic_ur5()
     ctx = plant.CreateDefaultContext()
@@ -170,7 +170,7 @@ def test_servo_command_equals_eq_4_on_drakes_kinematics():
     Drake's angle-axis and numpy's SVD, at random states and targets."""
     from pydrake.math import RigidTransform
 
-    from ortho_drake.systems.ur5_servo import Ur5CartesianServo
+    from ortho_drake.systems.controller.ur5_servo import Ur5CartesianServo
 
     s = load_scenario(scenario_text="{safety: {tool_speed_limit: 10.0}}")  # eq. 4 unclipped
     config = s.robot

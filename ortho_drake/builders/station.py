@@ -1,0 +1,311 @@
+"""The station: the devices and the world, simulated, behind the ports their drivers give.
+
+``make_station(scenario)`` returns a Diagram (named ``station``) in the shape of the manipulation
+course's ``MakeHardwareStation`` and Drake's ``examples/hardware_sim``: each device behind the
+ports its real driver has, prefixed by device, and nothing of the paper's control stack (that is
+``make_controller``, ortho_drake/builders/controller.py). docs/architecture.md has the port table.
+
+Device ports (a hardware driver provides exactly these):
+  ``omega``  in ``omega.f_cmd_T`` (3, N, handle force command in the haptic task frame, as the
+             SDK's ``dhdSetForce`` takes it); out ``omega.x_T`` (3, m), ``omega.xdot_T``
+             (3, m/s), ``omega.theta`` (3, rad), ``omega.force_saturated`` (1, the SDK's
+             motor-saturation flag)
+  ``ur5``    in ``ur5.v_cmd`` (6, rad/s, speedj); out ``ur5.q_measured`` (6, rad),
+             ``ur5.v_measured`` (6, rad/s), as ``lcmt_ur_status`` carries them
+  ``ft``     out ``ft.wrench_S`` (6: fx fy fz N, tx ty tz N*m, in the sensor frame S, as the
+             Net F/T box streams it), ``ft.saturated`` (1, the box's range status bit)
+  ``gaze``   out ``gaze.sample`` (15, the headset's sample, gaze/sample.py)
+  status     out ``ur5.status`` (5), ``ft.status`` (6), ``gaze.status`` (3): each driver's
+             report on its stream (below); a simulated device's says fresh and running
+  operator   out ``operator.reset`` (1): the console's reset pulse (simulated: always 0)
+
+With ``hardware.ur5.driver: lcm`` and ``hardware.ft.driver: netft`` the arm and the sensor are
+real (drake-ur-driver's LCM messages, ``hardware/ur5_lcm.py``; a Net F/T box's RDT stream,
+``hardware/netft_rdt.py``) behind the same ports, plus ``ur5.status`` (5: status age s,
+robot_mode, good and bad messages, s the commands have gone unexecuted) and ``ft.status`` (6:
+reading age s, the box's status word, records, bad, gaps, late); the world is then real, so
+there are no ``truth.*`` ports. With ``hardware.gaze.driver: lcm`` the gaze is the headset's
+over LCM (``hardware/gaze_lcm.py``), with ``gaze.status`` (3: sample age s, good, bad) and no
+``participant.eye`` input. With ``hardware.omega.driver: sdk`` the omega.3 is the real one
+(``hardware/omega_sdk.py``; its ``omega.theta`` is NaN) and there is no ``participant.f_hand_T``
+input. With any real device there is also ``operator.reset`` (1, a pulse per reset request from
+the operator's console over LCM, ``hardware/operator_lcm.py``).
+
+Simulation only:
+  in  ``participant.f_hand_T`` (3, N, the participant's hand on the handle, haptic task frame);
+      ``participant.eye`` (12, the participant's true eye state, which the simulated headset
+      measures; absent when the gaze is a replayed recording)
+  out ``truth.*``: what no real device gives, for logs, metrics, the participant's own senses
+      and drawing, never for the controller: ``truth.thrust`` (1, N), ``truth.depth`` (1, m,
+      tip depth along the plan), ``truth.front`` (1, m, deepest cut), ``truth.layer`` (1,
+      index, -1 outside the bone), ``truth.lateral_offset`` (1, m), ``truth.p_tip_T`` (3, m,
+      the tip in the task frame), ``truth.body_poses`` and ``truth.query_object`` (the plant's)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.lcm import DrakeLcm
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.lcm import LcmInterfaceSystem
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Saturation
+
+from ortho_drake.config.scenario import Scenario
+from ortho_drake.config.tool import tool_parameters
+from ortho_drake.hardware.clock import Clock, WallClock
+from ortho_drake.hardware.gaze_lcm import GazeLcmReceiver
+from ortho_drake.hardware.netft_rdt import NetFtReceiver
+from ortho_drake.hardware.omega_sdk import ForceDimensionDevice, HapticDevice, OmegaDriver
+from ortho_drake.hardware.operator_lcm import OperatorReceiver
+from ortho_drake.hardware.raw_lcm import add_raw_receiver
+from ortho_drake.hardware.ur5_lcm import add_ur5_lcm_driver
+from ortho_drake.models.ur5 import EFFORT_LIMITS, add_ur5, kinematic_ur5
+from ortho_drake.patient.geometry import TaskGeometry, task_geometry
+from ortho_drake.patient.patient import bone_layers
+from ortho_drake.systems.controller.safety import FRESH
+from ortho_drake.systems.station.drill_bone import DrillBoneForce
+from ortho_drake.systems.station.eye_tracker import EyeTracker
+from ortho_drake.systems.station.ft_sensor import FtSensor
+from ortho_drake.systems.station.gaze_replay import GazeReplaySource, load_gaze_csv
+from ortho_drake.systems.station.haptic_plant import HapticPlant
+from ortho_drake.systems.station.ur5_joint_controller import JointController
+from ortho_drake.systems.station.ur5_speedj import SpeedjIntegrator
+
+TRUTH_PORTS = ("thrust", "depth", "front", "layer", "lateral_offset", "p_tip_T")
+
+
+@dataclass
+class Station:
+    """The built station Diagram and the parts a caller may need to reach into."""
+
+    diagram: Diagram
+    plant: MultibodyPlant | None  # None when the world is real (hardware.ur5)
+    scene_graph: SceneGraph | None
+    geometry: TaskGeometry
+    lcms: tuple[DrakeLcm, ...] = ()  # the LCMs the drivers read, one per URL
+
+    def drain(self, seconds: float = 0.02) -> None:
+        """Hands the drivers' subscribers the newest messages before a run starts: LCM keeps
+        what waited while the trial was built and the arm checked (on udpm, measured, a status
+        0.13 s old, which a subscriber's first wait takes and the stale rule then latches), so
+        the LCMs are pumped for ``seconds`` (2.5 of the arm's status periods) to let fresh ones
+        in."""
+        end = time.monotonic() + seconds
+        while self.lcms and time.monotonic() < end:
+            for lcm in self.lcms:
+                lcm.HandleSubscriptions(1)
+
+
+@dataclass
+class Ur5Hardware:
+    """The simulated UR5 "hardware" inside a builder: speedj in, joint state out."""
+
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    instance: object
+    speedj: SpeedjIntegrator
+    q_port: OutputPort  # measured joint positions (6), as lcmt_ur_status carries them
+    v_port: OutputPort  # measured joint velocities (6)
+
+
+def add_ur5_plant(builder: DiagramBuilder, time_step: float) -> tuple[MultibodyPlant, SceneGraph]:
+    """The discrete plant (with its SceneGraph) the UR5 is parsed into. Its step is a discrete
+    update, as every other system's, not the sampled-output-port default's unrestricted one:
+    the Simulator then copies no whole state and redetermines no witness functions each step
+    (0.90x a trial's time, measured), and the systems stepping at the plant's instant read the
+    arm's state at that instant, as a zero-order hold."""
+    return AddMultibodyPlant(MultibodyPlantConfig(time_step=time_step,
+                                                  use_sampled_output_ports=False), builder)
+
+
+def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray) -> Ur5Hardware:
+    """The discrete UR5 plant (with SceneGraph) whose joints track speedj commands through
+    a discrete inverse-dynamics PID (systems/station/ur5_joint_controller.py), as the CB3 control
+    box does; starts at q0."""
+    plant, scene_graph = add_ur5_plant(builder, scenario.robot.time_step)
+    plant.set_name("ur5_plant")
+    instance = add_ur5(plant)
+    plant.Finalize()
+    plant.SetDefaultPositions(instance, q0)
+    omega = scenario.robot.tracking_bandwidth
+    # PID with a triple closed-loop pole at -omega: the integral removes the steady tracking
+    # error under the drilling load, as the CB3's velocity loop does.
+    joint_ctrl = builder.AddSystem(JointController(
+        kinematic_ur5(), 3.0 * omega**2, omega**3, 3.0 * omega, scenario.robot.time_step))
+    effort = np.array(EFFORT_LIMITS)
+    clip = builder.AddNamedSystem("ur5_effort_limits", Saturation(-effort, effort))
+    speedj = builder.AddNamedSystem("ur5_speedj", SpeedjIntegrator(
+        q0, scenario.robot.time_step, scenario.robot.speedj_acceleration))
+    builder.Connect(plant.get_state_output_port(instance),
+                    joint_ctrl.GetInputPort("estimated_state"))
+    builder.Connect(speedj.GetOutputPort("x_des"), joint_ctrl.GetInputPort("desired_state"))
+    builder.Connect(speedj.GetOutputPort("a_des"), joint_ctrl.GetInputPort("desired_acceleration"))
+    builder.Connect(joint_ctrl.GetOutputPort("generalized_force"), clip.get_input_port())
+    builder.Connect(clip.get_output_port(), plant.get_actuation_input_port(instance))
+    state_split = builder.AddNamedSystem("ur5_state_split", Demultiplexer([6, 6]))
+    builder.Connect(plant.get_state_output_port(instance), state_split.get_input_port())
+    return Ur5Hardware(plant, scene_graph, instance, speedj, state_split.get_output_port(0),
+                       state_split.get_output_port(1))
+
+
+def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
+                 lcm: DrakeLcm | None = None, omega_device: HapticDevice | None = None,
+                 clock: Clock | None = None) -> Station:
+    """Builds the station for ``scenario`` (one step per device, top to bottom): simulated, or
+    with the drivers the ``hardware`` section names. ``geometry`` defaults to
+    ``task_geometry(scenario)``; ``lcm`` (for real devices on LCM) to a DrakeLcm per URL;
+    ``omega_device`` (for ``hardware.omega.driver: sdk``) to the Force Dimension device;
+    ``clock``, which the drivers stamp and age their streams by, to the wall clock
+    (``hardware/clock.py``)."""
+    geometry = geometry or task_geometry(scenario)
+    clock = clock or WallClock()
+    builder = DiagramBuilder()
+
+    # omega: the haptic device, force command in, handle state out.
+    if scenario.hardware.omega.driver == "sim":
+        omega = builder.AddNamedSystem("omega", HapticPlant(scenario.device))
+        builder.ExportInput(omega.GetInputPort("f_ext_T"), "participant.f_hand_T")
+    else:  # a real hand on a real handle: no simulated hand force goes in
+        omega = builder.AddNamedSystem("omega", OmegaDriver(
+            omega_device or ForceDimensionDevice(), scenario.device, scenario.hardware.omega))
+    builder.ExportInput(omega.GetInputPort("f_cmd_T"), "omega.f_cmd_T")
+    for name in ("x_T", "xdot_T", "theta", "force_saturated"):
+        builder.ExportOutput(omega.GetOutputPort(name), f"omega.{name}")
+
+    lcms = _Lcms(builder, lcm)
+    if scenario.hardware.ur5.driver == "sim":
+        world = add_simulated_world(builder, scenario, geometry)
+        _export_simulated_world(builder, world)
+        plant, scene_graph = world.ur5.plant, world.ur5.scene_graph
+    else:
+        _add_real_world(builder, scenario, lcms.get(scenario.hardware.ur5.lcm_url), clock)
+        plant = scene_graph = None
+
+    # gaze: the headset measuring the participant's eyes, a recording played back, or the
+    # real headset's samples over LCM.
+    gaze_config = scenario.hardware.gaze
+    if gaze_config.driver == "lcm":
+        tracker = add_raw_receiver(builder, "gaze", gaze_config.channel,
+                                   lcms.get(gaze_config.lcm_url),
+                                   GazeLcmReceiver(scenario.robot.time_step, clock))
+        builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
+        builder.ExportOutput(tracker.GetOutputPort("status"), "gaze.status")
+    elif scenario.gaze_replay:
+        tracker = builder.AddNamedSystem("gaze", GazeReplaySource(
+            load_gaze_csv(scenario.gaze_replay)))
+        builder.ExportOutput(tracker.GetOutputPort("gaze_sample"), "gaze.sample")
+    else:
+        tracker = builder.AddNamedSystem("gaze", EyeTracker(scenario.eye_tracker,
+                                                            scenario.seed))
+        builder.ExportInput(tracker.GetInputPort("eye"), "participant.eye")
+        builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
+    if gaze_config.driver == "sim":
+        _export_fresh_status(builder, "gaze.status")
+
+    # operator: the console of a run with real devices (the safety supervisor's reset). Polled
+    # every safety.period, in phase with the supervisor, so its one-poll pulse spans a
+    # supervisor tick: a 1 ms pulse would be missed by the 2 ms supervisor at every other ms.
+    if scenario.hardware.any_real():
+        console = scenario.hardware.operator
+        operator = add_raw_receiver(builder, "operator", console.channel,
+                                    lcms.get(console.lcm_url),
+                                    OperatorReceiver(scenario.safety.period))
+        builder.ExportOutput(operator.GetOutputPort("reset"), "operator.reset")
+    else:  # no console: nothing resets the supervisor (an interactive run has a button)
+        no_reset = builder.AddNamedSystem("no_reset", ConstantVectorSource(np.zeros(1)))
+        builder.ExportOutput(no_reset.get_output_port(), "operator.reset")
+
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return Station(diagram, plant, scene_graph, geometry, tuple(lcms.by_url.values()))
+
+
+@dataclass
+class SimulatedWorld:
+    """The simulated arm, bone and Mini40 inside a builder, by port."""
+
+    ur5: Ur5Hardware
+    ft_wrench: OutputPort  # ft.wrench_S
+    ft_saturated: OutputPort  # ft.saturated
+    truth: dict  # name (without "truth.") -> OutputPort
+
+
+def add_simulated_world(builder: DiagramBuilder, scenario: Scenario,
+                        geometry: TaskGeometry) -> SimulatedWorld:
+    """The simulated arm (at the entry pose, tracking speedj like the CB3 control box), the
+    drill-bone interaction on its tool and the Mini40 between flange and drill."""
+    ur5 = add_ur5_hardware(builder, scenario, geometry.q0)
+    plant, instance = ur5.plant, ur5.instance
+    # The bone: the drill-bone interaction on the tool (the world, so its state is truth).
+    bone = builder.AddNamedSystem("drill_bone", DrillBoneForce(
+        scenario.patient, geometry.X_WT, scenario.robot.time_step,
+        # From this scenario, not the geometry's: a far_cortex fault rewrites the world's bone.
+        bone_layers(scenario.patient, scenario.protocol.target_depth)))
+    builder.Connect(plant.get_state_output_port(instance), bone.GetInputPort("x"))
+    builder.Connect(bone.GetOutputPort("generalized_force"),
+                    plant.get_applied_generalized_force_input_port())
+    truth = {name: bone.GetOutputPort(name) for name in TRUTH_PORTS}
+    truth["body_poses"] = plant.get_body_poses_output_port()
+    truth["query_object"] = ur5.scene_graph.get_query_output_port()
+    ft = builder.AddNamedSystem("ft", FtSensor(scenario.ft_sensor, scenario.seed,
+                                               scenario.protocol.duration,
+                                               tool_parameters(scenario.tool).R_FS))
+    builder.Connect(bone.GetOutputPort("wrench_W"), ft.GetInputPort("bone_wrench_W"))
+    builder.Connect(ur5.q_port, ft.GetInputPort("q"))
+    return SimulatedWorld(ur5, ft.GetOutputPort("wrench_S"), ft.GetOutputPort("saturated"), truth)
+
+
+def _export_simulated_world(builder: DiagramBuilder, world: SimulatedWorld) -> None:
+    _export_fresh_status(builder, "ur5.status")
+    _export_fresh_status(builder, "ft.status")
+    builder.ExportInput(world.ur5.speedj.GetInputPort("v_cmd"), "ur5.v_cmd")
+    builder.ExportOutput(world.ur5.q_port, "ur5.q_measured")
+    builder.ExportOutput(world.ur5.v_port, "ur5.v_measured")
+    builder.ExportOutput(world.ft_wrench, "ft.wrench_S")
+    builder.ExportOutput(world.ft_saturated, "ft.saturated")
+    for name, port in world.truth.items():
+        builder.ExportOutput(port, f"truth.{name}")
+
+
+def _export_fresh_status(builder: DiagramBuilder, name: str) -> None:
+    """A simulated device's status, as its driver would report a healthy stream (fresh,
+    running, messages good): constant, so only an injected fault (ortho_drake/builders/faults.py)
+    can age it."""
+    source = builder.AddNamedSystem(f"{name.split('.')[0]}_status", ConstantVectorSource(
+        np.array(FRESH[name])))
+    builder.ExportOutput(source.get_output_port(), name)
+
+
+class _Lcms:
+    """One DrakeLcm per URL (or the one given for all), each pumped by an LcmInterfaceSystem."""
+
+    def __init__(self, builder: DiagramBuilder, given: DrakeLcm | None):
+        self.builder, self.given, self.by_url = builder, given, {}
+
+    def get(self, url: str) -> DrakeLcm:
+        key = "given" if self.given is not None else url
+        if key not in self.by_url:
+            lcm = self.given or DrakeLcm(url)
+            self.builder.AddNamedSystem(f"lcm_{len(self.by_url)}", LcmInterfaceSystem(lcm))
+            self.by_url[key] = lcm
+        return self.by_url[key]
+
+
+def _add_real_world(builder: DiagramBuilder, scenario: Scenario, lcm: DrakeLcm,
+                    clock: Clock) -> None:
+    """The UR5 over LCM and the Mini40 through its Net F/T box, behind the same device ports."""
+    hardware = scenario.hardware
+    ur5 = add_ur5_lcm_driver(builder, hardware.ur5, lcm, scenario.robot.time_step, clock)
+    builder.ExportInput(ur5.v_cmd, "ur5.v_cmd")
+    builder.ExportOutput(ur5.q_measured, "ur5.q_measured")
+    builder.ExportOutput(ur5.v_measured, "ur5.v_measured")
+    builder.ExportOutput(ur5.status, "ur5.status")
+    ft = builder.AddNamedSystem("ft", NetFtReceiver(hardware.ft, scenario.robot.time_step,
+                                                    clock))
+    for name in ("wrench_S", "saturated", "status"):
+        builder.ExportOutput(ft.GetOutputPort(name), f"ft.{name}")

@@ -1,0 +1,1 @@
+"""What a run is made of: the scenario schema and its loading, the tool, the shipped files."""

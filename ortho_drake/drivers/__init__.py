@@ -1,1 +1,0 @@
-"""Drivers: the station's device ports backed by real devices (LCM, UDP) instead of models."""

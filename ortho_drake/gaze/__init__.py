@@ -1,0 +1,3 @@
+"""Gaze as data: the headset sample's layout, fixation segmentation and its filters, eye models,
+the scene looked at.
+"""

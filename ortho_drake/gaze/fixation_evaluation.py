@@ -1,0 +1,83 @@
+"""How well the fixation pipeline finds fixations in eye data it was not tuned on.
+
+Cohen's kappa (``sklearn.metrics.cohen_kappa_score``) of fixation vs the rest, per sample,
+against the ground truth of ``eye_movements.record`` (the eye from published statistics, not
+the simulated surgeon), on the samples the tracker reported valid. Smooth pursuit, saccades,
+post-saccadic oscillations and blink edges are "the rest": attention (eq. 1) counts only
+fixations.
+
+``python -m ortho_drake.gaze.fixation_evaluation`` prints the README's table: GMM pipeline and
+I-VT at 30, 60, 90 and 120 Hz and three noise levels, with every filter, and with each step
+switched off in turn.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import sys
+
+from sklearn.metrics import cohen_kappa_score
+
+from ortho_drake.config.scenario import SegmenterConfig
+from ortho_drake.gaze.eye_movements import FIXATION as TRUE_FIXATION
+from ortho_drake.gaze.eye_movements import record
+from ortho_drake.gaze.fixation import FILTERS_OFF, FIXATION, segment_fixations, without_filters
+
+RATES = (30.0, 60.0, 90.0, 120.0)  # Hz: the HoloLens 2's 30, its extended 60/90, and 120
+NOISES = (0.1, 0.3, 1.0)  # deg RMS: a good lab tracker, a headset, a poor calibration
+
+
+def kappa(rate: float, noise: float, method: str = "gmm", config: SegmenterConfig | None = None,
+          duration: float = 120.0, seed: int = 1) -> float:
+    """Cohen's kappa of the pipeline's fixations against the truth on one recording."""
+    r = record(duration, rate, noise, seed=seed)
+    classes = segment_fixations(r.t, r.directions, r.valid, config or SegmenterConfig(),
+                                seed=seed, method=method)
+    return float(cohen_kappa_score((r.truth == TRUE_FIXATION)[r.valid],
+                                   (classes == FIXATION)[r.valid]))
+
+
+def variants(config: SegmenterConfig) -> dict[str, SegmenterConfig]:
+    """The configuration with every step as given, and with each step that is on turned off."""
+    out = {"all steps": config}
+    for step, off in FILTERS_OFF.items():
+        if any(getattr(config, k) != v for k, v in off.items()):
+            out[f"no {step}"] = dc.replace(config, **off)
+    out["no filters"] = without_filters(config)
+    return out
+
+
+def table(config: SegmenterConfig | None = None, duration: float = 120.0, seed: int = 1,
+          rates=RATES, noises=NOISES) -> list[dict]:
+    """Rows (variant, method, rate, noise, kappa) for the GMM pipeline and I-VT."""
+    rows = []
+    for name, cfg in variants(config or SegmenterConfig()).items():
+        for method in ("gmm", "ivt"):
+            for rate in rates:
+                for noise in noises:
+                    rows.append(dict(variant=name, method=method, rate=rate, noise=noise,
+                                     kappa=kappa(rate, noise, method, cfg, duration, seed)))
+    return rows
+
+
+def format_table(rows: list[dict]) -> str:
+    """A markdown table: a row per variant and method, a column per rate and noise."""
+    cols = sorted({(r["rate"], r["noise"]) for r in rows})
+    head = "| pipeline | " + " | ".join(f"{rate:g} Hz, {noise:g}°" for rate, noise in cols)
+    lines = [head + " |", "|---|" + "---:|" * len(cols)]
+    keys = list(dict.fromkeys((r["variant"], r["method"]) for r in rows))
+    value = {(r["variant"], r["method"], r["rate"], r["noise"]): r["kappa"] for r in rows}
+    for variant, method in keys:
+        name = f"{'GMM' if method == 'gmm' else 'I-VT'}, {variant}"
+        lines.append(f"| {name} | " + " | ".join(
+            f"{value[(variant, method, *c)]:.2f}" for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    print(format_table(table()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,107 @@
+"""The task geometry: every frame and length the systems share, computed once per build.
+
+Frames (docs/architecture.md has the full list):
+- W, the UR5 base (the world); V, the vertebra (CT) frame; T, the robot-side task frame: origin
+  at the planned entry point, +z along the planned direction into the bone, x and y completing
+  it deterministically (:func:`plan_rotation`).
+- R, the room (the headset's world); H, the haptic device base (+z down); T_h, the haptic task
+  frame: the axes of H, origin at the handle's home ``device.p_HTo``, which the affine map
+  (eq. 3) takes to the entry point. The AR scene is registered to T_h.
+
+The plan is the pilot hole: from the entry point ``plan_length`` = ``protocol.target_depth``
+along +z of T. ``bone_length`` is the bone along the plan (the layers' total), which is
+longer: the far cortex lies beyond the hole's bottom.
+
+``TaskGeometry`` also holds the UR5's initial configuration q0 (drill tip at the entry point,
+axis on the plan, elbow up, by inverse kinematics) and the drill's rotation there, whose roll
+about the axis the servo keeps. On hardware the arm is brought to q0 before a trial.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+import trimesh
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+
+from ortho_drake.config.scenario import PatientConfig, Scenario
+
+
+def plan_rotation(d_V) -> RotationMatrix:
+    """R_VT with z along the planned direction; x is V's x (or y, if the plan is along x)
+    with its component along the plan removed."""
+    z = np.asarray(d_V, dtype=float)
+    z = z / np.linalg.norm(z)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = ref - (ref @ z) * z
+    x /= np.linalg.norm(x)
+    return RotationMatrix(np.column_stack([x, np.cross(z, x), z]))
+
+
+def vertebra_pose(patient: PatientConfig) -> RigidTransform:
+    """X_WV from the scenario: the fiducials' registration if given, else p_WV and rpy_WV."""
+    if patient.fiducials_V:
+        from ortho_drake.patient.registration import register_fiducials
+
+        return register_fiducials(patient.fiducials_V, patient.fiducials_W).X_WV
+    return RigidTransform(RollPitchYaw(patient.rpy_WV), np.asarray(patient.p_WV, dtype=float))
+
+
+def plan_frame(patient: PatientConfig) -> RigidTransform:
+    """X_VT: the task frame (entry point, +z along the plan) in the vertebra frame."""
+    return RigidTransform(plan_rotation(patient.d_V), np.asarray(patient.p_VE, dtype=float))
+
+
+def task_frame(patient: PatientConfig) -> RigidTransform:
+    """X_WT: the robot-side task frame (entry point, +z along the plan) in the robot base."""
+    return vertebra_pose(patient) @ plan_frame(patient)
+
+
+@dc.dataclass(frozen=True, eq=False)
+class TaskGeometry:
+    """Frames and lengths of one trial (see the module docstring)."""
+
+    X_WV: RigidTransform
+    X_WT: RigidTransform
+    R_VT: RotationMatrix      # the plan's rotation in the vertebra frame
+    d_V: tuple[float, float, float]  # the planned direction in V (as given)
+    k_scale: float            # AR scale: handle motion / drill motion (eq. 3)
+    plan_length: float        # m: depth of the planned hole along +z of T
+    bone_length: float        # m: bone along the plan (all layers)
+    X_RH: RigidTransform      # haptic device base in the room
+    X_RTh: RigidTransform     # haptic task frame (handle home, AR scene) in the room
+    q0: np.ndarray            # rad: the UR5's initial configuration
+    R_WD0: RotationMatrix     # the drill tip's rotation at q0 (axis on the plan)
+    X_VT: RigidTransform = RigidTransform()  # the task frame in the vertebra (CT) frame
+    surface_V: trimesh.Trimesh | None = None  # the CT's bone surface in V, if a CT is given
+
+    @property
+    def z_stop(self) -> float:
+        """Handle depth of the plan's bottom (m, along +z of T_h): k_scale * plan_length."""
+        return self.k_scale * self.plan_length
+
+    def p_WD(self, x_T) -> np.ndarray:
+        """Eq. 3: the drill-tip target in W for a handle position x_T in T_h."""
+        return self.X_WT @ (np.asarray(x_T, dtype=float) / self.k_scale)
+
+
+def task_geometry(scenario: Scenario) -> TaskGeometry:
+    """The scenario's geometry; solves the UR5's initial inverse kinematics (raises
+    ``UnreachablePlanError`` naming the entry point when it has no elbow-up solution)."""
+    from ortho_drake.patient.patient import bone_layers, surface_V
+    from ortho_drake.robot.ur5_ik import solve_initial_configuration, tip_rotation
+
+    p = scenario.patient
+    X_WT, X_VT = task_frame(p), plan_frame(p)
+    q0 = solve_initial_configuration(X_WT, scenario.robot.q_nominal)
+    X_RH = RigidTransform(RollPitchYaw(scenario.scene.rpy_RH),
+                          np.asarray(scenario.scene.p_RH, dtype=float))
+    return TaskGeometry(
+        X_WV=vertebra_pose(p), X_WT=X_WT, R_VT=plan_rotation(p.d_V),
+        d_V=tuple(float(v) for v in p.d_V), k_scale=scenario.map.k_scale,
+        plan_length=scenario.protocol.target_depth,
+        bone_length=sum(layer.thickness for layer in bone_layers(
+            p, scenario.protocol.target_depth)),
+        X_RH=X_RH, X_RTh=X_RH @ RigidTransform(np.asarray(scenario.device.p_HTo, dtype=float)),
+        q0=q0, R_WD0=tip_rotation(q0), X_VT=X_VT, surface_V=surface_V(p))

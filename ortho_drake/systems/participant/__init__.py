@@ -1,0 +1,1 @@
+"""The simulated participant's LeafSystems: hand, eyes, distraction."""

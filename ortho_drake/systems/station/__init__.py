@@ -1,0 +1,1 @@
+"""The station's LeafSystems: the devices and the world, simulated."""

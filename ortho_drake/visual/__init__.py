@@ -1,0 +1,1 @@
+"""What a person sees: the scene in Meshcat and the browser's controls."""
