@@ -2,6 +2,9 @@
 
 Scenarios follow Drake's hardware_sim: a file of named scenarios, one name in it, and YAML text
 that overrides fields. Without a file the built-in defaults (the paper's Table I) are used.
+
+Each command imports what it runs inside its function: Drake, trimesh, Dask and matplotlib
+together take seconds to import, which ``--help`` and a mistake's one-line refusal should not.
 """
 
 from __future__ import annotations
@@ -245,11 +248,13 @@ def _where_trials_run(parser: argparse.ArgumentParser) -> None:
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
+    from ortho_drake.builders.preflight import preflight
+
     scenario = load_scenario(args.scenario_file, args.scenario_name, args.scenario_text)
     if getattr(args, "setting", None) is not None:
         scenario.setting = args.setting
         validate(scenario)
-    return scenario
+    return preflight(scenario)
 
 
 def _writable_dir(path: Path, what: str, named: Path | None = None) -> None:

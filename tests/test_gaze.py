@@ -5,6 +5,7 @@ import pytest
 import trimesh
 from pydrake.math import RollPitchYaw
 
+from ortho_drake.builders.preflight import preflight
 from ortho_drake.config.scenario import Scenario, ScenarioError, load_scenario
 from ortho_drake.gaze.sample import direction_from_quaternion, make_sample, sample_ray
 from ortho_drake.gaze.scene import LABELS, NONE, GazeScene, LabelledRayCaster, label_id
@@ -201,8 +202,9 @@ def test_replay_source_holds_the_last_sample():
         GazeReplaySource(np.zeros((3, 14)))
     s = load_scenario(scenario_text="{gaze_replay: example_gaze.csv}")
     assert s.gaze_replay == "example_gaze.csv"
+    s = load_scenario(scenario_text="{gaze_replay: rec.csv}")  # a field: it could be made later
     with pytest.raises(ScenarioError, match=r"gaze_replay = 'rec\.csv': .* no such file"):
-        load_scenario(scenario_text="{gaze_replay: rec.csv}")  # checked when it loads
+        preflight(s)  # checked against the world before a run
 
 
 def test_the_shipped_example_recording_is_the_generators_output(tmp_path):

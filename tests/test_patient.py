@@ -6,6 +6,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from ortho_drake.builders.faults import entry_cortex, world_scenario
+from ortho_drake.builders.preflight import preflight
 from ortho_drake.builders.trial import run_trial
 from ortho_drake.config.scenario import ScenarioError, load_scenario
 from ortho_drake.gaze.scene import vertebra_mesh
@@ -16,7 +17,9 @@ from ortho_drake.patient.patient import bone_layers, surface_V
 
 
 def _phantom(text="{}"):
-    return load_scenario(scenario_text=text)  # the phantom is the default patient
+    """The scenario, checked against its CT as the command line does (the phantom is the
+    default patient)."""
+    return preflight(load_scenario(scenario_text=text))
 
 
 def test_the_bone_along_the_plan_follows_the_ct():
@@ -62,7 +65,7 @@ def test_fiducials_give_the_vertebra_pose():
                  "fiducials_W: [[0, 0, 0], [0.01, 0, 0]]}}")
 
 
-def test_bad_ct_and_plans_fail_at_load_with_what_and_where():
+def test_bad_ct_and_plans_fail_at_preflight_with_what_and_where():
     with pytest.raises(ScenarioError, match=r"patient.ct = 'no.nii': CT 'no.nii': no such "
                                             "file or folder"):
         _phantom("{patient: {ct: no.nii}}")

@@ -27,7 +27,8 @@ from ortho_drake.config.scenario import (
 )
 from ortho_drake.config.tool import tool_parameters
 from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
-from ortho_drake.patient.geometry import plan_rotation, task_frame, task_geometry, vertebra_pose
+from ortho_drake.patient.geometry import task_frame, task_geometry, vertebra_pose
+from ortho_drake.patient.plan import plan_rotation
 from ortho_drake.robot.ur5_fk import sensor_rotation
 from ortho_drake.systems.controller.affine_map import HapticToRobotMap, pose_vector
 from ortho_drake.systems.controller.ur5_servo import Ur5CartesianServo

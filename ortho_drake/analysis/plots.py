@@ -10,6 +10,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 from ortho_drake.analysis.metrics import distraction_window, smooth  # noqa: E402
 from ortho_drake.gaze.scene import is_surgery  # noqa: E402
@@ -30,9 +32,6 @@ METRIC_PANELS = (("distraction_displacement_m", 1e3, "drill movement in distract
 def metrics_figure(rows: list[dict], path: Path) -> plt.Figure:
     """One panel per metric of the table, each on its own scale: a bar per setting (mean, in
     the setting's colour, ± SD) and each participant's value; the legend names the settings."""
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
     settings = [s for s in COLORS if any(r["setting"] == s for r in rows)]
     participants = sorted({r["participant"] for r in rows})
     fig, grid = plt.subplots(2, 4, figsize=(13, 6.2))
@@ -143,7 +142,6 @@ def sweep_figure(summary: dict, field: str, path: Path) -> plt.Figure:
         ax.grid(alpha=0.3)
     legend = axes[-1]
     legend.axis("off")
-    from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=COLORS[s], lw=2, label=SETTING_LABELS[s])
                for s in summary["settings"]]

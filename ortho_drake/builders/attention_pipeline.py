@@ -13,11 +13,17 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from ortho_drake.builders.logs import add_loggers, read_logs
+from ortho_drake.builders.simulation import simulate
 from ortho_drake.config.scenario import Scenario
 from ortho_drake.gaze.scene import GazeScene
+from ortho_drake.patient.geometry import task_geometry
 from ortho_drake.systems.controller.attention import AttentionEstimator, FixationSegmenter
 from ortho_drake.systems.controller.gaze_ray_caster import GazeRayCaster
 from ortho_drake.systems.controller.weight import AllocationWeight
+from ortho_drake.systems.participant.distraction import DistractionSchedule
+from ortho_drake.systems.participant.surgeon_gaze import SurgeonGaze
+from ortho_drake.systems.station.eye_tracker import EyeTracker
+from ortho_drake.systems.station.gaze_replay import GazeReplaySource
 
 
 class AttentionPipeline(Diagram):
@@ -56,13 +62,6 @@ def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None 
     Returns the logs: ``truth`` (simulated only), ``sample``, ``gaze``, ``classified``,
     ``alpha``, ``alpha_raw``, ``w``, each with its own ``t_<name>``; gaze-rate logs hold one
     row per sample (deduplicated by timestamp)."""
-    from ortho_drake.builders.simulation import simulate
-    from ortho_drake.patient.geometry import task_geometry
-    from ortho_drake.systems.participant.distraction import DistractionSchedule
-    from ortho_drake.systems.participant.surgeon_gaze import SurgeonGaze
-    from ortho_drake.systems.station.eye_tracker import EyeTracker
-    from ortho_drake.systems.station.gaze_replay import GazeReplaySource
-
     # At the poll period the log sees every classified sample, also those the segmenter's
     # filters release together (one per poll).
     period = log_period or 1.0 / scenario.segmenter.poll_rate

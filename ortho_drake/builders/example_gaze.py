@@ -13,7 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ortho_drake.builders.attention_pipeline import run_gaze_only
 from ortho_drake.config.resources import EXAMPLE_GAZE
+from ortho_drake.config.scenario import load_scenario
+from ortho_drake.systems.station.gaze_replay import write_gaze_csv
 
 DURATION = 10.0  # s
 SCENARIO = ("{protocol: {distraction_onset: time, distraction_start: 4.0, "
@@ -22,15 +25,10 @@ SCENARIO = ("{protocol: {distraction_onset: time, distraction_start: 4.0, "
 
 def example_samples() -> np.ndarray:
     """The recording's samples (N x 15), simulated afresh."""
-    from ortho_drake.builders.attention_pipeline import run_gaze_only
-    from ortho_drake.config.scenario import load_scenario
-
     return run_gaze_only(load_scenario(scenario_text=SCENARIO), DURATION)["sample"]
 
 
 def write_example(path: Path = EXAMPLE_GAZE) -> Path:
-    from ortho_drake.systems.station.gaze_replay import write_gaze_csv
-
     write_gaze_csv(path, example_samples())
     return path
 

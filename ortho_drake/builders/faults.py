@@ -38,6 +38,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, OutputPort
 
 from ortho_drake.config.scenario import BoneLayer, FaultConfig, Scenario
+from ortho_drake.patient.patient import bone_layers
 from ortho_drake.systems.station.drill_bone import layer_tops
 
 GRID = 0.001  # s: every fault acts on the 1 ms grid
@@ -91,8 +92,6 @@ def world_scenario(scenario: Scenario) -> Scenario:
     depth, then nothing. The world then drills these layers (``patient.ct`` empty) while the
     scene keeps the CT's surface (the geometry is built from ``scenario``). Otherwise
     ``scenario`` itself."""
-    from ortho_drake.patient.patient import bone_layers
-
     cortices = [f for f in scenario.faults if f.kind == "far_cortex"]
     if not cortices:
         return scenario

@@ -32,6 +32,7 @@ from ortho_drake.patient.geometry import TaskGeometry, task_geometry
 from ortho_drake.systems.participant.distraction import DistractionSchedule
 from ortho_drake.systems.participant.surgeon_gaze import SurgeonGaze
 from ortho_drake.systems.participant.surgeon_hand import SurgeonHand
+from ortho_drake.visual.meshcat_controls import MeshcatDistraction
 
 
 def make_participant(scenario: Scenario, geometry: TaskGeometry | None = None,
@@ -48,8 +49,6 @@ def make_participant(scenario: Scenario, geometry: TaskGeometry | None = None,
         schedule = builder.AddNamedSystem("distraction", DistractionSchedule(scenario.protocol))
         builder.ExportInput(schedule.GetInputPort("depth"), "truth.depth")
     else:
-        from ortho_drake.visual.meshcat_controls import MeshcatDistraction
-
         schedule = builder.AddNamedSystem("distraction", MeshcatDistraction(meshcat))
     builder.ExportOutput(schedule.GetOutputPort("attending"), "attending")
     builder.ExportOutput(schedule.GetOutputPort("distracted"), "distracted")

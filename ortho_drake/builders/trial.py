@@ -31,6 +31,8 @@ from ortho_drake.builders.w_source import piecewise_constant
 from ortho_drake.config.scenario import HardwareConfig, Scenario, ScenarioError
 from ortho_drake.gaze.scene import GazeScene
 from ortho_drake.patient.geometry import task_geometry
+from ortho_drake.visual.meshcat_controls import PERIOD, MeshcatPush, MeshcatReset
+from ortho_drake.visual.visualization import add_meshcat
 
 SETTLE = 2.0  # s simulated after the hole is finished
 
@@ -147,8 +149,6 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
         builder.Connect(pulses.get_output_port(), controller.diagram.GetInputPort(
             "operator.reset"))
     if interactive:
-        from ortho_drake.visual.meshcat_controls import PERIOD, MeshcatPush, MeshcatReset
-
         push_port = builder.AddNamedSystem("meshcat_push", MeshcatPush(meshcat)).get_output_port()
         reset = builder.AddNamedSystem("meshcat_reset", MeshcatReset(
             meshcat, max(PERIOD, scenario.safety.period)))
@@ -170,8 +170,6 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     # together (one per 4 ms poll) only partly: run_gaze_only logs each.
     loggers = add_loggers(builder, ports, scenario.log_period) if log else None
     if meshcat is not None:
-        from ortho_drake.visual.visualization import add_meshcat
-
         overlay = {"x_T": ports["x_T"], "front": ports["front"], "depth": ports["depth"]}
         overlay.update({k: ports[k] for k in ("w", "alpha", "gaze", "classified") if k in ports})
         add_meshcat(builder, overlay, meshcat, scenario, geometry,

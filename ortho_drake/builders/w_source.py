@@ -20,6 +20,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from ortho_drake.builders.attention_pipeline import AttentionPipeline
 from ortho_drake.config.scenario import Scenario
 from ortho_drake.gaze.scene import GazeScene
+from ortho_drake.visual.meshcat_controls import MeshcatSetting
 
 
 def uses_attention(scenario: Scenario) -> bool:
@@ -76,7 +77,6 @@ def add_w_source(builder: DiagramBuilder, scenario: Scenario, scene: GazeScene |
             return WSource(pipeline.GetOutputPort("w"), pipeline, None, ("shared",))
         w = piecewise_constant(builder, "w_source", *w_schedule(scenario))
         return WSource(w.get_output_port(), pipeline, None, (scenario.setting,))
-    from ortho_drake.visual.meshcat_controls import MeshcatSetting
 
     sources = {"robot": builder.AddNamedSystem("w_robot", ConstantVectorSource([1.0])),
                "human": builder.AddNamedSystem("w_human", ConstantVectorSource([0.0]))}

@@ -22,6 +22,8 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from ortho_drake.config.resources import SCENARIOS, MissingFileError, find_file
+
 
 class ScenarioError(ValueError):
     """A scenario value is invalid; the message names the field, the value and the rule."""
@@ -773,7 +775,9 @@ def _validate_fields(obj: Any, prefix: str) -> None:
 
 
 def validate(s: Scenario) -> Scenario:
-    """Checks every range and cross-field rule; raises ScenarioError naming field and value."""
+    """Checks every range and cross-field rule; raises ScenarioError naming field and value.
+    What needs the world the scenario names (its CT, its gaze recording, the fiducials'
+    registration, a fault's depth in the bone) is checked by ``builders/preflight.py``."""
     _validate_fields(s, "")
     if s.setting not in SETTINGS:
         raise ScenarioError(f"setting = {s.setting!r}: must be one of {SETTINGS}")
@@ -881,13 +885,6 @@ def validate(s: Scenario) -> Scenario:
     if len(s.robot.q_nominal) != 6:
         raise ScenarioError(f"robot.q_nominal = {s.robot.q_nominal!r}: must have 6 elements")
     p = s.patient
-    if p.fiducials_V or p.fiducials_W:
-        from ortho_drake.patient.registration import RegistrationError, register_fiducials
-
-        try:
-            register_fiducials(p.fiducials_V, p.fiducials_W)
-        except RegistrationError as e:
-            raise ScenarioError(f"patient: {e}") from None
     if not p.layers:
         raise ScenarioError("patient.layers: at least one bone layer is needed")
     if p.ct and p.layers != _synthetic_bone():
@@ -898,19 +895,8 @@ def validate(s: Scenario) -> Scenario:
         _validate_fields(layer, f"patient.layers[{i}].")
     if math.hypot(*p.d_V) == 0.0:
         raise ScenarioError(f"patient.d_V = {p.d_V!r}: the planned direction has zero length")
-    layers = p.layers
-    if p.ct:
-        from ortho_drake.patient.patient import PatientError, bone_layers
-
-        try:
-            layers = bone_layers(p, s.protocol.target_depth)
-        except PatientError as e:
-            raise ScenarioError(f"patient.ct = {p.ct!r}: {e}") from None
-    path = sum(layer.thickness for layer in layers)
-    if s.protocol.target_depth > path:
-        raise ScenarioError(
-            f"protocol.target_depth = {s.protocol.target_depth!r} m is beyond the bone along the "
-            f"plan (patient.layers total {path:.4g} m): the plan leaves the bone")
+    if not p.ct:  # with a CT, the bone along the plan is the preflight's to check
+        check_depth_in_bone(s, p.layers)
     sf = s.safety
     period_ms = 1000.0 * sf.period
     if abs(period_ms - round(period_ms)) > 1e-9:
@@ -935,13 +921,6 @@ def validate(s: Scenario) -> Scenario:
         raise ScenarioError(f"demo.w_times = {dm.w_times!r}: must be strictly increasing")
     for i, w in enumerate(dm.w_values):
         _check_bound(f"demo.w_values[{i}]", float(w), dict(lo=0.0, hi=1.0, unit="1"))
-    if s.gaze_replay:
-        from ortho_drake.systems.station.gaze_replay import GazeCsvError, load_gaze_csv
-
-        try:
-            load_gaze_csv(s.gaze_replay)
-        except GazeCsvError as e:
-            raise ScenarioError(f"gaze_replay = {s.gaze_replay!r}: {e}") from None
     sim = s.simulator
     if sim.max_step_size <= 0 or not math.isfinite(sim.max_step_size):
         raise ScenarioError(f"simulator.max_step_size = {sim.max_step_size!r}: must be > 0 (s)")
@@ -955,6 +934,16 @@ def validate(s: Scenario) -> Scenario:
     if not sim.accuracy > 0.0:
         raise ScenarioError(f"simulator.accuracy = {sim.accuracy!r}: must be > 0")
     return s
+
+
+def check_depth_in_bone(s: Scenario, layers: list[BoneLayer]) -> None:
+    """ScenarioError unless the planned depth ends within ``layers`` (the bone along the
+    plan)."""
+    path = sum(layer.thickness for layer in layers)
+    if s.protocol.target_depth > path:
+        raise ScenarioError(
+            f"protocol.target_depth = {s.protocol.target_depth!r} m is beyond the bone along the "
+            f"plan (patient.layers total {path:.4g} m): the plan leaves the bone")
 
 
 # Valid sizes per fault kind: (lo, hi, unit); kinds not listed take no size.
@@ -971,15 +960,7 @@ def _validate_fault(fault: FaultConfig, path: str, s: Scenario) -> None:
         lo, hi, unit = FAULT_SIZES[fault.kind]
         _check_bound(f"{path}.size", fault.size, dict(lo=lo, hi=hi, unit=unit))
     if fault.kind == "far_cortex":
-        from ortho_drake.builders.faults import entry_cortex
-        from ortho_drake.patient.patient import bone_layers
-
-        first = entry_cortex(bone_layers(s.patient, s.protocol.target_depth))[0]
-        if not first < fault.size < s.protocol.target_depth:
-            raise ScenarioError(
-                f"{path}.size = {fault.size!r} m: the far cortex must end past the entry "
-                f"cortex ({first} m) and before the planned depth (protocol.target_depth = "
-                f"{s.protocol.target_depth} m)")
+        pass  # its depth against the bone's entry cortex is the preflight's to check
     elif fault.start >= s.protocol.duration:
         raise ScenarioError(f"{path}.start = {fault.start} s: at or after the end of the run "
                             f"(protocol.duration = {s.protocol.duration} s), it would never act")
@@ -1077,8 +1058,6 @@ def load_scenario(filename: str | Path | None = None, scenario_name: str | None 
     folder (``ortho_drake/config/resources.py``). Without it the built-in defaults are used, and a
     ``scenario_name`` is an error (there is nothing to look it up in).
     """
-    from ortho_drake.config.resources import SCENARIOS, MissingFileError, find_file
-
     check_schema = _schema_for_check(Scenario)
     scenario = Scenario()
     if filename is None and scenario_name is not None:

@@ -35,6 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
 
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
 DH_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
@@ -220,8 +222,6 @@ def ur5_urdf_text() -> str:
 def add_ur5(plant):
     """Parses the UR5 + drill into ``plant`` and welds its base to the world; returns the
     model instance."""
-    from pydrake.multibody.parsing import Parser
-
     model = ur5_model()
     (instance,) = Parser(plant).AddModels(str(model.path))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(model.base_frame, instance))
@@ -234,8 +234,6 @@ def kinematic_ur5():
     inverse-dynamics model of the arm uses (the controller's servo and F/T transform, the
     simulated arm's joint controller, the initial inverse kinematics): parsed once per process
     and never changed after; each user makes its own Context."""
-    from pydrake.multibody.plant import MultibodyPlant
-
     plant = MultibodyPlant(0.0)
     add_ur5(plant)
     plant.Finalize()

@@ -68,7 +68,7 @@ def load_ct(path) -> CtVolume:
         return _load_dicom(path)
     if not path.exists():
         raise CtError(f"CT '{path}': no such file or folder")
-    import nibabel
+    import nibabel  # lazy, as pydicom below: loaded only when a CT is used
 
     try:
         image = nibabel.load(str(path))
@@ -106,7 +106,7 @@ def _stored_voxel_sizes(path: Path, image) -> np.ndarray:
 
 def write_nifti(ct: CtVolume, path) -> Path:
     """Writes the volume as NIfTI (int16 HU, the affine in mm); returns the path."""
-    import nibabel
+    import nibabel  # lazy, as pydicom below: loaded only when a CT is used
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -149,7 +149,7 @@ def _pixels(ds) -> np.ndarray:
 
 
 def _load_dicom(folder: Path) -> CtVolume:
-    import pydicom
+    import pydicom  # only when a DICOM series is loaded
 
     slices = []
     for f in sorted(folder.iterdir()):

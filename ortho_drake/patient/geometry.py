@@ -3,7 +3,7 @@
 Frames (docs/architecture.md has the full list):
 - W, the UR5 base (the world); V, the vertebra (CT) frame; T, the robot-side task frame: origin
   at the planned entry point, +z along the planned direction into the bone, x and y completing
-  it deterministically (:func:`plan_rotation`).
+  it deterministically (``patient/plan.py``).
 - R, the room (the headset's world); H, the haptic device base (+z down); T_h, the haptic task
   frame: the axes of H, origin at the handle's home ``device.p_HTo``, which the affine map
   (eq. 3) takes to the entry point. The AR scene is registered to T_h.
@@ -26,24 +26,15 @@ import trimesh
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from ortho_drake.config.scenario import PatientConfig, Scenario
-
-
-def plan_rotation(d_V) -> RotationMatrix:
-    """R_VT with z along the planned direction; x is V's x (or y, if the plan is along x)
-    with its component along the plan removed."""
-    z = np.asarray(d_V, dtype=float)
-    z = z / np.linalg.norm(z)
-    ref = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = ref - (ref @ z) * z
-    x /= np.linalg.norm(x)
-    return RotationMatrix(np.column_stack([x, np.cross(z, x), z]))
+from ortho_drake.patient.patient import bone_layers, surface_V
+from ortho_drake.patient.plan import plan_rotation
+from ortho_drake.patient.registration import register_fiducials
+from ortho_drake.robot.ur5_ik import solve_initial_configuration, tip_rotation
 
 
 def vertebra_pose(patient: PatientConfig) -> RigidTransform:
     """X_WV from the scenario: the fiducials' registration if given, else p_WV and rpy_WV."""
     if patient.fiducials_V:
-        from ortho_drake.patient.registration import register_fiducials
-
         return register_fiducials(patient.fiducials_V, patient.fiducials_W).X_WV
     return RigidTransform(RollPitchYaw(patient.rpy_WV), np.asarray(patient.p_WV, dtype=float))
 
@@ -89,9 +80,6 @@ class TaskGeometry:
 def task_geometry(scenario: Scenario) -> TaskGeometry:
     """The scenario's geometry; solves the UR5's initial inverse kinematics (raises
     ``UnreachablePlanError`` naming the entry point when it has no elbow-up solution)."""
-    from ortho_drake.patient.patient import bone_layers, surface_V
-    from ortho_drake.robot.ur5_ik import solve_initial_configuration, tip_rotation
-
     p = scenario.patient
     X_WT, X_VT = task_frame(p), plan_frame(p)
     q0 = solve_initial_configuration(X_WT, scenario.robot.q_nominal)

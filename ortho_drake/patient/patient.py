@@ -20,7 +20,8 @@ import trimesh
 
 from ortho_drake.config.scenario import BoneLayer, PatientConfig
 from ortho_drake.patient.ct import CtError, CtVolume, density, load_ct
-from ortho_drake.patient.geometry import plan_rotation
+from ortho_drake.patient.phantom import lumbar_phantom
+from ortho_drake.patient.plan import plan_rotation
 from ortho_drake.patient.plan_check import PlanError, check_plan
 
 STEP = 0.25e-3  # m: thickness of one CT layer along the plan
@@ -35,8 +36,6 @@ class PatientError(ValueError):
 @functools.lru_cache(maxsize=4)
 def _ct(source: str) -> CtVolume:
     if source == "phantom":
-        from ortho_drake.patient.phantom import lumbar_phantom
-
         return lumbar_phantom()
     try:
         return load_ct(source)

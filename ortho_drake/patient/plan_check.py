@@ -20,7 +20,7 @@ import dataclasses as dc
 import numpy as np
 
 from ortho_drake.patient.ct import CtVolume
-from ortho_drake.patient.geometry import plan_rotation
+from ortho_drake.patient.plan import plan_rotation
 
 
 class PlanError(ValueError):

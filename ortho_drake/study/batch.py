@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ortho_drake.analysis.metrics import trial_metrics
+from ortho_drake.builders.trial import run_trial
 from ortho_drake.config.scenario import Scenario, dump_scenario, load_scenario
 from ortho_drake.study.progress import bar
 from ortho_drake.study.results import ResultsTable, project_version, trial_key
@@ -56,8 +57,6 @@ class Batch:
 def run_job(job: TrialJob) -> tuple[dict, dict[str, np.ndarray]]:
     """Worker: simulates the trial; returns its row and its logs (the caller writes both, so
     workers need no shared file system)."""
-    from ortho_drake.builders.trial import run_trial
-
     scenario = load_scenario(scenario_text=job.text)
     start = time.perf_counter()
     logs, _ = run_trial(scenario)

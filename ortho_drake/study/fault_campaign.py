@@ -22,6 +22,7 @@ Output folder: ``faults.csv`` (one row per fault and setting) and ``trials/<faul
 
 from __future__ import annotations
 
+import copy
 import csv
 import os
 from pathlib import Path
@@ -30,11 +31,14 @@ import numpy as np
 
 from ortho_drake.builders.faults import COMMAND_TIMEOUT
 from ortho_drake.builders.logs import write_npz
+from ortho_drake.builders.preflight import preflight
+from ortho_drake.builders.trial import run_trial
 from ortho_drake.config.scenario import (
     FaultConfig,
     Scenario,
     ScenarioError,
     dump_scenario,
+    load_scenario,
     validate,
 )
 from ortho_drake.study.batch import Interrupted
@@ -92,15 +96,13 @@ def campaign_scenario(base: Scenario, name: str, setting: str, start: float = ST
                       ) -> Scenario:
     """The base scenario in ``setting`` with the faults of campaign entry ``name``, from
     ``start`` s."""
-    import copy
-
     s = copy.deepcopy(base)
     s.setting = setting
     s.faults = [copy.deepcopy(f) for f in CAMPAIGN[name]]
     for fault in s.faults:
         if fault.kind != "far_cortex":
             fault.start += start
-    return validate(s)
+    return preflight(validate(s))
 
 
 def _resets(s: Scenario) -> list[float]:
@@ -145,9 +147,6 @@ def evaluate(name: str, s: Scenario, logs: dict) -> dict:
 
 
 def _run_one(job: tuple[str, str, str, str, float]) -> dict:
-    from ortho_drake.builders.trial import run_trial
-    from ortho_drake.config.scenario import load_scenario
-
     text, name, setting, out_dir, start = job
     s = campaign_scenario(load_scenario(scenario_text=text), name, setting, start)
     logs, _ = run_trial(s, resets=_resets(s))

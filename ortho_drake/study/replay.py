@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
+from ortho_drake.builders.trial import build_trial, simulate_trial
 from ortho_drake.config.scenario import Scenario
 
 
@@ -33,8 +34,6 @@ def simulate_with_meshcat(scenario: Scenario, meshcat: Meshcat, record: Path | N
     """Simulates one trial drawn in ``meshcat`` (``interactive``: the browser is the surgeon,
     see ``ortho_drake.visual.meshcat_controls``); with ``record``, writes the replay there;
     ``progress(t)`` is told the simulated time every second. Returns the logs."""
-    from ortho_drake.builders.trial import build_trial, simulate_trial
-
     trial = build_trial(scenario, meshcat=meshcat, interactive=interactive)
     if record is not None:
         record = Path(record)

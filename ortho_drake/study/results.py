@@ -23,6 +23,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from ortho_drake.analysis.metrics import METRICS
 from ortho_drake.builders.logs import write_npz
@@ -97,8 +98,6 @@ def _ours(out_dir: Path, name: str) -> bool:
     if name != BASE:
         return False
     try:
-        import yaml
-
         data = yaml.safe_load((out_dir / name).read_text())
     except (OSError, UnicodeDecodeError, ValueError):
         return False

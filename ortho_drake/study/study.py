@@ -24,9 +24,11 @@ import numpy as np
 
 from ortho_drake.analysis.metrics import METRICS
 from ortho_drake.analysis.statistics import holm, paired_comparison
+from ortho_drake.builders.preflight import preflight
 from ortho_drake.config.scenario import Scenario
 from ortho_drake.study.batch import Batch, TrialJob, run_batch
 from ortho_drake.study.population import SETTINGS, setting_order, trial_scenario
+from ortho_drake.study.replay import write_replay
 
 # Settings by wall time per trial with the default scenario (shared: the gaze pipeline; human:
 # the longest completion time; robot: the shortest).
@@ -80,6 +82,7 @@ def run_trials(scenario: Scenario, participants: int, out_dir: Path, workers: in
         raise StudyError(f"participants = {participants}: the study needs at least 1")
     if workers is not None and workers < 1:
         raise StudyError(f"workers = {workers}: must be at least 1")
+    preflight(scenario)
     out_dir = Path(out_dir)
     check_output(out_dir)
     batch = run_batch(study_jobs(scenario, participants, force_w1, settings), out_dir,
@@ -163,7 +166,7 @@ def json_safe(value):
 
 def write_outputs(rows: list[dict], out_dir: Path) -> dict:
     """summary.json and the two figures (trials.csv is the batch's); returns the summary."""
-    from ortho_drake.analysis.plots import metrics_figure, overview_figure
+    from ortho_drake.analysis.plots import metrics_figure, overview_figure  # matplotlib
 
     out_dir = Path(out_dir)
     summary = summarize(rows)
@@ -212,7 +215,5 @@ def run_study(scenario: Scenario, participants: int = 3, out_dir: Path = Path("o
                        scheduler=scheduler, fresh=fresh)
     summary = write_outputs(batch.rows, out_dir)
     if chosen is not None:
-        from ortho_drake.study.replay import write_replay
-
         write_replay(trial_scenario(scenario, *chosen), replay_path(out_dir, *chosen))
     return StudyRun(summary, batch)

@@ -38,6 +38,7 @@ import yaml
 
 from ortho_drake.analysis.metrics import METRICS
 from ortho_drake.analysis.statistics import holm, mean_interval, paired_comparison
+from ortho_drake.builders.preflight import preflight
 from ortho_drake.config.scenario import Scenario, ScenarioError, with_overrides
 from ortho_drake.study.batch import Batch, TrialJob, run_batch
 from ortho_drake.study.population import DRAWN, SETTINGS
@@ -186,7 +187,7 @@ def sweep_jobs(base: Scenario, spec: SweepSpec) -> list[TrialJob]:
     jobs = []
     for j, point in enumerate(spec.points):
         try:
-            scenario = with_overrides(base, point)
+            scenario = preflight(with_overrides(base, point))
             point_jobs = study_jobs(scenario, spec.participants, settings=spec.settings)
         except ScenarioError as e:
             raise ScenarioError(f"sweep point {j} ({describe(point)}): {e}") from None
@@ -209,7 +210,7 @@ def run_sweep(base: Scenario, spec: SweepSpec, out_dir: Path, workers: int | Non
     summary = summarize_sweep(batch.rows, spec)
     (out_dir / "sweep_summary.json").write_text(
         json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n")
-    from ortho_drake.analysis.plots import sweep_figure
+    from ortho_drake.analysis.plots import sweep_figure  # matplotlib: only to draw
 
     for field in spec.fields:
         sweep_figure(summary, field, out_dir / f"fig_sweep_{field}.png")
@@ -247,7 +248,7 @@ def summarize_sweep(rows: list[dict], spec: SweepSpec) -> dict:
 
 def format_sweep(summary: dict) -> str:
     """Per metric, a row per point: each setting's mean [95 % interval]."""
-    from ortho_drake.analysis.plots import METRIC_PANELS
+    from ortho_drake.analysis.plots import METRIC_PANELS  # matplotlib: only to draw
 
     fields, settings = summary["fields"], summary["settings"]
     width = max(12, *(len(f) + 2 for f in fields))

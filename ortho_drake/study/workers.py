@@ -79,6 +79,7 @@ def run_tasks(function: Callable, jobs: Iterable, workers: int | None = None,
             yield function(job)
         return
 
+    # distributed (and its tornado loop) only when the trials run on a cluster
     from distributed import Client, LocalCluster, as_completed
 
     if address is None:

@@ -25,6 +25,7 @@ import numpy as np
 from pydrake.geometry import Box, Cylinder, Meshcat, MeshcatVisualizer, Rgba, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
 
 from ortho_drake.config.scenario import Scenario
 from ortho_drake.gaze.scene import (
@@ -153,8 +154,6 @@ def add_meshcat(builder, ports: dict, meshcat: Meshcat, scenario: Scenario,
     """Adds the plant's MeshcatVisualizer and the overlay; ``ports`` maps the overlay's input
     names to output ports (missing gaze/attention ports read as idle); ``scene`` defaults to
     ``GazeScene(scenario.scene, geometry)``."""
-    from pydrake.systems.primitives import ConstantVectorSource
-
     MeshcatVisualizer.AddToBuilder(builder, query_object_port, meshcat)
     overlay = builder.AddNamedSystem("meshcat_overlay", SceneOverlay(
         meshcat, scenario, scene or GazeScene(scenario.scene, geometry)))

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from ortho_drake.config.resources import MissingFileError, find_file
 from ortho_drake.gaze.sample import (
     GAZE_SAMPLE_SIZE,
     direction_from_quaternion,
@@ -85,8 +86,6 @@ def load_gaze_csv(path: str | Path) -> np.ndarray:
     first problem. The shipped ``example_gaze.csv`` is found by that name from any folder.
     A file is parsed once per version (path, modification time, size): validating a scenario,
     warning about its length and building the station read the same recording."""
-    from ortho_drake.config.resources import MissingFileError, find_file
-
     try:
         path = find_file(path, "gaze recording")
         stat = path.stat()
