@@ -650,6 +650,7 @@ def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> d
     from ortho_drake.analysis.metrics import trial_summary
     from ortho_drake.builders.logs import write_npz
     from ortho_drake.builders.trial import build_trial, simulate_trial, warm_up
+    from ortho_drake.hardware.omega_sdk import load_sdk
     from ortho_drake.hardware.raw_lcm import check_lcm
     from ortho_drake.hardware.ur5_link import startup_check
 
@@ -658,6 +659,8 @@ def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> d
         if device.driver == "lcm":
             check_lcm(device.lcm_url, f"hardware.{name}.lcm_url")
     check_lcm(hardware.operator.lcm_url, "hardware.operator.lcm_url")
+    if hardware.omega.driver == "sdk":
+        load_sdk()  # before the warm-up: a missing SDK is said before anything runs
     warm_up(scenario)
     trial = build_trial(scenario)
     if scenario.hardware.ur5.driver != "sim":

@@ -15,15 +15,25 @@ ROW = "0.0,1,0,-0.5,1.45,1,0,0,0,0,0,0,0,0.8,-0.6"
 
 @pytest.fixture
 def no_simulation(monkeypatch):
-    """Fails the test if anything is simulated."""
-    import ortho_drake.builders.haptic_demo
-    import ortho_drake.builders.trial
+    """Fails the test if anything is simulated, by whichever path: Drake's Simulator itself
+    refuses to initialize or advance."""
+    from pydrake.systems.analysis import Simulator
 
     def refuse(*args, **kwargs):
         raise AssertionError("simulated before the mistake was reported")
 
-    monkeypatch.setattr(ortho_drake.builders.trial, "simulate", refuse)
-    monkeypatch.setattr(ortho_drake.builders.haptic_demo, "simulate", refuse)
+    monkeypatch.setattr(Simulator, "Initialize", refuse)
+    monkeypatch.setattr(Simulator, "AdvanceTo", refuse)
+
+
+def test_no_simulation_stops_every_path_to_a_simulation(no_simulation, tmp_path):
+    from ortho_drake.builders.attention_pipeline import run_gaze_only
+    from ortho_drake.config.scenario import load_scenario
+
+    with pytest.raises(AssertionError, match="simulated before the mistake"):
+        run_gaze_only(load_scenario(), 0.01)
+    with pytest.raises(AssertionError, match="simulated before the mistake"):
+        main(["simulate", "--quiet", "--out", str(tmp_path)])
 
 
 def _csv(tmp_path, *rows: str) -> str:

@@ -4,6 +4,7 @@ for any finite inputs (hypothesis)."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -11,11 +12,13 @@ import pytest
 from conftest import Gates, supervisor_alone
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pydrake.math import RigidTransform
 
 from ortho_drake.builders.trial import run_trial
 from ortho_drake.config.scenario import load_scenario
 from ortho_drake.patient.geometry import task_geometry
 from ortho_drake.robot.ur5_fk import tip_pose_jacobian
+from ortho_drake.robot.ur5_ik import solve_initial_configuration
 from ortho_drake.systems.controller.safety import (
     LIMITING,
     MODES,
@@ -372,17 +375,34 @@ def test_servo_commands_never_exceed_the_joint_limits(q, p, roll, margin, tool):
     assert np.linalg.norm(J[3:] @ u) <= tool * (1 + 1e-9)
 
 
+# Depths of the drill along the plan (m) at which the arm is put: before the entry, in the
+# bone, at the plan's end (0.03), inside the margin, past it.
+ARM_DEPTHS = (-0.01, 0.0, 0.015, 0.03, 0.032, 0.05)
+
+
+@functools.cache
+def _arm_at(depth: float) -> tuple[float, ...]:
+    """The UR5's joints with the drill tip ``depth`` along the plan (inverse kinematics)."""
+    s = load_scenario()
+    X_WT = task_geometry(s).X_WT @ RigidTransform([0.0, 0.0, depth])
+    return tuple(solve_initial_configuration(X_WT, s.robot.q_nominal))
+
+
 @settings(max_examples=150, deadline=None)
 @given(x=VEC3, thrust=FINITE, reset=st.sampled_from([0.0, 1.0]),
-       steps=st.integers(1, 20), depth_offset=st.floats(-0.01, 0.05))
+       steps=st.integers(1, 20), arm_depth=st.sampled_from(ARM_DEPTHS))
 def test_the_supervisor_never_lets_the_commanded_depth_past_the_limit(x, thrust, reset, steps,
-                                                                      depth_offset):
+                                                                      arm_depth):
     """Whatever the handle, the thrust, the reset and the drill's own depth (the arm moved
-    along the plan), the drill's target (eq. 3 of the limited handle position) is never
-    deeper than the plan + margin."""
+    along the plan, up to past the plan + margin), the drill's target (eq. 3 of the limited
+    handle position) is never deeper than the plan + margin."""
     s = load_scenario()
     geometry = task_geometry(s)
     supervisor, sim, ctx, fix = supervisor_alone(s)
+    q = np.array(_arm_at(arm_depth))
+    fix("ur5.q_measured", q)
+    p_T_tip = geometry.X_WT.inverse() @ tip_pose_jacobian(q)[1]
+    assert p_T_tip[2] == pytest.approx(arm_depth, abs=1e-6)  # where the supervisor sees it
     x = np.array(x) * 1e-3
     fix("omega.x_T", x)
     fix("f_sensor_T", [0.0, 0.0, -thrust])
@@ -400,7 +420,8 @@ def test_limit_joint_command_stops_at_the_limit_and_lets_the_joint_back():
     J = tip_pose_jacobian(np.array([0.3, -1.9, -1.6, -1.2, 1.57, 0.0]))[2]
     upper, lower = np.full(6, 1e-3), np.full(6, -1.0)
     u, joint, _ = limit_joint_command(q, np.full(6, 0.5), J, lower, upper, 0.1, 10.0)
-    np.testing.assert_allclose(u, 0.01) and joint == 1.0
+    np.testing.assert_allclose(u, 0.01)
+    assert joint == 1.0
     u, joint, _ = limit_joint_command(q + 2e-3, np.full(6, -0.5), J, lower, upper, 0.1, 10.0)
     np.testing.assert_allclose(u, -0.5)  # past its limit, a joint may always come back
     assert joint == 0.0

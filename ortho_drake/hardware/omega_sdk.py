@@ -46,17 +46,24 @@ class HapticDevice(Protocol):
     def close(self) -> None: ...
 
 
+def load_sdk():
+    """forcedimension-core's ``dhd`` and ``constants`` modules; HardwareUnavailableError, saying
+    what to install, if the bindings or the SDK's libdrd cannot be loaded."""
+    try:  # an optional dependency (the [hardware] extra) and a vendor library
+        import forcedimension_core.constants as constants
+        import forcedimension_core.dhd as dhd
+    except (ImportError, OSError) as e:
+        raise HardwareUnavailableError(
+            f"hardware.omega.driver = 'sdk': the Force Dimension SDK cannot be loaded "
+            f"({e}); {INSTALL}") from None
+    return dhd, constants
+
+
 class ForceDimensionDevice:
     """The first Force Dimension device on this computer, through forcedimension-core."""
 
     def __init__(self):
-        try:
-            import forcedimension_core.constants as constants
-            import forcedimension_core.dhd as dhd
-        except (ImportError, OSError) as e:
-            raise HardwareUnavailableError(
-                f"hardware.omega.driver = 'sdk': the Force Dimension SDK cannot be loaded "
-                f"({e}); {INSTALL}") from None
+        dhd, constants = load_sdk()
         self._dhd, self._saturated_code, self.id = dhd, constants.MOTOR_SATURATED, -1
 
     def open(self) -> None:
