@@ -23,7 +23,7 @@ import dask
 
 # How long to try reaching a named scheduler before saying it cannot be reached, s.
 CONNECT_TIMEOUT = 10.0
-# How long a LocalCluster has to shut down, s (its workers are killed after that).
+# How long an interrupted LocalCluster has to shut down, s (its workers are already killed).
 CLOSE_TIMEOUT = 3.0
 
 
@@ -118,7 +118,7 @@ def run_tasks(function: Callable, jobs: Iterable, workers: int | None = None,
         with _quiet(interrupted):
             client.close()
             if cluster is not None:
-                cluster.close(timeout=CLOSE_TIMEOUT)
+                cluster.close(timeout=CLOSE_TIMEOUT if interrupted else None)
 
 @contextlib.contextmanager
 def _sigint_ignored() -> Iterator[None]:

@@ -144,7 +144,9 @@ def limit_joint_command(q, u, J, lower, upper, stop_time, tool_speed):
             out[i], joint = hi, 1.0
         if out[i] < lo:
             out[i], joint = lo, 1.0
-    v = J[3:, :] @ out
+    # The tip's linear velocity (J's lower rows); a copy, as numba's matmul wants contiguous
+    # operands and types a slice as of any layout.
+    v = np.ascontiguousarray(J[3:, :]) @ out
     speed = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
     tool = 0.0
     if speed > tool_speed:
