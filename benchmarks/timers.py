@@ -14,6 +14,7 @@ import time
 # The modules whose systems have Python callbacks (the affine map, impedance law, weight and
 # speedj ramp are Drake C++ systems).
 MODULES = ("station.haptic_plant", "station.drill_bone", "station.ft_sensor",
+           "controller.ft_to_task_force",
            "controller.ur5_servo", "participant.surgeon_hand", "participant.surgeon_gaze",
            "station.eye_tracker", "controller.gaze_ray_caster", "controller.attention",
            "participant.distraction", "controller.safety", "controller.measured_depth")

@@ -31,9 +31,10 @@ from ortho_drake.patient.geometry import task_frame, task_geometry, vertebra_pos
 from ortho_drake.patient.plan import plan_rotation
 from ortho_drake.robot.ur5_fk import sensor_rotation
 from ortho_drake.systems.controller.affine_map import HapticToRobotMap, pose_vector
+from ortho_drake.systems.controller.ft_to_task_force import FtToTaskForce
 from ortho_drake.systems.controller.ur5_servo import Ur5CartesianServo
 from ortho_drake.systems.station.drill_bone import feed_for_thrust, layer_at, thrust_steady
-from ortho_drake.systems.station.ft_sensor import FtToTaskForce, FtTransducer
+from ortho_drake.systems.station.ft_sensor import FtTransducer
 
 
 def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():

@@ -49,11 +49,11 @@ from ortho_drake.gaze.sample import GAZE_SAMPLE_SIZE
 from ortho_drake.gaze.scene import GazeScene
 from ortho_drake.patient.geometry import TaskGeometry, task_geometry
 from ortho_drake.systems.controller.affine_map import HapticToRobotMap
+from ortho_drake.systems.controller.ft_to_task_force import FtToTaskForce
 from ortho_drake.systems.controller.measured_depth import MeasuredDepth
 from ortho_drake.systems.controller.safety import FRESH, SafetySupervisor
 from ortho_drake.systems.controller.shared_impedance import SharedImpedanceController
 from ortho_drake.systems.controller.ur5_servo import Ur5CartesianServo
-from ortho_drake.systems.station.ft_sensor import FtToTaskForce
 
 DEVICE_COMMANDS = ("omega.f_cmd_T", "ur5.v_cmd")
 

@@ -290,9 +290,10 @@ class FtSensorConfig:
 
 @dc.dataclass
 class ToolConfig:
-    """The tool on the F/T sensor as the controller compensates it (systems/station/ft_sensor.py,
-    ``FtToTaskForce``): the sensor's offset, the tool's weight and the sensor's mounting. The
-    defaults are the shipped model's (models/ur5.py), unrotated, with no offset."""
+    """The tool on the F/T sensor as the controller compensates it
+    (systems/controller/ft_to_task_force.py): the sensor's offset, the tool's weight and the
+    sensor's mounting. The defaults are the shipped model's (models/ur5.py), unrotated, with no
+    offset."""
 
     # The tool's (drill and bit) mass, kg, and centre of mass in the sensor frame S, m.
     mass: float = _num(0.6, "kg", lo=0.0, hi=20.0)

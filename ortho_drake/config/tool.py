@@ -1,7 +1,7 @@
 """The tool on the F/T sensor as the controller knows it: offset, mass, centre of mass, mounting.
 
 ``tool_parameters(scenario.tool)`` gives what the controller's gravity compensation uses
-(``systems/station/ft_sensor.py``, ``FtToTaskForce``): the scenario's ``tool`` fields, or, when
+(``systems/controller/ft_to_task_force.py``): the scenario's ``tool`` fields, or, when
 ``tool.calibration`` names a file, the offset, mass and centre of mass that
 ``ortho-drake ft-calibrate`` identified and wrote there (``ft_calibration.py``).
 
