@@ -1,9 +1,15 @@
-"""The README's commands and CI's script must not drift apart."""
+"""The README's and docs' commands, links and snippets against the code and CI's script."""
 
 import re
+import shlex
 from pathlib import Path
 
+import pytest
+
+from ortho_drake.cli import _parser
+
 ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
 def _command_after(marker: str) -> str:
@@ -33,7 +39,7 @@ def test_the_jobqueue_snippet_makes_a_slurm_job_for_the_study_workers():
     import dask
     import dask_jobqueue  # noqa: F401  (registers its configuration)
 
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "studies.md").read_text()
     m = re.search(r"<!-- jobqueue-snippet -->\s*```python\n(.+?)\n\s*```", text, re.S)
     assert m, "README has no jobqueue snippet"
     code = "\n".join(line[2:] if line.startswith("  ") else line
@@ -53,3 +59,57 @@ def test_the_jobqueue_snippet_makes_a_slurm_job_for_the_study_workers():
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
     finally:
         cluster.close()
+
+
+def _commands(page: Path) -> list[str]:
+    """The ``ortho-drake ...`` lines of the page's code blocks (comments dropped, continued
+    lines joined) and its inline code that is one."""
+    text = page.read_text()
+    found = []
+    for block in re.findall(r"```[a-z]*\n(.+?)\n\s*```", text, re.S):
+        for line in block.replace("\\\n", " ").splitlines():
+            line = line.split("  #")[0].strip()
+            if line.startswith("ortho-drake "):
+                found.append(line)
+    prose = re.sub(r"```.+?```", "", text, flags=re.S)
+    found += [c for c in re.findall(r"`(ortho-drake [^`]+)`", prose.replace("\n", " "))
+              if "…" not in c and "..." not in c]
+    return found
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_every_command_on_the_page_is_one_the_cli_takes(page):
+    """Each ``ortho-drake`` command shown parses with the command line's own parser (a renamed
+    option or sub-command fails here, not in a reader's terminal)."""
+    parser = _parser()
+    for command in _commands(page):
+        words = [w for w in shlex.split(command)[1:] if not w.startswith("<")]
+        if "--help" in words:
+            continue
+        try:
+            parser.parse_args(words)
+        except SystemExit:
+            pytest.fail(f"{page.name}: {command!r} is not a command ortho-drake takes")
+
+
+def test_the_pages_have_commands_to_check():
+    assert sum(len(_commands(page)) for page in PAGES) >= 30
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_every_relative_link_on_the_page_exists(page):
+    text = page.read_text()
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if re.match(r"[a-z]+://", target) or target.startswith("#"):
+            continue
+        path = (page.parent / target.split("#")[0]).resolve()
+        assert path.exists(), f"{page.name}: link to {target} ({path} does not exist)"
+
+
+def test_the_readme_is_a_guide():
+    """The README stays a guide: what it is, the quick start, the study, a paragraph per topic
+    linking its page; the topics' detail lives in docs/."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= 300
+    for page in sorted((ROOT / "docs").glob("*.md")):
+        assert f"docs/{page.name}" in "\n".join(lines), f"the README does not link {page.name}"
