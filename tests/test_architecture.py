@@ -242,7 +242,9 @@ def test_the_ur5_model_is_parsed_once_per_build_and_the_kinematics_once(monkeypa
             parsed.append(args)
             return super().AddModels(*args, **kwargs)
 
-    monkeypatch.setattr(parsing, "Parser", CountingParser)
+    import ortho_drake.models.ur5 as ur5
+
+    monkeypatch.setattr(ur5, "Parser", CountingParser)  # every parse of the arm goes through it
     kinematic_ur5.cache_clear()
     build_trial(load_scenario(scenario_text="{setting: shared}"))
     build_trial(load_scenario(scenario_text="{setting: robot}"))
@@ -250,3 +252,30 @@ def test_the_ur5_model_is_parsed_once_per_build_and_the_kinematics_once(monkeypa
     # and the initial inverse kinematics of both builds share one kinematic model.
     assert len(parsed) == 3
     assert kinematic_ur5.cache_info().misses == 1
+
+
+def test_the_built_trial_and_the_docs_keep_the_port_contract():
+    """Every port of ``framework/ports.py`` is, in a built shared trial, an output of its
+    source and (where that side reads it) an input of its sink, of the contract's size; the
+    architecture page's port tables list exactly the contract's ports, with its sizes."""
+    import re
+    from pathlib import Path
+
+    from ortho_drake.framework.ports import CONTRACT
+
+    s = load_scenario()
+    s.setting = "shared"
+    trial = build_trial(s, log=False)
+    read = 0
+    for port in CONTRACT.values():
+        source, sink = trial.subsystem(port.source), trial.subsystem(port.sink)
+        assert source.GetOutputPort(port.name).size() == port.size, port.name
+        if sink.HasInputPort(port.name):
+            assert sink.GetInputPort(port.name).size() == port.size, port.name
+            read += 1
+    assert read >= len(CONTRACT) // 2
+    page = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
+    listed = {}
+    for names, size in re.findall(r"^\| (`[a-z0-9]+\.[^|]+) \| [a-z() ]+ \| (\d+) \|", page, re.M):
+        listed.update(dict.fromkeys(re.findall(r"`([^`]+)`", names), int(size)))
+    assert listed == {p.name: p.size for p in CONTRACT.values()}

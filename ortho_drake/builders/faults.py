@@ -38,10 +38,10 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, OutputPort
 
 from ortho_drake.config.scenario import BoneLayer, FaultConfig, Scenario
+from ortho_drake.framework.ports import CONTRACT, GRID
 from ortho_drake.patient.patient import bone_layers
 from ortho_drake.systems.station.drill_bone import layer_tops
 
-GRID = 0.001  # s: every fault acts on the 1 ms grid
 COMMAND_TIMEOUT = 0.1  # s: the control box stops an arm whose commands stopped (speedj's t)
 # rad/s: an executed command this far from the sent one counts as not executed. (The real
 # driver's rule, hardware/ur5_lcm.follows, is relative to the command's size and looks at the
@@ -60,13 +60,12 @@ FAULT_PORTS = {
     "hand_spike": ("participant.f_hand_T",), "hand_release": ("participant.f_hand_T",),
     "far_cortex": (),
 }
-PORT_SIZES = {"gaze.sample": 15, "gaze.status": 3, "ft.wrench_S": 6, "ft.status": 6,
-              "ur5.v_cmd": 6, "ur5.status": 5, "participant.f_hand_T": 3}
+# The ports a fault can act on, their sizes and ends from the port contract.
+FAULTED = ("gaze.sample", "gaze.status", "ft.wrench_S", "ft.status", "ur5.v_cmd", "ur5.status",
+           "participant.f_hand_T")
+PORT_SIZES = {name: CONTRACT[name].size for name in FAULTED}
 # Where each port comes from and goes to in a trial.
-PORT_ENDS = {"gaze.sample": ("station", "controller"), "gaze.status": ("station", "controller"),
-             "ft.wrench_S": ("station", "controller"), "ft.status": ("station", "controller"),
-             "ur5.status": ("station", "controller"), "ur5.v_cmd": ("controller", "station"),
-             "participant.f_hand_T": ("participant", "station")}
+PORT_ENDS = {name: (CONTRACT[name].source, CONTRACT[name].sink) for name in FAULTED}
 
 
 def entry_cortex(layers: list[BoneLayer]) -> tuple[float, float, float]:

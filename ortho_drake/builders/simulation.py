@@ -30,8 +30,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Context, Diagram
 
 from ortho_drake.config.scenario import Scenario
-
-GRID = 0.001  # s: every periodic event of the project is on it (docs/architecture.md, Timing)
+from ortho_drake.framework.ports import GRID
 
 
 def simulate(diagram: Diagram, scenario: Scenario, duration: float,

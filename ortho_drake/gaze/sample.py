@@ -26,10 +26,13 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 
-GAZE_SAMPLE_SIZE = 15
+from ortho_drake.framework.ports import size
+
 GAZE_FIELDS = ("timestamp", "valid", "px", "py", "pz", "qw", "qx", "qy", "qz",
                "ox", "oy", "oz", "dx", "dy", "dz")
-EYE_STATE_SIZE = 12
+GAZE_SAMPLE_SIZE = size("gaze.sample")
+EYE_STATE_SIZE = size("participant.eye")
+assert len(GAZE_FIELDS) == GAZE_SAMPLE_SIZE, "the sample's fields and the port contract differ"
 
 
 def sample_period(rate: float) -> float:

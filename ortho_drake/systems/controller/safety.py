@@ -82,6 +82,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
 
 from ortho_drake.config.scenario import HardwareConfig, SafetyConfig, Scenario
+from ortho_drake.framework.ports import size
 from ortho_drake.hardware.netft_rdt import FAULT_BITS
 from ortho_drake.patient.geometry import TaskGeometry
 from ortho_drake.robot.ur5_fk import tip_state
@@ -97,9 +98,12 @@ N_REASONS = len(REASONS)
 LIMITING = REASONS[:R_LATERAL]
 
 # The packed input of SupervisorLaw, in order (name, size): the controller's port names.
-INPUTS = (("omega.x_T", 3), ("omega.xdot_T", 3), ("ur5.q_measured", 6), ("f_sensor_T", 3),
-          ("ft.saturated", 1), ("ur5.status", 5), ("ft.status", 6), ("gaze.status", 3),
-          ("gaze.sample", 15), ("reset", 1), ("robot_limits", 2))
+# The device ports' sizes are the port contract's.
+INPUTS = (("omega.x_T", size("omega.x_T")), ("omega.xdot_T", size("omega.xdot_T")),
+          ("ur5.q_measured", size("ur5.q_measured")), ("f_sensor_T", 3),
+          ("ft.saturated", size("ft.saturated")), ("ur5.status", size("ur5.status")),
+          ("ft.status", size("ft.status")), ("gaze.status", size("gaze.status")),
+          ("gaze.sample", size("gaze.sample")), ("reset", 1), ("robot_limits", 2))
 # What a simulated device reports: fresh, running, one good message, commands taken.
 FRESH = {"ur5.status": [0.0, 7.0, 1.0, 0.0, 0.0], "ft.status": [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
          "gaze.status": [0.0, 1.0, 0.0]}
@@ -111,9 +115,9 @@ STATE = (("mode", 1), ("flags", N_REASONS), ("z_target_T", 1), ("z_wall_T", 1),
 
 def _offsets(layout) -> tuple[list[int], int]:
     starts, at = [], 0
-    for _, size in layout:
+    for _, n in layout:
         starts.append(at)
-        at += size
+        at += n
     return starts, at
 
 
