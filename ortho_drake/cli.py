@@ -1,17 +1,18 @@
 """The ortho-drake command line: one drilling trial, the haptic side alone, the user study.
 
 Scenarios follow Drake's hardware_sim: a file of named scenarios, one name in it, and YAML text
-that overrides fields. Without a file the built-in defaults (the paper's Table I) are used.
+that overrides fields. Without a file the built-in defaults (the paper's Table I) are used."""
 
-Each command imports what it runs inside its function: Drake, trimesh, Dask and matplotlib
-together take seconds to import, which ``--help`` and a mistake's one-line refusal should not.
-"""
+# Each command imports what it runs inside its function: Drake, trimesh, Dask and matplotlib
+# together take seconds to import, which --help and a mistake's one-line refusal should not.
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import os
 import sys
 import traceback
 from collections.abc import Callable
@@ -257,6 +258,11 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     return preflight(scenario)
 
 
+# The folders _writable_dir made in this command: removed again (if still empty) when the
+# command ends in a refusal, so a mistake leaves nothing behind.
+_MADE: list[Path] = []
+
+
 def _writable_dir(path: Path, what: str, named: Path | None = None) -> None:
     """Creates the folder ``path`` if needed and checks a file can be written in it; errors
     name ``what`` and ``named`` (the path the user gave, default ``path``)."""
@@ -265,7 +271,9 @@ def _writable_dir(path: Path, what: str, named: Path | None = None) -> None:
         if folder.exists() and not folder.is_dir():
             raise UsageError(f"{what} {str(named)!r}: {str(folder)!r} is a file, not a folder")
     try:
+        missing = [folder for folder in (path, *path.parents) if not folder.exists()]
         path.mkdir(parents=True, exist_ok=True)
+        _MADE.extend(missing)
         probe = path / ".ortho_drake_write_test"
         probe.write_text("")
         probe.unlink()
@@ -700,9 +708,11 @@ COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    _MADE.clear()
     try:
         return COMMANDS[args.command](args)
     except _user_errors() as e:
+        _remove_made()
         if args.debug:
             traceback.print_exc()
         kind = "scenario error: " if isinstance(e, ScenarioError) else ""
@@ -711,6 +721,16 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as e:  # Ctrl-C: one line, and the shell's code for SIGINT
         print(f"ortho-drake: {e or 'interrupted'}", file=sys.stderr)
         return 130
+
+
+def _remove_made() -> None:
+    """Removes the folders this command made, and the empty folders inside them, if they hold
+    no file; deepest first."""
+    for folder in sorted(set(_MADE), key=lambda p: len(p.parts), reverse=True):
+        for inner, _, _ in sorted(os.walk(folder, topdown=False), key=lambda w: -len(w[0])):
+            with contextlib.suppress(OSError):  # not empty: it holds a file, keep it
+                os.rmdir(inner)
+    _MADE.clear()
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from ortho_drake.builders.faults import COMMAND_TIMEOUT, PORT_SIZES, PortFault, world_scenario
+from ortho_drake.builders.preflight import preflight
 from ortho_drake.config.scenario import FaultConfig, ScenarioError, load_scenario
 from ortho_drake.study.fault_campaign import CAMPAIGN, evaluate
 from ortho_drake.systems.controller.safety import FRESH, REASONS
@@ -137,7 +138,7 @@ def test_far_cortex_makes_the_bone_end_before_the_plan():
 ])
 def test_bad_fault_specs_are_named(text, message):
     with pytest.raises(ScenarioError, match=re.escape(message)):
-        load_scenario(scenario_text=text)
+        preflight(load_scenario(scenario_text=text))  # the far cortex's depth needs the bone
 
 
 def test_port_sizes_match_the_station():

@@ -23,8 +23,8 @@ import pytest
 from test_ct import _write_dicom_series
 
 BINARY = bytes(range(128, 256)) * 4
-EPOCH_CSV = ("timestamp,valid,head_x,head_y,head_z,head_qw,head_qx,head_qy,head_qz,origin_x,"
-             "origin_y,origin_z,dir_x,dir_y,dir_z\n"
+EPOCH_CSV = ("timestamp,valid,head_px,head_py,head_pz,head_qw,head_qx,head_qy,head_qz,"
+             "origin_x,origin_y,origin_z,dir_x,dir_y,dir_z\n"
              + "".join(f"{1.7e9 + 0.1 * i},1,0,0,0,1,0,0,0,0,0,0,0,0,1\n" for i in range(20)))
 
 
@@ -127,7 +127,7 @@ MISTAKES = [  # (argv, what the one line says); {name} is a file of _files
      "faults[0].kind = 'ft_glitch': must be one of"),
     (["faults", "--only", "ft_glitch"], "--only 'ft_glitch': not a campaign fault"),
     (["sweep", "--vary", "attention.alpha0"], "expected FIELD=V1,V2"),
-    (["home", "--dry-run", "--scenario_text", "{tool: {calibration: nope.yaml}}"],
+    (["simulate", "--scenario_text", "{tool: {calibration: nope.yaml}}"],
      "tool.calibration = 'nope.yaml': cannot be read"),
 ]
 

@@ -961,7 +961,7 @@ def _validate_fault(fault: FaultConfig, path: str, s: Scenario) -> None:
         lo, hi, unit = FAULT_SIZES[fault.kind]
         _check_bound(f"{path}.size", fault.size, dict(lo=lo, hi=hi, unit=unit))
     if fault.kind == "far_cortex":
-        pass  # its depth against the bone's entry cortex is the preflight's to check
+        pass  # its depth, past the bone's entry cortex, is the preflight's to check
     elif fault.start >= s.protocol.duration:
         raise ScenarioError(f"{path}.start = {fault.start} s: at or after the end of the run "
                             f"(protocol.duration = {s.protocol.duration} s), it would never act")
