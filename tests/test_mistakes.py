@@ -24,6 +24,7 @@ BINARY = bytes(range(128, 256)) * 4
     ("{demo: {w_times: [0.0, .nan, 40.0]}}", "demo.w_times[1] = nan: must be a finite number"),
     ("{haptic: {k_x: .inf}}", "haptic.k_x = inf: must be a finite number"),
     ("{hapitc: {k_x: 100}}", "hapitc: unknown key (did you mean 'haptic'?"),
+    ("{haptic: {k_x: 5}, haptic: {k_y: 7}}", "key 'haptic' is given twice in one mapping"),
     ("{hardware: {ur5: {driver: lcm, lcm_url: 'udp://239.255.76.67:7667?ttl=0'}, "
      "ft: {driver: netft}}}",
      "hardware.ur5.lcm_url = 'udp://239.255.76.67:7667?ttl=0': the scheme must be one of"),

@@ -68,6 +68,7 @@ def test_specs_combine_a_grid_points_and_vary(tmp_path):
     ("grid: {hardware.ur5.driver: [lcm]}", [], "the hardware section cannot be varied"),
     ("grid: [1, 2]", [], r"grid = \[1, 2\]: expected a mapping"),
     ("grid: {a: [1]", [], "YAML syntax error"),
+    ("grid: {attention.T: [1.0]}\ngrid: {attention.T: [2.0]}", [], "key 'grid' is given twice"),
     ("{}", ["attention.alpha0"], r"--vary 'attention.alpha0': expected FIELD=V1,V2"),
     ("{}", ["attention.alpha0=0.1,"], "an empty value"),
 ])

@@ -1037,11 +1037,28 @@ def _schema_for_check(schema: type) -> type:
     return dc.make_dataclass(schema.__name__, fields)
 
 
+class UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping (YAML 1.2 forbids it;
+    PyYAML and Drake's reader keep the last silently, so a second ``haptic:`` would undo the
+    first without a word)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} is given twice in one mapping (first at line "
+                    f"{seen[key].line + 1})", key_node.start_mark)
+            seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep)
+
+
 def _parse_yaml(text: str, where: str) -> Any:
-    """YAML text as Python data; a syntax error is a ScenarioError naming ``where``, the line,
-    the column and the problem."""
+    """YAML text as Python data; a syntax error or a key given twice is a ScenarioError naming
+    ``where``, the line, the column and the problem."""
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=UniqueKeyLoader)  # a SafeLoader, refusing repeated keys
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""

@@ -39,7 +39,7 @@ import yaml
 from ortho_drake.analysis.metrics import METRICS
 from ortho_drake.analysis.statistics import holm, mean_interval, paired_comparison
 from ortho_drake.builders.preflight import preflight
-from ortho_drake.config.scenario import Scenario, ScenarioError, with_overrides
+from ortho_drake.config.scenario import Scenario, ScenarioError, UniqueKeyLoader, with_overrides
 from ortho_drake.study.batch import Batch, TrialJob, run_batch
 from ortho_drake.study.population import DRAWN, SETTINGS
 from ortho_drake.study.study import StudyError, check_output, json_safe, study_jobs
@@ -123,7 +123,7 @@ def load_spec(path: str | Path | None = None, vary: list[str] = (),
             raise SweepError(f"{where}: not a text (YAML) file (byte {e.start} is not "
                              "UTF-8)") from None
         try:
-            raw = yaml.safe_load(text) or {}
+            raw = yaml.load(text, Loader=UniqueKeyLoader) or {}  # safe; refuses repeated keys
         except yaml.YAMLError as e:
             raise SweepError(f"{where}: YAML syntax error: {e}") from None
         if not isinstance(raw, dict):
