@@ -84,7 +84,7 @@ def test_every_command_on_the_page_is_one_the_cli_takes(page):
     parser = _parser()
     for command in _commands(page):
         words = [w for w in shlex.split(command)[1:] if not w.startswith("<")]
-        if "--help" in words:
+        if "--help" in words or "--version" in words:  # argparse answers and exits 0
             continue
         try:
             parser.parse_args(words)

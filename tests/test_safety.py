@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 from conftest import Gates, supervisor_alone
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -33,8 +34,20 @@ SHORT = "protocol: {target_depth: 0.004, distraction_duration: 0.0}"
 MARGIN = 0.001  # safety.depth_margin's default
 
 
+def _merged(base: dict, extra: dict) -> dict:
+    """``base`` with ``extra``'s fields over it, section by section."""
+    out = dict(base)
+    for key, value in extra.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(
+            out.get(key), dict) else value
+    return out
+
+
 def drill(setting: str, extra: str = "", duration: float = 12.0, push=None, resets=None):
-    s = load_scenario(scenario_text=f"{{setting: {setting}, {SHORT}, {extra}}}")
+    """A trial of the short hole, ``extra``'s fields (YAML) over it."""
+    fields = _merged(yaml.safe_load(f"{{setting: {setting}, {SHORT}}}"),
+                     yaml.safe_load(f"{{{extra}}}") or {})
+    s = load_scenario(scenario_text=yaml.safe_dump(fields))
     logs, _ = run_trial(s, duration=duration, push=push, resets=resets)
     return s, logs
 
