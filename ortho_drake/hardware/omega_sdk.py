@@ -15,7 +15,7 @@ returns whether the device saturated it) and ``close``. Two stand behind it:
 
 ``OmegaDriver`` is the station's ``omega`` device on a ``HapticDevice``: every ``period`` it
 sends the command (the 12 N ceiling applied first, as the simulated device does; a non-finite
-command is sent as zero force) and reads the handle back, in the haptic task frame T:
+command is sent as zero force) and reads the handle back, in the haptic task frame T_h:
 x_T = R_HD p_D - p_HTo, xdot_T = R_HD v_D. The device is opened when the run initializes.
 """
 

@@ -16,9 +16,11 @@ description's inertias are themselves cylinder approximations); centres of mass 
 
 End effector (the paper's Fig. 5b design, dimensions assumed): on ``tool0``, the Mini40
 (Ø40 x 12.2 mm, 0.05 kg) as body ``ft_sensor_link`` whose outer face is frame ``ft_sensor``
-(S, z along the tool axis); welded to it by joint ``ft_sensor_joint`` (the F/T sensor reads its
-reaction wrench) the drill body ``drill`` (0.6 kg, Ø50 x 150 mm) with a Ø3 mm, 60 mm bit; frame
-``drill_tip`` at the bit's tip, z along the drilling axis (out of the tool).
+(S, z along the tool axis); welded to it by joint ``ft_sensor_joint`` the drill body ``drill``
+(0.6 kg, Ø50 x 150 mm) with a Ø3 mm, 60 mm bit; frame ``drill_tip`` at the bit's tip, z along
+the drilling axis (out of the tool). The simulated sensor does not read the weld's reaction: it
+computes the tool's static equilibrium (``systems/station/ft_sensor.py``), which a test shows
+equal to the reaction within 2e-3 N.
 
 Visual geometry only, no collision geometry: the station holds nothing for the arm to touch
 (the bone's contact is the drill-bone law's) and the cylinders overlap at the joints; without

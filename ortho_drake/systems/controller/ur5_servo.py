@@ -2,7 +2,8 @@
 
     u_ur = J^+(q) [K_R e_R ; K_p (p_d - p)]      (joint velocities, rad/s)
 
-with Drake's spatial Jacobian of the ``drill_tip`` frame in the world (rows [omega; v]), the
+with the spatial Jacobian of the drill tip in the world (rows [omega; v], from the compiled
+kinematics named below, not Drake's plant), the
 orientation error e_R the axis-angle vector of R_d R^T (so the drill is held on the planned axis
 and at the roll the initial configuration chose), and a damped pseudoinverse
 
