@@ -27,6 +27,7 @@ def preflight(s: Scenario) -> Scenario:
             register_fiducials(p.fiducials_V, p.fiducials_W)
         except RegistrationError as e:
             raise ScenarioError(f"patient: {e}") from None
+    layers = p.layers
     if p.ct:
         try:
             layers = bone_layers(p, s.protocol.target_depth)
@@ -35,7 +36,7 @@ def preflight(s: Scenario) -> Scenario:
         check_depth_in_bone(s, layers)
     for i, fault in enumerate(s.faults):
         if fault.kind == "far_cortex":
-            first = entry_cortex(bone_layers(p, s.protocol.target_depth))[0]
+            first = entry_cortex(layers)[0]  # the bone along the plan, read once above
             if not first < fault.size < s.protocol.target_depth:
                 raise ScenarioError(
                     f"faults[{i}].size = {fault.size!r} m: the far cortex must end past the "
