@@ -7,6 +7,7 @@ from pydrake.math import RollPitchYaw
 
 from ortho_drake.builders.preflight import preflight
 from ortho_drake.config.scenario import Scenario, ScenarioError, load_scenario
+from ortho_drake.gaze.gaze_behavior import GazeBehavior
 from ortho_drake.gaze.sample import direction_from_quaternion, make_sample, sample_ray
 from ortho_drake.gaze.scene import LABELS, NONE, GazeScene, LabelledRayCaster, label_id
 from ortho_drake.patient.geometry import task_geometry
@@ -63,6 +64,59 @@ def test_default_scene_labels_and_size():
     target = scene.X_RTh @ np.array([0.0, 0.0, -0.1])
     moved = scene.cast(eye, target - eye, x_T=np.array([0.05, 0.0, 0.0]))[1]
     assert moved != label_id("drill")
+
+
+def test_many_rays_in_one_call_hit_what_each_ray_cast_alone_hits():
+    s = Scenario()
+    scene = _scene(s)
+    eye = np.array(s.scene.p_R_eye)
+    rng = np.random.default_rng(4)
+    # Toward the AR scene, the room, the sky (misses): every label and NONE among them.
+    targets = np.vstack([scene.X_RTh @ np.array([0.0, 0.0, -0.1]),
+                         scene.X_RTh @ np.array([0.0, 0.0, 0.05]),
+                         rng.uniform([-2, -1, -0.5], [2, 3, 3], (300, 3))])
+    x_T = np.array([0.004, -0.002, 0.01])
+    labels = scene.labels_hit(eye, targets - eye, x_T)
+    alone = [scene.cast(eye, target - eye, x_T)[1] for target in targets]
+    np.testing.assert_array_equal(labels, alone)
+    assert {label_id("drill"), label_id("vertebra"), NONE} <= set(labels.tolist())
+    caster = scene._static
+    d = (targets - eye) / np.linalg.norm(targets - eye, axis=1)[:, None]
+    t, hit = caster.first_hits(np.broadcast_to(eye, d.shape), d)
+    for k in range(0, len(d), 7):
+        t_k, label_k = caster.first_hit(eye, d[k])
+        assert hit[k] == label_k and (t[k] == t_k or abs(t[k] - t_k) < 1e-12)
+
+
+def test_a_fixation_target_is_drawn_as_if_candidates_were_cast_one_by_one():
+    """The participant's point on an object: the rule is "draw a candidate, cast it, draw
+    again until one is seen (20 tries)"; the batched search gives the same point and leaves the
+    random stream where that rule leaves it, for objects often hidden or missed."""
+    s = Scenario()
+    scene = _scene(s)
+    behavior = GazeBehavior(s, scene, seed=11)
+    reference = GazeBehavior(s, scene, seed=11)
+
+    def one_by_one(b: GazeBehavior, label: str, t: float) -> np.ndarray:
+        eye, want = b.eye(t), label_id(label)
+        point = b._candidate(label)
+        for _ in range(20):
+            hit, hit_label = b.scene.cast(eye, point - eye, b.x_T)
+            if hit is not None and hit_label == want:
+                return hit
+            point = b._candidate(label)
+        return point
+
+    batches = []
+    labels_hit = scene.labels_hit
+    scene.labels_hit = lambda *args: batches.append(1) or labels_hit(*args)
+    for k in range(120):
+        label = ["display", "drill", "haptic_device", "path", "vertebra", "table"][k % 6]
+        t = 0.37 * k
+        np.testing.assert_array_equal(behavior._point_on(label, t),
+                                      one_by_one(reference, label, t))
+    assert behavior.rng.random() == reference.rng.random()
+    assert len(batches) >= 10  # the first candidate was hidden that often: the batch was used
 
 
 def test_sample_ray_uses_head_pose_and_rejects_bad_samples():

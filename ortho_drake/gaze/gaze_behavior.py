@@ -146,16 +146,27 @@ class GazeBehavior:
         return np.array([rng.uniform(-1.5, 1.5), 2.49, rng.uniform(0.8, 2.0)])  # wall
 
     def _point_on(self, label: str, t: float) -> np.ndarray:
-        """A point on the object's surface that the eye can see (up to 20 tries)."""
+        """A point on the object's surface that the eye can see: the first of up to 20
+        candidates whose ray hits the object, else a 21st candidate."""
         eye = self.eye(t)
         want = label_id(label)
         point = self._candidate(label)
-        for _ in range(20):
-            hit, hit_label = self.scene.cast(eye, point - eye, self.x_T)
-            if hit is not None and hit_label == want:
-                return hit
-            point = self._candidate(label)
-        return point
+        hit, hit_label = self.scene.cast(eye, point - eye, self.x_T)
+        if hit is not None and hit_label == want:
+            return hit
+        # The other 19 rays in one Embree call (cast one by one they took up to 8 ms of a
+        # 1 kHz hardware loop's tick). The random stream stays that of drawing candidates until
+        # one is seen: rewound, and only the candidates up to the seen one drawn again.
+        start = self.rng.bit_generator.state
+        points = np.array([self._candidate(label) for _ in range(20)])
+        seen = np.flatnonzero(self.scene.labels_hit(eye, points[:19] - eye, self.x_T) == want)
+        if seen.size == 0:
+            return points[19]
+        self.rng.bit_generator.state = start
+        for _ in range(seen[0] + 1):
+            self._candidate(label)
+        hit, _ = self.scene.cast(eye, points[seen[0]] - eye, self.x_T)
+        return hit
 
     def _choose(self, t: float, distracted: bool) -> _Fixation:
         g, rng = self.s.gaze, self.rng

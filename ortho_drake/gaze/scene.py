@@ -177,6 +177,21 @@ class GazeScene:
             return None, NONE
         return o + best_t * d, best_label
 
+    def labels_hit(self, origin_R: np.ndarray, directions_R: np.ndarray,
+                   x_T: np.ndarray | None = None) -> np.ndarray:
+        """The label id each ray (rows of ``directions_R``, any length > 0) from one origin
+        first hits, ``NONE`` on a miss: :meth:`cast` for many rays in one Embree call (20 rays
+        cost what two single casts do)."""
+        o = np.asarray(origin_R, float)
+        d = np.asarray(directions_R, float)
+        d = d / np.linalg.norm(d, axis=1)[:, None]
+        best_t, best_label = self._static.first_hits(np.broadcast_to(o, d.shape), d)
+        x = np.zeros(3) if x_T is None else np.asarray(x_T, float)
+        o_drill = self._R_ThR @ (o - self._p_RTh) - x
+        t_drill, label = self._drill.first_hits(np.broadcast_to(o_drill, d.shape),
+                                                d @ self._R_ThR.T)
+        return np.where(t_drill < best_t, label, best_label)
+
 
 class LabelledRayCaster:
     """First hit of a ray on a set of labelled triangle meshes (one Embree BVH)."""
@@ -202,6 +217,19 @@ class LabelledRayCaster:
         v0, v1, v2 = self.triangles[tri]
         n = np.cross(v1 - v0, v2 - v0)
         return float(n @ (v0 - o) / (n @ d)), int(self.labels[tri])
+
+    def first_hits(self, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`first_hit` for the rays of rows of o and d (n x 3) in one call: distances
+        (inf on a miss) and labels (``NONE``)."""
+        tri = self.intersector.intersects_first(o, d)
+        hit = tri >= 0
+        t = np.full(len(tri), np.inf)
+        labels = np.full(len(tri), NONE, dtype=self.labels.dtype)
+        v0, v1, v2 = (self.triangles[tri[hit], i] for i in range(3))
+        n = np.cross(v1 - v0, v2 - v0)
+        t[hit] = np.sum(n * (v0 - o[hit]), axis=1) / np.sum(n * d[hit], axis=1)
+        labels[hit] = self.labels[tri[hit]]
+        return t, labels
 
 
 def _haptic_device_mesh(config: SceneConfig, n: int) -> trimesh.Trimesh:
