@@ -35,8 +35,8 @@ URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
 def _scenario() -> str:
-    return (f"{{setting: robot, hardware: {{ur5: {{driver: lcm, lcm_url: '{URL}'}}, ft: "
-            "{driver: netft, address: 127.0.0.1, port: 49152}}}")
+    return (f"{{setting: robot, hardware: {{ur5: !LcmUr5Driver {{lcm_url: '{URL}'}}, ft: "
+            "!NetFtDriver {address: 127.0.0.1, port: 49152}}}")
 
 
 def _listen(times: list[float], stop: threading.Event) -> None:

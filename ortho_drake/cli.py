@@ -18,7 +18,14 @@ import traceback
 from collections.abc import Callable
 from pathlib import Path
 
-from ortho_drake.config.scenario import Scenario, ScenarioError, load_scenario, validate
+from ortho_drake.config.scenario import (
+    OmegaSdkDriver,
+    Scenario,
+    ScenarioError,
+    is_simulated,
+    load_scenario,
+    validate,
+)
 
 EXAMPLES = """examples:
   ortho-drake study                                     # the paper's study, 3 participants
@@ -502,10 +509,11 @@ def _emulate(args: argparse.Namespace) -> int:
 
     scenario = _scenario(args)
     hardware = scenario.hardware
-    if hardware.ur5.driver == "sim":
-        raise UsageError("emulate: the scenario's hardware.ur5.driver is 'sim'; the emulator "
-                         "speaks the real devices' messages, so set hardware.ur5.driver: lcm "
-                         "and hardware.ft.driver: netft (the hardware process uses the same)")
+    if is_simulated(hardware.ur5):
+        raise UsageError("emulate: the scenario's hardware.ur5 is the simulated arm; the "
+                         "emulator speaks the real devices' messages, so set hardware: {ur5: "
+                         "!LcmUr5Driver {...}, ft: !NetFtDriver {...}} (the hardware process "
+                         "uses the same)")
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration = {args.duration}: must be > 0")
     from ortho_drake.hardware.raw_lcm import check_lcm
@@ -577,15 +585,15 @@ def _patient(args: argparse.Namespace) -> int:
 
 
 def _hardware_arm(scenario: Scenario, command: str):
-    """A link to the scenario's real UR5 (HardwareError unless hardware.ur5.driver is lcm)."""
+    """A link to the scenario's real UR5 (HardwareError unless hardware.ur5 is a driver's)."""
     from pydrake.lcm import DrakeLcm
 
     from ortho_drake.hardware.raw_lcm import check_lcm
     from ortho_drake.hardware.ur5_link import HardwareError, Ur5Link
 
-    if scenario.hardware.ur5.driver == "sim":
-        raise HardwareError(f"{command}: hardware.ur5.driver is 'sim': set it to lcm (and "
-                            "hardware.ft.driver to netft) to reach the arm")
+    if is_simulated(scenario.hardware.ur5):
+        raise HardwareError(f"{command}: hardware.ur5 is the simulated arm: set hardware: "
+                            "{ur5: !LcmUr5Driver {...}, ft: !NetFtDriver {...}} to reach the arm")
     check_lcm(scenario.hardware.ur5.lcm_url, "hardware.ur5.lcm_url")
     return Ur5Link(scenario, DrakeLcm(scenario.hardware.ur5.lcm_url))
 
@@ -664,14 +672,14 @@ def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> d
 
     hardware = scenario.hardware
     for name, device in (("ur5", hardware.ur5), ("gaze", hardware.gaze)):
-        if device.driver == "lcm":
+        if hasattr(device, "lcm_url"):
             check_lcm(device.lcm_url, f"hardware.{name}.lcm_url")
     check_lcm(hardware.operator.lcm_url, "hardware.operator.lcm_url")
-    if hardware.omega.driver == "sdk":
+    if isinstance(hardware.omega, OmegaSdkDriver):
         load_sdk()  # before the warm-up: a missing SDK is said before anything runs
     warm_up(scenario)
     trial = build_trial(scenario)
-    if scenario.hardware.ur5.driver != "sim":
+    if not is_simulated(scenario.hardware.ur5):
         startup_check(_hardware_arm(scenario, "simulate"), trial.station.geometry.q0)
     logs = simulate_trial(trial, scenario, progress=progress)
     write_npz(args.out / "trial.npz", logs)

@@ -97,13 +97,13 @@ def _cases(tmp_path):
                                    "{gaze_replay: example_gaze.csv}"],
                                   "the haptic demo has no gaze"),
         "one world, half real": (["simulate", "--scenario_text",
-                                  "{hardware: {ur5: {driver: lcm}}}"],
-                                 "hardware.ur5.driver = 'lcm' with hardware.ft.driver = 'sim'"),
-        "emulate a simulated world": (["emulate"], "emulate: the scenario's hardware.ur5.driver "
-                                                   "is 'sim'"),
+                                  "{hardware: {ur5: !LcmUr5Driver {}}}"],
+                                 "hardware.ur5 = !LcmUr5Driver with hardware.ft = !SimFt"),
+        "emulate a simulated world": (["emulate"], "emulate: the scenario's hardware.ur5 is the "
+                                                   "simulated arm"),
         "omega.3 without its SDK": (["simulate", "--scenario_text",
-                                     "{hardware: {omega: {driver: sdk}}}"],
-                                    "hardware.omega.driver = 'sdk': the Force Dimension SDK "
+                                     "{hardware: {omega: !OmegaSdkDriver {}}}"],
+                                    "hardware.omega = !OmegaSdkDriver: the Force Dimension SDK "
                                     "cannot be loaded"),
         "unknown fault kind": (["simulate", "--scenario_text", "{faults: [{kind: ft_glitch}]}"],
                                "faults[0].kind = 'ft_glitch': must be one of"),
@@ -112,7 +112,7 @@ def _cases(tmp_path):
                                     "faults[0].size = 1000.0: must be <= 500.0 (N)"),
         "faults with real devices": (["simulate", "--scenario_text",
                                       "{faults: [{kind: ft_spike}], "
-                                      "hardware: {gaze: {driver: lcm}}}"],
+                                      "hardware: {gaze: !LcmGazeDriver {}}}"],
                                      "faults (1 given) with real devices (hardware)"),
         "campaign: unknown fault": (["faults", "--only", "ft_glitch"],
                                     "--only 'ft_glitch': not a campaign fault"),

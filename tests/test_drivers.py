@@ -74,8 +74,8 @@ def test_ur_types_have_drake_ur_drivers_fingerprints_and_layout():
 
 def _driver_and_emulator(v_cmd):
     """The driver and the emulated arm in one Diagram, connected only through memq LCM."""
-    s = load_scenario(scenario_text="{hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
-                                    "ft: {driver: netft}}}")
+    s = load_scenario(scenario_text="{hardware: {ur5: !LcmUr5Driver {startup_timeout: 0.0}, "
+                                    "ft: !NetFtDriver {}}}")
     q0 = task_geometry(s).q0
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
@@ -85,10 +85,10 @@ def _driver_and_emulator(v_cmd):
     ur5 = add_ur5_hardware(builder, emulated_arm(s), q0)
     receiver = add_ur5_lcm_emulator(builder, s, ur5, lcm, clock)
     source = builder.AddSystem(ConstantVectorSource(np.asarray(v_cmd, float)))
-    builder.Connect(source.get_output_port(), driver.v_cmd)
+    builder.Connect(source.get_output_port(), driver["ur5.v_cmd"])
     logs = {}
-    for name, port in (("q", driver.q_measured), ("v", driver.v_measured),
-                       ("status", driver.status),
+    for name, port in (("q", driver["ur5.q_measured"]), ("v", driver["ur5.v_measured"]),
+                       ("status", driver["ur5.status"]),
                        ("x", ur5.plant.get_state_output_port(ur5.instance)),
                        ("counts", receiver.GetOutputPort("counts"))):
         logs[name] = builder.AddSystem(VectorLogSink(port.size(), 0.001))
@@ -135,15 +135,15 @@ def test_ur5_over_lcm_moves_the_emulated_arm_and_reads_it_back():
 
 def _driver_alone(v_cmd):
     """The UR5 LCM driver on memq, commanding a constant v_cmd, with no robot behind it."""
-    s = load_scenario(scenario_text="{hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
-                                    "ft: {driver: netft}}}")
+    s = load_scenario(scenario_text="{hardware: {ur5: !LcmUr5Driver {startup_timeout: 0.0}, "
+                                    "ft: !NetFtDriver {}}}")
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm))
     driver = add_ur5_lcm_driver(builder, s.hardware.ur5, lcm, period=0.001,
                                 clock=SimulatedClock())
     source = builder.AddNamedSystem("v_cmd", ConstantVectorSource(np.asarray(v_cmd, float)))
-    builder.Connect(source.get_output_port(), driver.v_cmd)
+    builder.Connect(source.get_output_port(), driver["ur5.v_cmd"])
     return builder.Build(), lcm, driver, s
 
 
@@ -153,9 +153,9 @@ def test_bad_status_messages_are_counted_and_dropped():
     ctx = sim.get_context()
 
     def read():
-        return (driver.q_measured.Eval(diagram.GetSubsystemContext(
-            driver.q_measured.get_system(), ctx)).copy(),
-            driver.status.Eval(diagram.GetSubsystemContext(driver.status.get_system(), ctx)))
+        q, status = driver["ur5.q_measured"], driver["ur5.status"]
+        return (q.Eval(diagram.GetSubsystemContext(q.get_system(), ctx)).copy(),
+                status.Eval(diagram.GetSubsystemContext(status.get_system(), ctx)))
 
     q, status = read()
     assert np.isnan(q).all() and status[2:4].tolist() == [0, 0]  # nothing yet: q unknown
@@ -206,7 +206,7 @@ def test_net_ft_status_words_name_each_bit_as_the_manual_does():
 
 def _emulated_driver(scenario_text: str = ""):
     """The emulated drake-ur-driver and arm alone on memq, on a simulated clock at EPOCH."""
-    s = load_scenario(scenario_text="{hardware: {ur5: {driver: lcm}, ft: {driver: netft}}"
+    s = load_scenario(scenario_text="{hardware: {ur5: !LcmUr5Driver {}, ft: !NetFtDriver {}}"
                                     + (f", {scenario_text}" if scenario_text else "") + "}")
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
@@ -303,7 +303,7 @@ def _record(sequence, counts, status=0):
 def test_net_ft_driver_reads_rdt_counts_as_newtons_and_counts_what_goes_wrong():
     server = _RdtServer()
     config = load_scenario(scenario_text=(
-        f"{{hardware: {{ur5: {{driver: lcm}}, ft: {{driver: netft, address: 127.0.0.1, "
+        f"{{hardware: {{ur5: !LcmUr5Driver {{}}, ft: !NetFtDriver {{address: 127.0.0.1, "
         f"port: {server.port}, "
         "counts_per_force: 1000000, counts_per_torque: 2000000, bias_at_start: true}}}")
     ).hardware.ft
@@ -369,9 +369,9 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
 
     server = _RdtServer()
     s = load_scenario(scenario_text=(
-        "{setting: robot, hardware: {ur5: {driver: lcm, startup_timeout: 0.0}, "
+        "{setting: robot, hardware: {ur5: !LcmUr5Driver {startup_timeout: 0.0}, "
         # One record is sent below: the reading must stay fresh for the whole run.
-        f"ft: {{driver: netft, address: 127.0.0.1, port: {server.port}, timeout: 10.0}}}}}}"))
+        f"ft: !NetFtDriver {{address: 127.0.0.1, port: {server.port}, timeout: 10.0}}}}}}"))
     geometry = task_geometry(s)
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
@@ -514,7 +514,7 @@ def test_shared_station_with_the_headset_over_lcm_has_its_ports():
     from ortho_drake.builders.controller import make_controller
     from ortho_drake.builders.station import make_station
 
-    s = load_scenario(scenario_text="{setting: shared, hardware: {gaze: {driver: lcm}}}")
+    s = load_scenario(scenario_text="{setting: shared, hardware: {gaze: !LcmGazeDriver {}}}")
     station = make_station(s, lcm=DrakeLcm("memq://")).diagram
     outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
     inputs = {station.get_input_port(i).get_name() for i in range(station.num_input_ports())}
@@ -529,7 +529,7 @@ def test_shared_station_with_the_headset_over_lcm_has_its_ports():
     assert controller.HasOutputPort("safety_mode")
     with pytest.raises(ScenarioError, match="gaze comes from one of them"):
         load_scenario(scenario_text="{gaze_replay: example_gaze.csv, "
-                                    "hardware: {gaze: {driver: lcm}}}")
+                                    "hardware: {gaze: !LcmGazeDriver {}}}")
 
 
 def test_omega_driver_on_the_delta_model_moves_as_the_simulated_device():
@@ -539,7 +539,7 @@ def test_omega_driver_on_the_delta_model_moves_as_the_simulated_device():
     from ortho_drake.hardware.omega_sdk import OmegaDriver, SimulatedDeltaDevice
     from ortho_drake.systems.station.haptic_plant import HapticPlant
 
-    s = load_scenario(scenario_text="{hardware: {omega: {driver: sdk}}}")
+    s = load_scenario(scenario_text="{hardware: {omega: !OmegaSdkDriver {}}}")
     command = np.array([0.5, -0.3, 1.0])
     device = SimulatedDeltaDevice(s.device, s.hardware.omega.rpy_HD)
     runs = {}
@@ -571,8 +571,8 @@ def test_omega_sdk_missing_says_what_to_install():
         pytest.skip("the Force Dimension SDK is installed here")
     with pytest.raises(HardwareUnavailableError, match=r"pip install 'ortho-drake\[hardware\]'"):
         ForceDimensionDevice()
-    with pytest.raises(HardwareUnavailableError, match="hardware.omega.driver = 'sdk'"):
-        make_station(load_scenario(scenario_text="{hardware: {omega: {driver: sdk}}}"))
+    with pytest.raises(HardwareUnavailableError, match="hardware.omega = !OmegaSdkDriver"):
+        make_station(load_scenario(scenario_text="{hardware: {omega: !OmegaSdkDriver {}}}"))
 
 
 def test_operator_reset_is_one_pulse_per_request():
@@ -642,7 +642,7 @@ def _unexecuted_times(size: float, arm: str, seconds: float = 0.5, stop_at: floa
     root = sim.get_mutable_context()
     source = diagram.GetSubsystemByName("v_cmd")
     source_context = source.GetMyMutableContextFromRoot(root)
-    driver_context = driver.status.get_system().GetMyContextFromRoot(root)
+    driver_context = driver["ur5.status"].get_system().GetMyContextFromRoot(root)
     direction = np.array([1.0, -0.5, 0.3, 0.0, 0.2, -0.1])
     target, sent, out = np.zeros(6), [np.zeros(6)], []
     for k in range(int(round(seconds / 0.008))):
@@ -665,7 +665,7 @@ def _unexecuted_times(size: float, arm: str, seconds: float = 0.5, stop_at: floa
             lcm.Publish("UR_ROBOT_STATUS", status.encode())
         sent.append(command)
         sim.AdvanceTo(t + 0.008)
-        out.append((t + 0.008, driver.status.Eval(driver_context)[4]))
+        out.append((t + 0.008, driver["ur5.status"].Eval(driver_context)[4]))
     return np.array(out), s.hardware.ur5.ack_timeout
 
 
@@ -759,7 +759,7 @@ def test_a_console_reset_clears_the_latch_whatever_millisecond_it_arrives(period
     from ortho_drake.systems.controller.safety import LIMITING, MODES, R_UR5_STALE, REASONS, S_FLAGS
 
     s = load_scenario(scenario_text=f"{{setting: robot, safety: {{period: {period}}}, "
-                                    "hardware: {gaze: {driver: lcm}}}")
+                                    "hardware: {gaze: !LcmGazeDriver {}}}")
     lcm = DrakeLcm("memq://")
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", make_station(s, lcm=lcm).diagram)

@@ -134,7 +134,7 @@ def test_far_cortex_makes_the_bone_end_before_the_plan():
     ("faults: [{kind: far_cortex, size: 0.04}]", "before the planned depth"),
     ("faults: [{kind: hand_release, duration: 0}]", "faults[0].duration = 0.0: must be > 0"),
     ("faults: [{kind: command_delay, size: 0.0}]", "faults[0].size = 0.0: must be >= 0.001"),
-    ("faults: [{kind: ft_spike}]\nhardware: {gaze: {driver: lcm}}", "with real devices"),
+    ("faults: [{kind: ft_spike}]\nhardware: {gaze: !LcmGazeDriver {}}", "with real devices"),
 ])
 def test_bad_fault_specs_are_named(text, message):
     with pytest.raises(ScenarioError, match=re.escape(message)):

@@ -19,8 +19,8 @@ from ortho_drake.systems.controller.safety import LIMITING, REASONS
 
 # Staleness limits of 0.1 s: two processes on a loaded CI machine may pause for tens of ms.
 URL = "udpm://239.255.76.67:7667?ttl=0"
-HARDWARE = (f"hardware: {{ur5: {{driver: lcm, lcm_url: '{URL}', status_timeout: 0.1}}, "
-            "ft: {driver: netft, address: 127.0.0.1, port: 49152, timeout: 0.1}}")
+HARDWARE = (f"hardware: {{ur5: !LcmUr5Driver {{lcm_url: '{URL}', status_timeout: 0.1}}, "
+            "ft: !NetFtDriver {address: 127.0.0.1, port: 49152, timeout: 0.1}}")
 
 
 def _wait_for(channel: str, accept: str = "True", seconds: float = 60.0, count: int = 1) -> str:

@@ -100,8 +100,8 @@ MISTAKES = [  # (argv, what the one line says); {name} is a file of _files
     (["study", "--scheduler", "tcp://127.0.0.1:{port}"], "cannot connect to a Dask scheduler"),
     (["study", "--scheduler", "http://127.0.0.1:8787"], "not a Dask scheduler address"),
     (["faults", "--workers", "0"], "argument --workers: 0: must be at least 1"),
-    (["emulate", "--scenario_text", f"{{hardware: {{ur5: {{driver: lcm, lcm_url: {UDP}}}, "
-      "ft: {driver: netft}}}"], "the scheme must be one of"),
+    (["emulate", "--scenario_text", f"{{hardware: {{ur5: !LcmUr5Driver {{lcm_url: {UDP}}}, "
+      "ft: !NetFtDriver {}}}"], "the scheme must be one of"),
     (["reset", "--scenario_text", f"{{hardware: {{operator: {{lcm_url: {UDP}}}}}}}"],
      "the scheme must be one of"),
     # The also-seens and the README's Errors table.

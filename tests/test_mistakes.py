@@ -25,8 +25,8 @@ BINARY = bytes(range(128, 256)) * 4
     ("{haptic: {k_x: .inf}}", "haptic.k_x = inf: must be a finite number"),
     ("{hapitc: {k_x: 100}}", "hapitc: unknown key (did you mean 'haptic'?"),
     ("{haptic: {k_x: 5}, haptic: {k_y: 7}}", "key 'haptic' is given twice in one mapping"),
-    ("{hardware: {ur5: {driver: lcm, lcm_url: 'udp://239.255.76.67:7667?ttl=0'}, "
-     "ft: {driver: netft}}}",
+    ("{hardware: {ur5: !LcmUr5Driver {lcm_url: 'udp://239.255.76.67:7667?ttl=0'}, "
+     "ft: !NetFtDriver {}}}",
      "hardware.ur5.lcm_url = 'udp://239.255.76.67:7667?ttl=0': the scheme must be one of"),
 ])
 @pytest.mark.parametrize("command", ["simulate", "emulate", "reset"])

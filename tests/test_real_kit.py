@@ -47,8 +47,8 @@ def _scenario(text: str = "", ur5: str = ""):
     """The robot setting on the emulated kit; ``text``: more top-level fields, ``ur5``: more
     fields of hardware.ur5."""
     return load_scenario(scenario_text=(
-        f"{{setting: robot, hardware: {{ur5: {{driver: lcm{', ' + ur5 if ur5 else ''}}}, "
-        f"ft: {{driver: netft, address: 127.0.0.1, port: {_free_port()}}}}}"
+        f"{{setting: robot, hardware: {{ur5: !LcmUr5Driver {{{ur5}}}, "
+        f"ft: !NetFtDriver {{address: 127.0.0.1, port: {_free_port()}}}}}"
         + (f", {text}" if text else "") + "}"))
 
 
@@ -276,8 +276,8 @@ def test_home_dry_run_prints_q0_and_moves_nothing(capsys):
 
 
 @pytest.mark.parametrize("argv, why", [
-    (["home"], "home: hardware.ur5.driver is 'sim'"),
-    (["ft-calibrate"], "ft-calibrate: hardware.ur5.driver is 'sim'"),
+    (["home"], "home: hardware.ur5 is the simulated arm"),
+    (["ft-calibrate"], "ft-calibrate: hardware.ur5 is the simulated arm"),
     (["simulate", "--scenario_text", "{tool: {calibration: no_such_file.yaml}}"],
      "tool.calibration = 'no_such_file.yaml': cannot be read"),
 ])

@@ -1,12 +1,23 @@
 """Scenario loading, dumping and validation (one test per rule)."""
 
 import math
+import re
 from pathlib import Path
 
 import pytest
-import yaml
 
-from ortho_drake.config.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
+from ortho_drake.config.scenario import (
+    LcmGazeDriver,
+    LcmUr5Driver,
+    NetFtDriver,
+    OmegaSdkDriver,
+    Scenario,
+    ScenarioError,
+    SimUr5,
+    dump_scenario,
+    load_scenario,
+    scenario_names,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,10 +43,74 @@ def test_dump_then_load_round_trips():
 
 def test_every_named_scenario_in_diagrams_loads():
     path = ROOT / "diagrams" / "scenarios.yaml"
-    names = yaml.safe_load(path.read_text())
-    assert names
+    names = scenario_names(path)
+    assert "emulated_hardware" in names and len(names) >= 3
     for name in names:
         load_scenario(path, name)
+
+
+def test_devices_are_chosen_by_tag_and_a_tagged_override_keeps_the_files_fields(tmp_path):
+    s = load_scenario(scenario_text="{hardware: {ur5: !LcmUr5Driver {expire_sec: 0.2}, "
+                                    "ft: !NetFtDriver {port: 5000}, gaze: !LcmGazeDriver {}, "
+                                    "omega: !OmegaSdkDriver {}}}")
+    h = s.hardware
+    assert (type(h.ur5), type(h.ft), type(h.gaze), type(h.omega)) == (
+        LcmUr5Driver, NetFtDriver, LcmGazeDriver, OmegaSdkDriver)
+    assert (h.ur5.expire_sec, h.ft.port, h.ur5.command_stop_limit) == (0.2, 5000, 5)
+    assert h.any_real() and not Scenario().hardware.any_real()
+    assert isinstance(Scenario().hardware.ur5, SimUr5)
+    # A dump carries the tags and reads back the same devices.
+    again = load_scenario(scenario_text=dump_scenario(s))
+    assert again.hardware == h
+    # Over a file's driver, the tagged override changes one field and keeps the rest.
+    f = tmp_path / "s.yaml"
+    f.write_text("lab:\n  hardware:\n    ur5: !LcmUr5Driver {lcm_url: 'udpm://239.255.76.67:"
+                 "7667?ttl=1', expire_sec: 0.3}\n    ft: !NetFtDriver {address: 10.0.0.2}\n")
+    s = load_scenario(f, "lab", "{hardware: {ur5: !LcmUr5Driver {expire_sec: 0.25}}}")
+    assert (s.hardware.ur5.lcm_url, s.hardware.ur5.expire_sec) == (
+        "udpm://239.255.76.67:7667?ttl=1", 0.25)
+    assert s.hardware.ft.address == "10.0.0.2"
+    # Untagged, a device is the simulated one: over the file's driver that is refused, since it
+    # would quietly simulate the device the file made real.
+    with pytest.raises(ScenarioError, match=re.escape(
+            "scenario text: hardware.ur5 without a tag is the simulated device, but the scenario "
+            "it overrides has !LcmUr5Driver: write ur5: !LcmUr5Driver {...}")):
+        load_scenario(f, "lab", "{hardware: {ur5: {ack_timeout: 0.2}}}")
+    # The simulated streams are watched with their own timeouts (faults can age them).
+    s = load_scenario(scenario_text="{hardware: {ft: {timeout: 0.02}, ur5: {ack_timeout: 0.2}}}")
+    assert (s.hardware.ft.timeout, s.hardware.ur5.ack_timeout) == (0.02, 0.2)
+    assert not s.hardware.any_real()
+
+
+@pytest.mark.parametrize("text, message", [
+    # Today's spelling of the old one, in one line, with the fields that came with it.
+    ("{hardware: {ur5: {driver: lcm, lcm_url: 'udpm://239.255.76.67:7667?ttl=0'}}}",
+     "hardware.ur5.driver = 'lcm' is the old spelling: the driver is chosen by a YAML tag now, "
+     "write ur5: !LcmUr5Driver {lcm_url: 'udpm://239.255.76.67:7667?ttl=0'}"),
+    ("{hardware: {ft: {driver: netft, port: 49152}}}",
+     "write ft: !NetFtDriver {port: 49152}"),
+    ("{hardware: {gaze: {driver: lcm}}}", "write gaze: !LcmGazeDriver {}"),
+    ("{hardware: {omega: {driver: sdk}}}", "write omega: !OmegaSdkDriver {}"),
+    ("{hardware: {ur5: {driver: sim}}}", "write ur5: !SimUr5 {}"),
+    ("{hardware: {ur5: {driver: ros}}}", "write ur5: one of !SimUr5, !LcmUr5Driver"),
+    # A driver's fields without its tag, an unknown tag, a field the tagged kind lacks.
+    ("{hardware: {ur5: {expire_sec: 0.2}}}",
+     "hardware.ur5: ['expire_sec'] without a tag are fields of !LcmUr5Driver, and an untagged "
+     "ur5 is !SimUr5: write ur5: !LcmUr5Driver {...}"),
+    ("{hardware: {ur5: {status_timeoot: 0.2}}}",
+     "hardware.ur5.status_timeoot: unknown key (did you mean 'status_timeout'?"),
+    ("{hardware: {gaze: !Hl2ss {}}}",
+     "hardware.gaze: !Hl2ss is not a kind of gaze (one of !SimGaze, !LcmGazeDriver)"),
+    ("{hardware: {ft: !NetFtDriver {adress: 10.0.0.2}}}",
+     "hardware.ft.adress: unknown key (did you mean 'address'"),
+    ("{hardware: {ur5: !LcmUr5Driver {}}}",
+     "hardware.ur5 = !LcmUr5Driver with hardware.ft = !SimFt: the arm, the bone and the sensor "
+     "are one world"),
+    ("{hardware: {ur5: !LcmUr5Driver 3}}", "the tag !LcmUr5Driver must be on a mapping"),
+])
+def test_a_device_in_the_old_spelling_or_mistagged_is_refused_with_the_fix(text, message):
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        load_scenario(scenario_text=text)
 
 
 def test_file_then_text_override_order(tmp_path):

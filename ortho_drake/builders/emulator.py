@@ -7,7 +7,7 @@ control mode and within ``expire_sec`` of its clock, stopj after ``command_stop_
 cycles, speedj at 40 rad/s^2, status at 125 Hz) on the scenario's ``hardware.ur5`` LCM URL and
 channels, and the Mini40 is served as a Net F/T box's RDT stream on
 ``hardware.ft.address``:``port`` (``hardware/netft_rdt.py``). So a station built with
-``hardware.ur5.driver: lcm`` and ``hardware.ft.driver: netft`` runs against it as against the
+``hardware: {ur5: !LcmUr5Driver, ft: !NetFtDriver}`` runs against it as against the
 real kit, and sees no ground truth. ``ortho-drake emulate`` runs it in real time; the
 scenario's ``emulator`` section sets the driver's control mode and switches on the failures a
 test needs (a protective stop, skipped commands, late statuses, a clock offset).

@@ -19,14 +19,14 @@ Device ports (a hardware driver provides exactly these):
              report on its stream (below); a simulated device's says fresh and running
   operator   out ``operator.reset`` (1): the console's reset pulse (simulated: always 0)
 
-With ``hardware.ur5.driver: lcm`` and ``hardware.ft.driver: netft`` the arm and the sensor are
+With ``hardware: {ur5: !LcmUr5Driver {...}, ft: !NetFtDriver {...}}`` the arm and the sensor are
 real (drake-ur-driver's LCM messages, ``hardware/ur5_lcm.py``; a Net F/T box's RDT stream,
 ``hardware/netft_rdt.py``) behind the same ports, plus ``ur5.status`` (5: status age s,
 robot_mode, good and bad messages, s the commands have gone unexecuted) and ``ft.status`` (6:
 reading age s, the box's status word, records, bad, gaps, late); the world is then real, so
-there are no ``truth.*`` ports. With ``hardware.gaze.driver: lcm`` the gaze is the headset's
+there are no ``truth.*`` ports. With ``hardware.gaze: !LcmGazeDriver`` the gaze is the headset's
 over LCM (``hardware/gaze_lcm.py``), with ``gaze.status`` (3: sample age s, good, bad) and no
-``participant.eye`` input. With ``hardware.omega.driver: sdk`` the omega.3 is the real one
+``participant.eye`` input. With ``hardware.omega: !OmegaSdkDriver`` the omega.3 is the real one
 (``hardware/omega_sdk.py``; its ``omega.theta`` is NaN) and there is no ``participant.f_hand_T``
 input. With any real device there is also ``operator.reset`` (1, a pulse per reset request from
 the operator's console over LCM, ``hardware/operator_lcm.py``).
@@ -51,11 +51,21 @@ import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.lcm import DrakeLcm
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
-from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.lcm import LcmInterfaceSystem
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Saturation
 
-from ortho_drake.config.scenario import Scenario
+from ortho_drake.config.scenario import (
+    LcmGazeDriver,
+    LcmUr5Driver,
+    NetFtDriver,
+    OmegaSdkDriver,
+    Scenario,
+    SimFt,
+    SimGaze,
+    SimOmega,
+    SimUr5,
+)
 from ortho_drake.config.tool import tool_parameters
 from ortho_drake.hardware.clock import Clock, WallClock
 from ortho_drake.hardware.gaze_lcm import GazeLcmReceiver
@@ -153,76 +163,156 @@ def add_ur5_hardware(builder: DiagramBuilder, scenario: Scenario, q0: np.ndarray
                        state_split.get_output_port(1))
 
 
+@dataclass
+class StationParts:
+    """What the device builders share while the station is built: the scenario, the task
+    geometry, the drivers' clock and LCMs, the omega.3 device to drive; the simulated world's
+    builder leaves its plant and SceneGraph here."""
+
+    scenario: Scenario
+    geometry: TaskGeometry
+    clock: Clock
+    lcms: _Lcms
+    omega_device: HapticDevice | None = None
+    plant: MultibodyPlant | None = None
+    scene_graph: SceneGraph | None = None
+
+
+# A device builder adds one device (config: one kind of a hardware union) and returns its
+# station ports by name, inputs and outputs.
+DevicePorts = dict[str, InputPort | OutputPort]
+
+
 def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
                  lcm: DrakeLcm | None = None, omega_device: HapticDevice | None = None,
                  clock: Clock | None = None) -> Station:
-    """Builds the station for ``scenario`` (one step per device, top to bottom): simulated, or
-    with the drivers the ``hardware`` section names. ``geometry`` defaults to
-    ``task_geometry(scenario)``; ``lcm`` (for real devices on LCM) to a DrakeLcm per URL;
-    ``omega_device`` (for ``hardware.omega.driver: sdk``) to the Force Dimension device;
-    ``clock``, which the drivers stamp and age their streams by, to the wall clock
-    (``hardware/clock.py``)."""
-    geometry = geometry or task_geometry(scenario)
-    clock = clock or WallClock()
+    """Builds the station for ``scenario``: each device of the ``hardware`` section by the
+    builder of its kind (``DEVICE_BUILDERS``: the simulated device or a driver), and every port
+    they return exported under its name. ``geometry`` defaults to ``task_geometry(scenario)``;
+    ``lcm`` (for real devices on LCM) to a DrakeLcm per URL; ``omega_device`` (for
+    ``hardware.omega: !OmegaSdkDriver``) to the Force Dimension device; ``clock``, which the
+    drivers stamp and age their streams by, to the wall clock (``hardware/clock.py``)."""
     builder = DiagramBuilder()
-
-    # omega: the haptic device, force command in, handle state out.
-    if scenario.hardware.omega.driver == "sim":
-        omega = builder.AddNamedSystem("omega", HapticPlant(scenario.device))
-        builder.ExportInput(omega.GetInputPort("f_ext_T"), "participant.f_hand_T")
-    else:  # a real hand on a real handle: no simulated hand force goes in
-        omega = builder.AddNamedSystem("omega", OmegaDriver(
-            omega_device or ForceDimensionDevice(), scenario.device, scenario.hardware.omega))
-    builder.ExportInput(omega.GetInputPort("f_cmd_T"), "omega.f_cmd_T")
-    for name in ("x_T", "xdot_T", "theta", "force_saturated"):
-        builder.ExportOutput(omega.GetOutputPort(name), f"omega.{name}")
-
-    lcms = _Lcms(builder, lcm)
-    if scenario.hardware.ur5.driver == "sim":
-        world = add_simulated_world(builder, scenario, geometry)
-        _export_simulated_world(builder, world)
-        plant, scene_graph = world.ur5.plant, world.ur5.scene_graph
-    else:
-        _add_real_world(builder, scenario, lcms.get(scenario.hardware.ur5.lcm_url), clock)
-        plant = scene_graph = None
-
-    # gaze: the headset measuring the participant's eyes, a recording played back, or the
-    # real headset's samples over LCM.
-    gaze_config = scenario.hardware.gaze
-    if gaze_config.driver == "lcm":
-        tracker = add_raw_receiver(builder, "gaze", gaze_config.channel,
-                                   lcms.get(gaze_config.lcm_url),
-                                   GazeLcmReceiver(scenario.robot.time_step, clock))
-        builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
-        builder.ExportOutput(tracker.GetOutputPort("status"), "gaze.status")
-    elif scenario.gaze_replay:
-        tracker = builder.AddNamedSystem("gaze", GazeReplaySource(
-            load_gaze_csv(scenario.gaze_replay)))
-        builder.ExportOutput(tracker.GetOutputPort("gaze_sample"), "gaze.sample")
-    else:
-        tracker = builder.AddNamedSystem("gaze", EyeTracker(scenario.eye_tracker,
-                                                            scenario.seed))
-        builder.ExportInput(tracker.GetInputPort("eye"), "participant.eye")
-        builder.ExportOutput(tracker.GetOutputPort("sample"), "gaze.sample")
-    if gaze_config.driver == "sim":
-        _export_fresh_status(builder, "gaze.status")
-
-    # operator: the console of a run with real devices (the safety supervisor's reset). Polled
-    # every safety.period, in phase with the supervisor, so its one-poll pulse spans a
-    # supervisor tick: a 1 ms pulse would be missed by the 2 ms supervisor at every other ms.
-    if scenario.hardware.any_real():
-        console = scenario.hardware.operator
-        operator = add_raw_receiver(builder, "operator", console.channel,
-                                    lcms.get(console.lcm_url),
-                                    OperatorReceiver(scenario.safety.period))
-        builder.ExportOutput(operator.GetOutputPort("reset"), "operator.reset")
-    else:  # no console: nothing resets the supervisor (an interactive run has a button)
-        no_reset = builder.AddNamedSystem("no_reset", ConstantVectorSource(np.zeros(1)))
-        builder.ExportOutput(no_reset.get_output_port(), "operator.reset")
-
+    parts = StationParts(scenario, geometry or task_geometry(scenario), clock or WallClock(),
+                         _Lcms(builder, lcm), omega_device)
+    hardware = scenario.hardware
+    ports: DevicePorts = {}
+    for device in (hardware.omega, hardware.ur5, hardware.ft, hardware.gaze):
+        ports.update(DEVICE_BUILDERS[type(device)](builder, device, parts))
+    ports.update(_add_operator(builder, parts))
+    for name, port in ports.items():
+        if isinstance(port, InputPort):
+            builder.ExportInput(port, name)
+        else:
+            builder.ExportOutput(port, name)
     diagram = builder.Build()
     diagram.set_name("station")
-    return Station(diagram, plant, scene_graph, geometry, tuple(lcms.by_url.values()))
+    return Station(diagram, parts.plant, parts.scene_graph, parts.geometry,
+                   tuple(parts.lcms.by_url.values()))
+
+
+def _add_sim_omega(builder: DiagramBuilder, config: SimOmega,
+                   parts: StationParts) -> DevicePorts:
+    """The simulated omega.3: the participant's hand force goes in."""
+    omega = builder.AddNamedSystem("omega", HapticPlant(parts.scenario.device))
+    return {"participant.f_hand_T": omega.GetInputPort("f_ext_T"), **_omega_ports(omega)}
+
+
+def _add_sdk_omega(builder: DiagramBuilder, config: OmegaSdkDriver,
+                   parts: StationParts) -> DevicePorts:
+    """The real omega.3: a real hand on a real handle, no simulated hand force."""
+    omega = builder.AddNamedSystem("omega", OmegaDriver(
+        parts.omega_device or ForceDimensionDevice(), parts.scenario.device, config))
+    return _omega_ports(omega)
+
+
+def _omega_ports(omega) -> DevicePorts:
+    ports: DevicePorts = {"omega.f_cmd_T": omega.GetInputPort("f_cmd_T")}
+    for name in ("x_T", "xdot_T", "theta", "force_saturated"):
+        ports[f"omega.{name}"] = omega.GetOutputPort(name)
+    return ports
+
+
+def _add_sim_ur5(builder: DiagramBuilder, config: SimUr5, parts: StationParts) -> DevicePorts:
+    """The simulated world: the arm, the bone and the Mini40 (``SimFt`` adds nothing more)."""
+    world = add_simulated_world(builder, parts.scenario, parts.geometry)
+    parts.plant, parts.scene_graph = world.ur5.plant, world.ur5.scene_graph
+    ports: DevicePorts = {
+        "ur5.status": _fresh_status(builder, "ur5.status"),
+        "ft.status": _fresh_status(builder, "ft.status"),
+        "ur5.v_cmd": world.ur5.speedj.GetInputPort("v_cmd"),
+        "ur5.q_measured": world.ur5.q_port, "ur5.v_measured": world.ur5.v_port,
+        "ft.wrench_S": world.ft_wrench, "ft.saturated": world.ft_saturated}
+    ports.update({f"truth.{name}": port for name, port in world.truth.items()})
+    return ports
+
+
+def _add_sim_ft(builder: DiagramBuilder, config: SimFt, parts: StationParts) -> DevicePorts:
+    return {}  # the simulated Mini40 is part of SimUr5's world (it reads the bone's wrench)
+
+
+def _add_lcm_ur5(builder: DiagramBuilder, config: LcmUr5Driver,
+                 parts: StationParts) -> DevicePorts:
+    """The real UR5 through drake-ur-driver (hardware/ur5_lcm.py)."""
+    return add_ur5_lcm_driver(builder, config, parts.lcms.get(config.lcm_url),
+                              parts.scenario.robot.time_step, parts.clock)
+
+
+def _add_netft(builder: DiagramBuilder, config: NetFtDriver,
+               parts: StationParts) -> DevicePorts:
+    """The real Mini40 through its Net F/T box (hardware/netft_rdt.py)."""
+    ft = builder.AddNamedSystem("ft", NetFtReceiver(config, parts.scenario.robot.time_step,
+                                                    parts.clock))
+    return {f"ft.{name}": ft.GetOutputPort(name) for name in ("wrench_S", "saturated", "status")}
+
+
+def _add_sim_gaze(builder: DiagramBuilder, config: SimGaze,
+                  parts: StationParts) -> DevicePorts:
+    """The simulated headset measuring the participant's eyes, or a recording played back."""
+    scenario = parts.scenario
+    ports: DevicePorts = {"gaze.status": _fresh_status(builder, "gaze.status")}
+    if scenario.gaze_replay:
+        tracker = builder.AddNamedSystem("gaze", GazeReplaySource(
+            load_gaze_csv(scenario.gaze_replay)))
+        return {"gaze.sample": tracker.GetOutputPort("gaze_sample"), **ports}
+    tracker = builder.AddNamedSystem("gaze", EyeTracker(scenario.eye_tracker, scenario.seed))
+    return {"participant.eye": tracker.GetInputPort("eye"),
+            "gaze.sample": tracker.GetOutputPort("sample"), **ports}
+
+
+def _add_lcm_gaze(builder: DiagramBuilder, config: LcmGazeDriver,
+                  parts: StationParts) -> DevicePorts:
+    """The real headset's samples over LCM (hardware/gaze_lcm.py)."""
+    tracker = add_raw_receiver(builder, "gaze", config.channel, parts.lcms.get(config.lcm_url),
+                               GazeLcmReceiver(parts.scenario.robot.time_step, parts.clock))
+    return {"gaze.sample": tracker.GetOutputPort("sample"),
+            "gaze.status": tracker.GetOutputPort("status")}
+
+
+def _add_operator(builder: DiagramBuilder, parts: StationParts) -> DevicePorts:
+    """The operator's console of a run with real devices (the safety supervisor's reset).
+    Polled every safety.period, in phase with the supervisor, so its one-poll pulse spans a
+    supervisor tick: a 1 ms pulse would be missed by the 2 ms supervisor at every other ms."""
+    scenario = parts.scenario
+    if not scenario.hardware.any_real():  # no console: nothing resets the supervisor
+        no_reset = builder.AddNamedSystem("no_reset", ConstantVectorSource(np.zeros(1)))
+        return {"operator.reset": no_reset.get_output_port()}
+    console = scenario.hardware.operator
+    operator = add_raw_receiver(builder, "operator", console.channel,
+                                parts.lcms.get(console.lcm_url),
+                                OperatorReceiver(scenario.safety.period))
+    return {"operator.reset": operator.GetOutputPort("reset")}
+
+
+# The builder of each kind of device: a new driver kind is its config (a kind of its device's
+# union in config/scenario.py), its builder (in its own module, returning its ports) and a line
+# here.
+DEVICE_BUILDERS = {
+    SimOmega: _add_sim_omega, OmegaSdkDriver: _add_sdk_omega,
+    SimUr5: _add_sim_ur5, LcmUr5Driver: _add_lcm_ur5,
+    SimFt: _add_sim_ft, NetFtDriver: _add_netft,
+    SimGaze: _add_sim_gaze, LcmGazeDriver: _add_lcm_gaze,
+}
 
 
 @dataclass
@@ -260,25 +350,13 @@ def add_simulated_world(builder: DiagramBuilder, scenario: Scenario,
     return SimulatedWorld(ur5, ft.GetOutputPort("wrench_S"), ft.GetOutputPort("saturated"), truth)
 
 
-def _export_simulated_world(builder: DiagramBuilder, world: SimulatedWorld) -> None:
-    _export_fresh_status(builder, "ur5.status")
-    _export_fresh_status(builder, "ft.status")
-    builder.ExportInput(world.ur5.speedj.GetInputPort("v_cmd"), "ur5.v_cmd")
-    builder.ExportOutput(world.ur5.q_port, "ur5.q_measured")
-    builder.ExportOutput(world.ur5.v_port, "ur5.v_measured")
-    builder.ExportOutput(world.ft_wrench, "ft.wrench_S")
-    builder.ExportOutput(world.ft_saturated, "ft.saturated")
-    for name, port in world.truth.items():
-        builder.ExportOutput(port, f"truth.{name}")
-
-
-def _export_fresh_status(builder: DiagramBuilder, name: str) -> None:
+def _fresh_status(builder: DiagramBuilder, name: str) -> OutputPort:
     """A simulated device's status, as its driver would report a healthy stream (fresh,
     running, messages good): constant, so only an injected fault (ortho_drake/builders/faults.py)
     can age it."""
     source = builder.AddNamedSystem(f"{name.split('.')[0]}_status", ConstantVectorSource(
         np.array(FRESH[name])))
-    builder.ExportOutput(source.get_output_port(), name)
+    return source.get_output_port()
 
 
 class _Lcms:
@@ -294,18 +372,3 @@ class _Lcms:
             self.builder.AddNamedSystem(f"lcm_{len(self.by_url)}", LcmInterfaceSystem(lcm))
             self.by_url[key] = lcm
         return self.by_url[key]
-
-
-def _add_real_world(builder: DiagramBuilder, scenario: Scenario, lcm: DrakeLcm,
-                    clock: Clock) -> None:
-    """The UR5 over LCM and the Mini40 through its Net F/T box, behind the same device ports."""
-    hardware = scenario.hardware
-    ur5 = add_ur5_lcm_driver(builder, hardware.ur5, lcm, scenario.robot.time_step, clock)
-    builder.ExportInput(ur5.v_cmd, "ur5.v_cmd")
-    builder.ExportOutput(ur5.q_measured, "ur5.q_measured")
-    builder.ExportOutput(ur5.v_measured, "ur5.v_measured")
-    builder.ExportOutput(ur5.status, "ur5.status")
-    ft = builder.AddNamedSystem("ft", NetFtReceiver(hardware.ft, scenario.robot.time_step,
-                                                    clock))
-    for name in ("wrench_S", "saturated", "status"):
-        builder.ExportOutput(ft.GetOutputPort(name), f"ft.{name}")

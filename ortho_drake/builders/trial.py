@@ -28,7 +28,7 @@ from ortho_drake.builders.participant import make_participant
 from ortho_drake.builders.simulation import simulate
 from ortho_drake.builders.station import Station, make_station
 from ortho_drake.builders.w_source import piecewise_constant
-from ortho_drake.config.scenario import HardwareConfig, Scenario, ScenarioError
+from ortho_drake.config.scenario import HardwareConfig, Scenario, ScenarioError, is_simulated
 from ortho_drake.gaze.scene import GazeScene
 from ortho_drake.patient.geometry import task_geometry
 from ortho_drake.visual.meshcat_controls import PERIOD, MeshcatPush, MeshcatReset
@@ -110,10 +110,10 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     if close:
         raise ValueError(f"build_trial: resets at {close[0][0]!r} and {close[0][1]!r} s are "
                          f"not more than one reset pulse ({width} s) apart")
-    real_world = scenario.hardware.ur5.driver != "sim"
+    real_world = not is_simulated(scenario.hardware.ur5)
     if real_world and meshcat is not None:
         raise ScenarioError(
-            f"hardware.ur5.driver = {scenario.hardware.ur5.driver!r}: Meshcat draws the "
+            f"hardware.ur5 = !{type(scenario.hardware.ur5).__name__}: Meshcat draws the "
             "simulated world, and this trial's world is real")
     controls = meshcat if interactive else None
     geometry = task_geometry(scenario)

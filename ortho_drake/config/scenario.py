@@ -14,6 +14,7 @@ v_drill = 0.001 m/s, T = 2 s, k_scale = 3, alpha0 = 0.1, alpha1 = 0.9.
 import dataclasses as dc
 import difflib
 import math
+import types
 import typing
 from pathlib import Path
 from typing import Any
@@ -549,17 +550,10 @@ class FaultConfig:
 
 
 @dc.dataclass
-class Ur5DriverConfig:
-    """How the station reaches the UR5: ``"sim"`` (the simulated arm and world) or ``"lcm"``
-    (drake-ur-driver's messages, ``lcmt_ur_status`` in and ``lcmt_ur_command`` out)."""
+class Ur5Stream:
+    """How the safety supervisor watches the arm's status stream, simulated or real (an
+    injected fault can age a simulated one: builders/faults.py)."""
 
-    driver: str = "sim"
-    # LCM URL; the default multicast group with ttl=0 never leaves the machine.
-    lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"
-    status_channel: str = "UR_ROBOT_STATUS"
-    command_channel: str = "UR_ROBOT_COMMAND"
-    # Period of the velocity (speedj) commands, s: the CB3 takes 125 Hz.
-    command_period: float = _num(0.008, "s", lo=0.0, lo_open=True)
     # A status older than this is stale, s (the ur5.status_age port says how old it is).
     status_timeout: float = _num(0.05, "s", lo=0.0, lo_open=True)
     # Wall time to wait for the first status when a run starts, s (0: do not wait).
@@ -567,6 +561,25 @@ class Ur5DriverConfig:
     # The arm not following a non-zero commanded velocity for longer than this is a fault, s
     # (hardware/ur5_lcm.py: a protective stop, a stopped program, commands the driver skips).
     ack_timeout: float = _num(0.1, "s", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
+class SimUr5(Ur5Stream):
+    """The simulated UR5, the bone it drills and the Mini40 on its wrist (``hardware.ur5``'s
+    default: the world of ``robot``, ``patient`` and ``ft_sensor``)."""
+
+
+@dc.dataclass
+class LcmUr5Driver(Ur5Stream):
+    """The real UR5 through drake-ur-driver's LCM messages (``lcmt_ur_status`` in,
+    ``lcmt_ur_command`` out; hardware/ur5_lcm.py). Written ``ur5: !LcmUr5Driver {...}``."""
+
+    # LCM URL; the default multicast group with ttl=0 never leaves the machine.
+    lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"
+    status_channel: str = "UR_ROBOT_STATUS"
+    command_channel: str = "UR_ROBOT_COMMAND"
+    # Period of the velocity (speedj) commands, s: the CB3 takes 125 Hz.
+    command_period: float = _num(0.008, "s", lo=0.0, lo_open=True)
     # drake-ur-driver's --expire_sec: it drops a command whose utime is further than this from
     # its own clock, s. The start-up check refuses to run when our clocks differ by half of it.
     expire_sec: float = _num(0.1, "s", lo=0.0, lo_open=True, hi=4294.0)
@@ -614,11 +627,24 @@ class EmulatorConfig:
 
 
 @dc.dataclass
-class FtDriverConfig:
-    """How the station reaches the Mini40: ``"sim"`` or ``"netft"`` (an ATI Net F/T box's RDT
-    stream over UDP)."""
+class FtStream:
+    """How the safety supervisor watches the F/T readings, simulated or real."""
 
-    driver: str = "sim"
+    # A reading older than this is stale, s (ft.status says how old it is): 50 records at
+    # 1 kHz, long enough for a loaded PC's hiccups, short against the drill's ~0.3 mm/s feed.
+    timeout: float = _num(0.05, "s", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
+class SimFt(FtStream):
+    """The simulated Mini40 (``ft_sensor``), ``hardware.ft``'s default; with ``SimUr5`` only."""
+
+
+@dc.dataclass
+class NetFtDriver(FtStream):
+    """The real Mini40 through its ATI Net F/T box's RDT stream over UDP
+    (hardware/netft_rdt.py); with ``LcmUr5Driver`` only. Written ``ft: !NetFtDriver {...}``."""
+
     # The Net F/T box's address and RDT port.
     address: str = "192.168.1.1"
     port: int = 49152
@@ -629,32 +655,45 @@ class FtDriverConfig:
     # the load at start, the tool's weight included: the controller's gravity compensation
     # assumes an unbiased sensor, so leave this off unless that is accounted for).
     bias_at_start: bool = False
-    # A reading older than this is stale, s (ft.status says how old it is): 50 records at
-    # 1 kHz, long enough for a loaded PC's hiccups, short against the drill's ~0.3 mm/s feed.
-    timeout: float = _num(0.05, "s", lo=0.0, lo_open=True)
 
 
 @dc.dataclass
-class OmegaDriverConfig:
-    """How the station reaches the omega.3: ``"sim"`` (the delta model) or ``"sdk"`` (the Force
-    Dimension SDK through the ``forcedimension-core`` bindings, extra ``hardware``)."""
+class SimOmega:
+    """The simulated omega.3 (the delta model of ``device``), ``hardware.omega``'s default."""
 
-    driver: str = "sim"
+
+@dc.dataclass
+class OmegaSdkDriver:
+    """The real omega.3 through the Force Dimension SDK (the ``forcedimension-core`` bindings,
+    extra ``hardware``; hardware/omega_sdk.py). Written ``omega: !OmegaSdkDriver {}``."""
+
     # The device's own frame D in the haptic base frame H (whose +z points down the drilling
     # axis): the omega.3 reports x toward the user, z up, so D is H turned half about x.
     rpy_HD: list[float] = _vec([math.pi, 0.0, 0.0], "rad", n=3)
 
 
 @dc.dataclass
-class GazeDriverConfig:
-    """Where the station's gaze comes from: ``"sim"`` (the simulated headset, or a replayed
-    recording) or ``"lcm"`` (``lcmt_gaze_sample`` messages from an app on the HoloLens 2)."""
+class GazeStream:
+    """How the safety supervisor watches the gaze samples (when w comes from them), simulated
+    or real."""
 
-    driver: str = "sim"
-    lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"
-    channel: str = "GAZE_SAMPLE"
     # A sample older than this is stale, s (gaze.status says how old): 6 samples at 30 Hz.
     timeout: float = _num(0.2, "s", lo=0.0, lo_open=True)
+
+
+@dc.dataclass
+class SimGaze(GazeStream):
+    """The simulated headset measuring the participant's eyes (``eye_tracker``), or the
+    recording ``gaze_replay`` names: ``hardware.gaze``'s default."""
+
+
+@dc.dataclass
+class LcmGazeDriver(GazeStream):
+    """The real headset's samples as ``lcmt_gaze_sample`` messages over LCM
+    (hardware/gaze_lcm.py). Written ``gaze: !LcmGazeDriver {...}``."""
+
+    lcm_url: str = "udpm://239.255.76.67:7667?ttl=0"
+    channel: str = "GAZE_SAMPLE"
 
 
 @dc.dataclass
@@ -668,27 +707,36 @@ class OperatorConfig:
 
 @dc.dataclass
 class HardwareConfig:
-    """Which devices are real. The arm, the bone and the F/T sensor are one world: ``ur5`` and
-    ``ft`` are both simulated or both real. The headset and the omega.3 can each be real with
-    the rest simulated."""
+    """Which devices are real: each device is its simulated config (the default) or a
+    driver's, chosen by a YAML tag (``ur5: !LcmUr5Driver {...}``), as Drake's hardware_sim
+    chooses its drivers. The arm, the bone and the F/T sensor are one world: ``ur5`` and ``ft``
+    are both simulated or both real. The headset and the omega.3 can each be real with the
+    rest simulated."""
 
-    ur5: Ur5DriverConfig = dc.field(default_factory=Ur5DriverConfig)
-    ft: FtDriverConfig = dc.field(default_factory=FtDriverConfig)
-    gaze: GazeDriverConfig = dc.field(default_factory=GazeDriverConfig)
-    omega: OmegaDriverConfig = dc.field(default_factory=OmegaDriverConfig)
+    ur5: SimUr5 | LcmUr5Driver = dc.field(default_factory=SimUr5)
+    ft: SimFt | NetFtDriver = dc.field(default_factory=SimFt)
+    gaze: SimGaze | LcmGazeDriver = dc.field(default_factory=SimGaze)
+    omega: SimOmega | OmegaSdkDriver = dc.field(default_factory=SimOmega)
     operator: OperatorConfig = dc.field(default_factory=OperatorConfig)
 
     def any_real(self) -> bool:
         """Whether any device is real (then the run is paced at real time and watched)."""
-        return any(d.driver != "sim" for d in (self.ur5, self.gaze, self.omega))
+        return not all(is_simulated(d) for d in (self.ur5, self.gaze, self.omega))
+
+
+SIMULATED_DEVICES = (SimUr5, SimFt, SimGaze, SimOmega)
+
+
+def is_simulated(device: Any) -> bool:
+    """Whether a ``hardware`` device config is the simulated one (not a driver's)."""
+    return isinstance(device, SIMULATED_DEVICES)
 
 
 # The URL schemes LCM has providers for (lcm's lcm.c: udpm, mpudpm, file, memq, tcpq).
 LCM_PROVIDERS = ("udpm", "mpudpm", "memq", "file", "tcpq")
-UR5_DRIVERS = ("sim", "lcm")
-FT_DRIVERS = ("sim", "netft")
-GAZE_DRIVERS = ("sim", "lcm")
-OMEGA_DRIVERS = ("sim", "sdk")
+# The spelling before the drivers were tagged (``driver: lcm``), and each one's tag.
+OLD_DRIVER_SPELLING = {("ur5", "lcm"): "LcmUr5Driver", ("ft", "netft"): "NetFtDriver",
+                       ("gaze", "lcm"): "LcmGazeDriver", ("omega", "sdk"): "OmegaSdkDriver"}
 
 
 SETTINGS = ("robot", "human", "shared", "schedule")
@@ -783,40 +831,31 @@ def validate(s: Scenario) -> Scenario:
     if s.setting not in SETTINGS:
         raise ScenarioError(f"setting = {s.setting!r}: must be one of {SETTINGS}")
     h = s.hardware
-    if h.ur5.driver not in UR5_DRIVERS:
-        raise ScenarioError(f"hardware.ur5.driver = {h.ur5.driver!r}: must be one of "
-                            f"{UR5_DRIVERS}")
-    for path, url in (("hardware.ur5.lcm_url", h.ur5.lcm_url),
-                      ("hardware.gaze.lcm_url", h.gaze.lcm_url),
-                      ("hardware.operator.lcm_url", h.operator.lcm_url)):
+    urls = [("hardware.operator.lcm_url", h.operator.lcm_url)]
+    urls += [("hardware.ur5.lcm_url", h.ur5.lcm_url)] if isinstance(h.ur5, LcmUr5Driver) else []
+    urls += ([("hardware.gaze.lcm_url", h.gaze.lcm_url)] if isinstance(h.gaze, LcmGazeDriver)
+             else [])
+    for path, url in urls:
         scheme = url.split("://", 1)[0] if "://" in url else ""
         if scheme not in LCM_PROVIDERS:
             raise ScenarioError(f"{path} = {url!r}: the scheme must be one of LCM's providers "
                                 f"{[p + '://' for p in LCM_PROVIDERS]} (e.g. "
                                 "udpm://239.255.76.67:7667?ttl=0)")
-    if h.ur5.command_stop_limit < 1:
+    if isinstance(h.ur5, LcmUr5Driver) and h.ur5.command_stop_limit < 1:
         raise ScenarioError(f"hardware.ur5.command_stop_limit = {h.ur5.command_stop_limit!r}: "
                             "must be >= 1 (drake-ur-driver's cycles without a command)")
     if s.emulator.control_mode not in UR_CONTROL_MODES:
         raise ScenarioError(f"emulator.control_mode = {s.emulator.control_mode!r}: must be one "
                             f"of {UR_CONTROL_MODES}")
-    if h.ft.driver not in FT_DRIVERS:
-        raise ScenarioError(f"hardware.ft.driver = {h.ft.driver!r}: must be one of {FT_DRIVERS}")
-    if h.gaze.driver not in GAZE_DRIVERS:
-        raise ScenarioError(f"hardware.gaze.driver = {h.gaze.driver!r}: must be one of "
-                            f"{GAZE_DRIVERS}")
-    if h.omega.driver not in OMEGA_DRIVERS:
-        raise ScenarioError(f"hardware.omega.driver = {h.omega.driver!r}: must be one of "
-                            f"{OMEGA_DRIVERS}")
-    if h.gaze.driver != "sim" and s.gaze_replay:
-        raise ScenarioError(f"hardware.gaze.driver = {h.gaze.driver!r} and gaze_replay = "
+    if not is_simulated(h.gaze) and s.gaze_replay:
+        raise ScenarioError(f"hardware.gaze = !{type(h.gaze).__name__} and gaze_replay = "
                             f"{s.gaze_replay!r}: the gaze comes from one of them, not both")
-    if (h.ur5.driver == "sim") != (h.ft.driver == "sim"):
+    if is_simulated(h.ur5) != is_simulated(h.ft):
         raise ScenarioError(
-            f"hardware.ur5.driver = {h.ur5.driver!r} with hardware.ft.driver = {h.ft.driver!r}: "
+            f"hardware.ur5 = !{type(h.ur5).__name__} with hardware.ft = !{type(h.ft).__name__}: "
             "the arm, the bone and the sensor are one world, simulated or real, so both are "
-            "'sim' or neither")
-    if not 0 < h.ft.port < 65536:
+            "simulated or neither (!LcmUr5Driver with !NetFtDriver)")
+    if isinstance(h.ft, NetFtDriver) and not 0 < h.ft.port < 65536:
         raise ScenarioError(f"hardware.ft.port = {h.ft.port!r}: must be in 1..65535")
     a = s.attention
     if a.alpha0 >= a.alpha1:
@@ -999,6 +1038,8 @@ def _check_value(value: Any, hint: Any, where: str, metadata=None) -> None:
         (item,) = typing.get_args(hint)
         for i, v in enumerate(value):
             _check_value(v, item, f"{where}[{i}]", metadata)
+    elif origin in (typing.Union, types.UnionType):
+        _check_device(value, typing.get_args(hint), where)
     elif hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ScenarioError(f"{where} = {value!r}: expected a number")
@@ -1015,6 +1056,57 @@ def _check_value(value: Any, hint: Any, where: str, metadata=None) -> None:
     elif hint is str:
         if not isinstance(value, str):
             raise ScenarioError(f"{where} = {value!r}: expected a string")
+
+
+def _check_device(value: Any, kinds: tuple[type, ...], where: str) -> None:
+    """A ``hardware`` device: a mapping tagged with one of ``kinds`` (its dataclass's name),
+    or untagged for the first (the simulated device)."""
+    names = {kind.__name__: kind for kind in kinds}
+    tags = ", ".join(f"!{name}" for name in names)
+    device = where.rsplit(".", 1)[-1]
+    if isinstance(value, TaggedMapping):
+        if value.tag not in names:
+            raise ScenarioError(f"{where}: !{value.tag} is not a kind of {device} (one of "
+                                f"{tags})")
+        _check_yaml_against_schema(dict(value), names[value.tag], where + ".")
+        return
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where} = {value!r}: expected a mapping tagged with one of {tags}")
+    if "driver" in value:
+        rest = {k: v for k, v in value.items() if k != "driver"}
+        tag = (kinds[0].__name__ if value["driver"] == "sim"
+               else OLD_DRIVER_SPELLING.get((device, value["driver"])))
+        fields = yaml.safe_dump(rest, default_flow_style=True, width=1e9).strip() if rest else "{}"
+        new = f"{device}: !{tag} {fields}" if tag else f"{device}: one of {tags}"
+        raise ScenarioError(f"{where}.driver = {value['driver']!r} is the old spelling: the "
+                            f"driver is chosen by a YAML tag now, write {new}")
+    extra = sorted(set(value) - {f.name for f in dc.fields(kinds[0])})
+    owner = next((kind for kind in kinds[1:]
+                  if set(extra) <= {f.name for f in dc.fields(kind)}), None)
+    if extra and owner is not None:
+        raise ScenarioError(
+            f"{where}: {extra} without a tag are fields of !{owner.__name__}, and an untagged "
+            f"{device} is !{kinds[0].__name__}: write {device}: !{owner.__name__} {{...}} (also "
+            "over a scenario file that already chose it)")
+    _check_yaml_against_schema(value, kinds[0], where + ".")
+
+
+def _check_kept_devices(raw: Any, before: Scenario, where: str) -> None:
+    """An untagged device in an override is the simulated kind: refused where the scenario it
+    overrides had chosen a driver (it would silently become simulated)."""
+    hardware = raw.get("hardware") if isinstance(raw, dict) else None
+    if not isinstance(hardware, dict):
+        return
+    for device, value in hardware.items():
+        current = getattr(before.hardware, device, None)
+        if (isinstance(value, dict) and not isinstance(value, TaggedMapping)
+                and current is not None and not isinstance(current, OperatorConfig)
+                and not is_simulated(current)):
+            kind = type(current).__name__
+            raise ScenarioError(
+                f"{where}: hardware.{device} without a tag is the simulated device, but the "
+                f"scenario it overrides has !{kind}: write {device}: !{kind} {{...}} to change "
+                f"the driver's fields")
 
 
 def _simulator_schema() -> type:
@@ -1037,6 +1129,14 @@ def _schema_for_check(schema: type) -> type:
     return dc.make_dataclass(schema.__name__, fields)
 
 
+class TaggedMapping(dict):
+    """A YAML mapping with a type tag (``!LcmUr5Driver {...}``), as the schema check reads it."""
+
+    def __init__(self, tag: str, items: dict):
+        super().__init__(items)
+        self.tag = tag
+
+
 class UniqueKeyLoader(yaml.SafeLoader):
     """PyYAML's safe loader, refusing a key given twice in one mapping (YAML 1.2 forbids it;
     PyYAML and Drake's reader keep the last silently, so a second ``haptic:`` would undo the
@@ -1054,6 +1154,17 @@ class UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
 
+def _construct_tagged(loader: UniqueKeyLoader, suffix: str, node: yaml.Node) -> TaggedMapping:
+    if not isinstance(node, yaml.MappingNode):
+        raise yaml.constructor.ConstructorError(
+            None, None, f"the tag !{suffix} must be on a mapping ({{}} for no fields)",
+            node.start_mark)
+    return TaggedMapping(suffix, loader.construct_mapping(node, deep=True))
+
+
+UniqueKeyLoader.add_multi_constructor("!", _construct_tagged)
+
+
 def _parse_yaml(text: str, where: str) -> Any:
     """YAML text as Python data; a syntax error or a key given twice is a ScenarioError naming
     ``where``, the line, the column and the problem."""
@@ -1064,6 +1175,19 @@ def _parse_yaml(text: str, where: str) -> Any:
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         problem = getattr(e, "problem", None) or str(e).splitlines()[0]
         raise ScenarioError(f"{where}: YAML syntax error{at}: {problem}") from None
+
+
+def scenario_names(filename: str | Path) -> list[str]:
+    """The names of the scenarios in a scenario file, sorted (ScenarioError if it cannot be
+    read or is not a mapping of names)."""
+    try:
+        path = find_file(filename, "scenario file")
+        raw = _parse_yaml(path.read_text(), str(filename)) or {}
+    except (MissingFileError, OSError) as e:
+        raise ScenarioError(str(e)) from None
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{filename}: expected a mapping of scenario names")
+    return sorted(raw)
 
 
 def load_scenario(filename: str | Path | None = None, scenario_name: str | None = None,
@@ -1079,7 +1203,7 @@ def load_scenario(filename: str | Path | None = None, scenario_name: str | None 
     check_schema = _schema_for_check(Scenario)
     scenario = Scenario()
     if filename is None and scenario_name is not None:
-        names = sorted(_parse_yaml(SCENARIOS.read_text(), str(SCENARIOS)))
+        names = scenario_names(SCENARIOS)
         raise ScenarioError(
             f"scenario name {scenario_name!r} needs a scenario file to look it up in, e.g. "
             f"--scenario_file diagrams/scenarios.yaml (shipped; names: {', '.join(names)})")
@@ -1105,6 +1229,7 @@ def load_scenario(filename: str | Path | None = None, scenario_name: str | None 
                                    child_name=scenario_name, defaults=scenario)
     raw_text = _parse_yaml(scenario_text, "scenario text") or {}
     _check_yaml_against_schema(raw_text, check_schema, "")
+    _check_kept_devices(raw_text, scenario, "scenario text")
     scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
     return validate(scenario)
 

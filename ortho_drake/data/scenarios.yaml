@@ -58,5 +58,5 @@ human_lumbar:
 emulated_hardware:
   setting: robot
   hardware:
-    ur5: {driver: lcm, lcm_url: "udpm://239.255.76.67:7667?ttl=0"}
-    ft: {driver: netft, address: 127.0.0.1, port: 49152}
+    ur5: !LcmUr5Driver {lcm_url: "udpm://239.255.76.67:7667?ttl=0"}
+    ft: !NetFtDriver {address: 127.0.0.1, port: 49152}

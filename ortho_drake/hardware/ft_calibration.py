@@ -30,7 +30,7 @@ import numpy as np
 import yaml
 from pydrake.math import RigidTransform
 
-from ortho_drake.config.scenario import FtDriverConfig
+from ortho_drake.config.scenario import NetFtDriver
 from ortho_drake.hardware.netft_rdt import (
     START_STREAMING,
     STOP,
@@ -109,7 +109,7 @@ class NetFtReader:
     """A plain RDT client of the Net F/T box (``hardware/netft_rdt.py`` has the protocol), for
     reading outside a trial: the mean wrench over a stretch of records."""
 
-    def __init__(self, config: FtDriverConfig):
+    def __init__(self, config: NetFtDriver):
         self.address = (config.address, config.port)
         self.scale = 1.0 / counts_per_unit(config)
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -42,7 +42,7 @@ import struct
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.config.scenario import FtDriverConfig
+from ortho_drake.config.scenario import NetFtDriver
 from ortho_drake.hardware.clock import Clock, WallClock
 
 HEADER = 0x1234
@@ -110,7 +110,7 @@ def request(command: int, count: int = 0) -> bytes:
     return REQUEST.pack(HEADER, command, count)
 
 
-def counts_per_unit(config: FtDriverConfig) -> np.ndarray:
+def counts_per_unit(config: NetFtDriver) -> np.ndarray:
     """The box's calibration per channel (fx fy fz tx ty tz): counts per N, per N*m."""
     return np.r_[np.full(3, config.counts_per_force), np.full(3, config.counts_per_torque)]
 
@@ -128,7 +128,7 @@ class NetFtReceiver(LeafSystem):
     """The ``ft`` device from a Net F/T box. State outputs ``wrench_S`` (6: N, N*m),
     ``saturated`` (1) and ``status`` (6, ``STATUS_FIELDS``); see the module docstring."""
 
-    def __init__(self, config: FtDriverConfig, period: float, clock: Clock | None = None):
+    def __init__(self, config: NetFtDriver, period: float, clock: Clock | None = None):
         super().__init__()
         self.config = config
         self.clock = clock or WallClock()
@@ -197,7 +197,7 @@ class NetFtServer(LeafSystem):
     while saturated, as the box reports it), with a software bias subtracted if one was asked
     for."""
 
-    def __init__(self, config: FtDriverConfig, period: float):
+    def __init__(self, config: NetFtDriver, period: float):
         super().__init__()
         self._scale = counts_per_unit(config)
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -28,7 +28,7 @@ import numpy as np
 from pydrake.math import RollPitchYaw
 from pydrake.systems.framework import LeafSystem
 
-from ortho_drake.config.scenario import DeviceConfig, OmegaDriverConfig
+from ortho_drake.config.scenario import DeviceConfig, OmegaSdkDriver
 from ortho_drake.robot.delta_kinematics import DeltaMechanism, limit_force, step
 
 INSTALL = ("pip install 'ortho-drake[hardware]' (the forcedimension-core bindings) and install "
@@ -54,7 +54,7 @@ def load_sdk():
         import forcedimension_core.dhd as dhd
     except (ImportError, OSError) as e:
         raise HardwareUnavailableError(
-            f"hardware.omega.driver = 'sdk': the Force Dimension SDK cannot be loaded "
+            f"hardware.omega = !OmegaSdkDriver: the Force Dimension SDK cannot be loaded "
             f"({e}); {INSTALL}") from None
     return dhd, constants
 
@@ -69,7 +69,7 @@ class ForceDimensionDevice:
     def open(self) -> None:
         self.id = self._dhd.open()
         if self.id < 0:
-            raise HardwareUnavailableError(f"hardware.omega.driver = 'sdk': no device opened "
+            raise HardwareUnavailableError(f"hardware.omega = !OmegaSdkDriver: no device opened "
                                            f"({self._dhd.errorGetLastStr()})")
         self._dhd.enableForce(True, self.id)
 
@@ -122,7 +122,7 @@ class OmegaDriver(LeafSystem):
     ``theta`` (3, NaN: not read from the device) and ``force_saturated`` (1)."""
 
     def __init__(self, device: HapticDevice, device_config: DeviceConfig,
-                 config: OmegaDriverConfig):
+                 config: OmegaSdkDriver):
         super().__init__()
         self.device = device
         self.max_force = device_config.max_force

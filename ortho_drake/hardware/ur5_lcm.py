@@ -1,5 +1,5 @@
 """The UR5 over LCM, wire-compatible with drake-ur-driver (the station's ``ur5`` device with
-``hardware.ur5.driver: lcm``; the emulator's side is ``hardware/ur5_emulator.py``).
+``hardware.ur5: !LcmUr5Driver``; the emulator's side is ``hardware/ur5_emulator.py``).
 
 drake-ur-driver's rules (``drake-ur-driver/ur_driver.cc``), which everything here follows:
 
@@ -44,7 +44,6 @@ and v are NaN (the controller's servo then holds the arm).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -52,7 +51,7 @@ from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem, Out
 from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import PassThrough
 
-from ortho_drake.config.scenario import Ur5DriverConfig
+from ortho_drake.config.scenario import LcmUr5Driver
 from ortho_drake.hardware.clock import Clock, WallClock, utime
 from ortho_drake.hardware.lcmtypes.drake_ur_driver import lcmt_ur_command, lcmt_ur_status
 from ortho_drake.hardware.raw_lcm import DECODE_ERRORS, RawLcmMessage, add_raw_receiver
@@ -230,20 +229,11 @@ class Ur5CommandSender(LeafSystem):
         output.set_value(self.command(self.clock.now(context), self._v.Eval(context)))
 
 
-@dataclass
-class Ur5LcmDriver:
-    """The driver's ports inside a builder."""
-
-    v_cmd: InputPort
-    q_measured: OutputPort
-    v_measured: OutputPort
-    status: OutputPort
-
-
-def add_ur5_lcm_driver(builder: DiagramBuilder, config: Ur5DriverConfig, lcm,
-                       period: float, clock: Clock | None = None) -> Ur5LcmDriver:
+def add_ur5_lcm_driver(builder: DiagramBuilder, config: LcmUr5Driver, lcm, period: float,
+                       clock: Clock | None = None) -> dict[str, InputPort | OutputPort]:
     """The UR5 behind drake-ur-driver's messages on ``lcm`` (a DrakeLcm the builder's Diagram
-    pumps with an LcmInterfaceSystem). Status polled every ``period``; the first status is
+    pumps with an LcmInterfaceSystem), as the station's ports ``ur5.v_cmd``, ``ur5.q_measured``,
+    ``ur5.v_measured`` and ``ur5.status``. Status polled every ``period``; the first status is
     waited for up to ``config.startup_timeout`` s (wall time) when the run initializes.
     Messages are stamped and aged on ``clock`` (default the wall clock)."""
     clock = clock or WallClock()
@@ -259,5 +249,7 @@ def add_ur5_lcm_driver(builder: DiagramBuilder, config: Ur5DriverConfig, lcm,
     publisher = builder.AddNamedSystem("ur5_command_publisher", LcmPublisherSystem.Make(
         config.command_channel, lcmt_ur_command, lcm, publish_period=config.command_period))
     builder.Connect(sender.get_output_port(), publisher.get_input_port())
-    return Ur5LcmDriver(v_cmd.get_input_port(), receiver.GetOutputPort("q_measured"),
-                        receiver.GetOutputPort("v_measured"), receiver.GetOutputPort("status"))
+    return {"ur5.v_cmd": v_cmd.get_input_port(),
+            "ur5.q_measured": receiver.GetOutputPort("q_measured"),
+            "ur5.v_measured": receiver.GetOutputPort("v_measured"),
+            "ur5.status": receiver.GetOutputPort("status")}
