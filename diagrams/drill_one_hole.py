@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> dict:
     station = trial.subsystem("station")
     depth = station.GetOutputPort("truth.depth")
 
-    handle = station.GetOutputPort("omega.x_T")
+    handle = station.GetOutputPort("omega.x_Th")
 
     def now(port) -> np.ndarray:
         return np.asarray(port.Eval(station.GetMyContextFromRoot(context)), float)

@@ -45,20 +45,20 @@ def run_device_loop(scenario: Scenario, w: float, f_ext, f_sensor, duration: flo
     builder = DiagramBuilder()
     plant = builder.AddSystem(HapticPlant(scenario.device))
     ctrl = builder.AddSystem(SharedImpedanceController(scenario.haptic))
-    for name in ("x_T", "xdot_T"):
+    for name in ("x_Th", "xdot_Th"):
         builder.Connect(plant.GetOutputPort(name), ctrl.GetInputPort(name))
-    builder.Connect(ctrl.GetOutputPort("f_cmd_T"), plant.GetInputPort("f_cmd_T"))
+    builder.Connect(ctrl.GetOutputPort("f_cmd_Th"), plant.GetInputPort("f_cmd_Th"))
     for port, value in ((ctrl.GetInputPort("w"), [w]),
                         (ctrl.GetInputPort("f_sensor_T"), f_sensor),
-                        (plant.GetInputPort("f_ext_T"), f_ext)):
+                        (plant.GetInputPort("f_ext_Th"), f_ext)):
         src = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
         builder.Connect(src.get_output_port(), port)
     sinks = {}
-    for name in ("x_T", "xdot_T"):
+    for name in ("x_Th", "xdot_Th"):
         sinks[name] = builder.AddSystem(VectorLogSink(3, log_period))
         builder.Connect(plant.GetOutputPort(name), sinks[name].get_input_port())
-    sinks["f_cmd_T"] = builder.AddSystem(VectorLogSink(3, log_period))
-    builder.Connect(ctrl.GetOutputPort("f_cmd_T"), sinks["f_cmd_T"].get_input_port())
+    sinks["f_cmd_Th"] = builder.AddSystem(VectorLogSink(3, log_period))
+    builder.Connect(ctrl.GetOutputPort("f_cmd_Th"), sinks["f_cmd_Th"].get_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     diagram.SetRandomContext(simulator.get_mutable_context(), RandomGenerator(scenario.seed))
@@ -97,10 +97,10 @@ def supervisor_alone(scenario: Scenario | None = None, hardware=None, watch_gaze
         supervisor.GetInputPort(name).FixValue(ctx, np.asarray(value, dtype=float))
 
     healthy = {"ur5.q_measured": geometry.q0, "gaze.sample": np.r_[0.0, 1.0, np.zeros(13)],
-               "w": [1.0], "v_cmd": np.full(6, 0.1), "f_cmd_T": [0.0, 0.0, 1.0], **FRESH}
+               "w": [1.0], "v_cmd": np.full(6, 0.1), "f_cmd_Th": [0.0, 0.0, 1.0], **FRESH}
     for name, size in INPUTS:
         fix(name, healthy.get(name, np.zeros(size)))
-    for name in ("w", "v_cmd", "f_cmd_T"):
+    for name in ("w", "v_cmd", "f_cmd_Th"):
         fix(name, healthy[name])
     return supervisor, sim, ctx, fix
 
@@ -118,8 +118,8 @@ class Gates:
                             release_time)
         self.simulator = _Simulator(self.system)
         self.context = self.simulator.get_mutable_context()
-        self.values = {"x_T": np.zeros(3), "xdot_T": np.zeros(3), "w": [1.0],
-                       "v_cmd": np.zeros(6), "f_cmd_T": np.zeros(3), "mode": [0.0],
+        self.values = {"x_Th": np.zeros(3), "xdot_Th": np.zeros(3), "w": [1.0],
+                       "v_cmd": np.zeros(6), "f_cmd_Th": np.zeros(3), "mode": [0.0],
                        "z_target_T": [1.0], "z_wall_T": [1.0]}
         self.layout = GATE_INPUTS
 

@@ -70,7 +70,7 @@ def test_controller_alone_on_plain_sources_computes_eqs_3_4_and_9(setting, w):
     diagram = controller.diagram
     assert "MultibodyPlant" not in _type_names(diagram)  # no simulated world inside
     inputs = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
-    assert inputs == {"omega.x_T", "omega.xdot_T", "ur5.q_measured", "ft.wrench_S",
+    assert inputs == {"omega.x_Th", "omega.xdot_Th", "ur5.q_measured", "ft.wrench_S",
                       "ft.saturated", "ur5.status", "ft.status", "operator.reset"}
 
     # What the devices would report: the handle 3 mm down and 1 mm aside, moving; the arm at
@@ -86,7 +86,7 @@ def test_controller_alone_on_plain_sources_computes_eqs_3_4_and_9(setting, w):
 
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
-    for name, value in (("omega.x_T", x), ("omega.xdot_T", xdot), ("ur5.q_measured", q),
+    for name, value in (("omega.x_Th", x), ("omega.xdot_Th", xdot), ("ur5.q_measured", q),
                         ("ft.wrench_S", wrench_S), ("ft.saturated", [0.0]),
                         ("operator.reset", [0.0]), *FRESH.items()):
         if diagram.HasInputPort(name):
@@ -106,8 +106,8 @@ def test_controller_alone_on_plain_sources_computes_eqs_3_4_and_9(setting, w):
     f_fdbk = (1.0 - 0.5 * w) * f_bone_T
     f_add = np.array([0.0, 0.0, -w * f_fdbk[2]])
     expected = K * (x_d - x) - np.asarray(h.D) * xdot + f_fdbk + f_add
-    np.testing.assert_allclose(out("omega.f_cmd_T"), expected, atol=1e-9)
-    np.testing.assert_allclose(out("f_add_T"), f_add, atol=1e-12)
+    np.testing.assert_allclose(out("omega.f_cmd_Th"), expected, atol=1e-9)
+    np.testing.assert_allclose(out("f_add_Th"), f_add, atol=1e-12)
     assert out("w")[0] == w and out("fault")[0] == 0.0
     # Eq. 3: the drill-tip target; eq. 4: J(q) u = [K_R e_R; K_p (p_d - p)], e_R = 0 here (the
     # target keeps the initial rotation).
@@ -123,7 +123,7 @@ def test_the_shared_controller_reads_the_headset_and_nothing_else_new():
     s = load_scenario(scenario_text="{setting: shared}")
     diagram = make_controller(s).diagram
     inputs = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
-    assert inputs == {"omega.x_T", "omega.xdot_T", "ur5.q_measured", "ft.wrench_S",
+    assert inputs == {"omega.x_Th", "omega.xdot_Th", "ur5.q_measured", "ft.wrench_S",
                       "ft.saturated", "ur5.status", "ft.status", "operator.reset",
                       "gaze.sample", "gaze.status"}
     assert {"AttentionPipeline", "GazeRayCaster", "FixationSegmenter",
@@ -167,7 +167,7 @@ def test_station_holds_no_controller_and_controller_no_device_or_truth():
                 if "." in controller.get_output_port(i).get_name()}
     assert commands == set(DEVICE_COMMANDS) and commands <= station_in
     # Simulation-only ports are the participant's and the truth's, nothing else.
-    assert {n for n in station_in if n not in DEVICE_COMMANDS} == {"participant.f_hand_T",
+    assert {n for n in station_in if n not in DEVICE_COMMANDS} == {"participant.f_hand_Th",
                                                                      "participant.eye"}
     assert {n.split(".")[0] for n in station_out} == {"omega", "ur5", "ft", "gaze", "truth",
                                                        "operator"}
@@ -182,20 +182,20 @@ def test_station_on_its_own_speaks_the_device_contract():
              if diagram.get_output_port(i).get_name() not in ("truth.body_poses",
                                                                "truth.query_object")}
     assert {k: v for k, v in sizes.items() if not k.startswith("truth.")} == {
-        "omega.x_T": 3, "omega.xdot_T": 3, "omega.theta": 3, "omega.force_saturated": 1,
+        "omega.x_Th": 3, "omega.xdot_Th": 3, "omega.theta": 3, "omega.force_saturated": 1,
         "ur5.q_measured": 6, "ur5.v_measured": 6, "ft.wrench_S": 6, "ft.saturated": 1,
         "gaze.sample": 15, "ur5.status": 5, "ft.status": 6, "gaze.status": 3,
         "operator.reset": 1}
     # At rest at the entry pose: the arm where the geometry put it, the handle at home, and
     # the sensor carrying the tool's weight.
     context = diagram.CreateDefaultContext()
-    diagram.GetInputPort("omega.f_cmd_T").FixValue(context, np.zeros(3))
+    diagram.GetInputPort("omega.f_cmd_Th").FixValue(context, np.zeros(3))
     diagram.GetInputPort("ur5.v_cmd").FixValue(context, np.zeros(6))
-    diagram.GetInputPort("participant.f_hand_T").FixValue(context, np.zeros(3))
+    diagram.GetInputPort("participant.f_hand_Th").FixValue(context, np.zeros(3))
     diagram.GetInputPort("participant.eye").FixValue(context, np.r_[-1.0, np.zeros(11)])
     np.testing.assert_array_equal(diagram.GetOutputPort("ur5.q_measured").Eval(context),
                                   station.geometry.q0)
-    np.testing.assert_allclose(diagram.GetOutputPort("omega.x_T").Eval(context), np.zeros(3),
+    np.testing.assert_allclose(diagram.GetOutputPort("omega.x_Th").Eval(context), np.zeros(3),
                                atol=1e-12)
     force = np.linalg.norm(diagram.GetOutputPort("ft.wrench_S").Eval(context)[:3])
     assert force == pytest.approx(9.81 * ur5_model().tool_mass, abs=0.2)  # plus sensor noise
@@ -205,14 +205,14 @@ def test_participant_ports_and_no_hand():
     s = load_scenario(scenario_text="{hand: {present: false}}")
     diagram = make_participant(s)
     names = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
-    assert names == {"omega.x_T", "truth.depth", "f_push_T"}
+    assert names == {"omega.x_Th", "truth.depth", "f_push_Th"}
     assert "SurgeonHand" not in _type_names(diagram)
     context = diagram.CreateDefaultContext()
-    for name, value in (("omega.x_T", np.zeros(3)), ("truth.depth", [0.0]),
-                        ("f_push_T", [1.0, -2.0, 3.0])):
+    for name, value in (("omega.x_Th", np.zeros(3)), ("truth.depth", [0.0]),
+                        ("f_push_Th", [1.0, -2.0, 3.0])):
         diagram.GetInputPort(name).FixValue(context, value)
     # Nobody holds the handle: the force on it is the push alone.
-    np.testing.assert_array_equal(diagram.GetOutputPort("participant.f_hand_T").Eval(context),
+    np.testing.assert_array_equal(diagram.GetOutputPort("participant.f_hand_Th").Eval(context),
                                   [1.0, -2.0, 3.0])
 
 

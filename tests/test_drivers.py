@@ -391,7 +391,7 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     sctx = station.GetMyContextFromRoot(ctx)
-    station.GetInputPort("participant.f_hand_T").FixValue(sctx, np.zeros(3))
+    station.GetInputPort("participant.f_hand_Th").FixValue(sctx, np.zeros(3))
     eye = np.zeros(EYE_STATE_SIZE)
     eye[0], eye[5], eye[11] = -1.0, 1.0, 1.0  # no sample yet: the headset's placeholder
     station.GetInputPort("participant.eye").FixValue(sctx, eye)
@@ -547,11 +547,11 @@ def test_omega_driver_on_the_delta_model_moves_as_the_simulated_device():
                          ("model", HapticPlant(s.device))):
         sim = Simulator(system)
         ctx = sim.get_mutable_context()
-        system.GetInputPort("f_cmd_T").FixValue(ctx, command)
+        system.GetInputPort("f_cmd_Th").FixValue(ctx, command)
         if name == "model":
-            system.GetInputPort("f_ext_T").FixValue(ctx, np.zeros(3))
+            system.GetInputPort("f_ext_Th").FixValue(ctx, np.zeros(3))
         sim.AdvanceTo(0.2)
-        runs[name] = [system.GetOutputPort(p).Eval(ctx).copy() for p in ("x_T", "xdot_T")]
+        runs[name] = [system.GetOutputPort(p).Eval(ctx).copy() for p in ("x_Th", "xdot_Th")]
     # Both stepped 201 times under the same force: the same handle state, frames undone.
     for driven, modelled in zip(runs["driver"], runs["model"], strict=True):
         np.testing.assert_allclose(driven, modelled, atol=1e-12)
@@ -609,8 +609,8 @@ def test_handle_gate_passes_the_command_until_safe_then_holds_where_the_handle_w
     f = np.array([0.1, -0.2, 0.3])
 
     def run(x, xdot, safe, until, z_wall=1.0):
-        return gate(until, f_cmd_T=f, x_T=x, xdot_T=xdot, mode=[3.0 * safe],
-                    z_wall_T=[z_wall])["f_cmd_T"]
+        return gate(until, f_cmd_Th=f, x_Th=x, xdot_Th=xdot, mode=[3.0 * safe],
+                    z_wall_T=[z_wall])["f_cmd_Th"]
 
     np.testing.assert_array_equal(run([0.0, 0.0, 0.01], [0, 0, 0.001], 0.0, 0.01), f)
     # Safe: the handle is pulled back to where it was (z = 10 mm), damped.
@@ -766,11 +766,11 @@ def test_a_console_reset_clears_the_latch_whatever_millisecond_it_arrives(period
     controller = builder.AddNamedSystem("controller", make_controller(s).diagram)
     connect_by_name(builder, station, controller)
     connect_by_name(builder, controller, station)
-    builder.ExportInput(station.GetInputPort("participant.f_hand_T"), "f_hand_T")
+    builder.ExportInput(station.GetInputPort("participant.f_hand_Th"), "f_hand_Th")
     diagram = builder.Build()
     sim = Simulator(diagram)
     root = sim.get_mutable_context()
-    diagram.GetInputPort("f_hand_T").FixValue(root, np.zeros(3))
+    diagram.GetInputPort("f_hand_Th").FixValue(root, np.zeros(3))
     law = controller.GetSubsystemByName("safety").GetSubsystemByName("law")
     law_context = law.GetMyMutableContextFromRoot(root)
     controller_context = controller.GetMyContextFromRoot(root)

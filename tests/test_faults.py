@@ -21,7 +21,7 @@ from ortho_drake.systems.controller.safety import FRESH, REASONS
 
 SAMPLE = np.r_[1.0, 1.0, 0.0, 0.0, 1.5, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
 HEALTHY = {"gaze.sample": SAMPLE, "ft.wrench_S": np.array([0.1, 0.2, -3.0, 0.0, 0.0, 0.0]),
-           "ur5.v_cmd": np.full(6, 0.01), "participant.f_hand_T": np.array([0.0, 0.0, 4.0]),
+           "ur5.v_cmd": np.full(6, 0.01), "participant.f_hand_Th": np.array([0.0, 0.0, 4.0]),
            **{k: np.array(v) for k, v in FRESH.items()}}
 
 

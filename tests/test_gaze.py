@@ -62,7 +62,7 @@ def test_default_scene_labels_and_size():
     assert scene.cast(eye, [0.0, 0.0, 1.0]) == (None, NONE)  # up: no ceiling in the mesh
     # The AR drill moves with the handle.
     target = scene.X_RTh @ np.array([0.0, 0.0, -0.1])
-    moved = scene.cast(eye, target - eye, x_T=np.array([0.05, 0.0, 0.0]))[1]
+    moved = scene.cast(eye, target - eye, x_Th=np.array([0.05, 0.0, 0.0]))[1]
     assert moved != label_id("drill")
 
 
@@ -75,9 +75,9 @@ def test_many_rays_in_one_call_hit_what_each_ray_cast_alone_hits():
     targets = np.vstack([scene.X_RTh @ np.array([0.0, 0.0, -0.1]),
                          scene.X_RTh @ np.array([0.0, 0.0, 0.05]),
                          rng.uniform([-2, -1, -0.5], [2, 3, 3], (300, 3))])
-    x_T = np.array([0.004, -0.002, 0.01])
-    labels = scene.labels_hit(eye, targets - eye, x_T)
-    alone = [scene.cast(eye, target - eye, x_T)[1] for target in targets]
+    x_Th = np.array([0.004, -0.002, 0.01])
+    labels = scene.labels_hit(eye, targets - eye, x_Th)
+    alone = [scene.cast(eye, target - eye, x_Th)[1] for target in targets]
     np.testing.assert_array_equal(labels, alone)
     assert {label_id("drill"), label_id("vertebra"), NONE} <= set(labels.tolist())
     caster = scene._static
@@ -101,7 +101,7 @@ def test_a_fixation_target_is_drawn_as_if_candidates_were_cast_one_by_one():
         eye, want = b.eye(t), label_id(label)
         point = b._candidate(label)
         for _ in range(20):
-            hit, hit_label = b.scene.cast(eye, point - eye, b.x_T)
+            hit, hit_label = b.scene.cast(eye, point - eye, b.x_Th)
             if hit is not None and hit_label == want:
                 return hit
             point = b._candidate(label)
@@ -151,7 +151,7 @@ def test_ray_caster_casts_each_sample_once_where_the_drill_was_and_keeps_blinks_
     simulator = Simulator(caster)
     ctx = simulator.get_mutable_context()
     assert caster.GetOutputPort("gaze").Eval(ctx)[0] == -np.inf  # no sample yet
-    caster.GetInputPort("x_T").FixValue(ctx, np.zeros(3))
+    caster.GetInputPort("x_Th").FixValue(ctx, np.zeros(3))
     eye = np.array(s.scene.p_R_eye)
     at_drill = scene.X_RTh @ np.array([0.0, 0.0, -0.1]) - eye  # the AR drill at home
     sample = make_sample(0.5, True, eye, RotationMatrix(), np.zeros(3), at_drill)
@@ -160,7 +160,7 @@ def test_ray_caster_casts_each_sample_once_where_the_drill_was_and_keeps_blinks_
     out = caster.GetOutputPort("gaze").Eval(ctx).copy()
     assert out[0] == 0.5 and out[1] == 1.0 and LABELS[int(out[2])] == "drill"
     # The handle moves the AR drill away: the sample already cast keeps its result ...
-    caster.GetInputPort("x_T").FixValue(ctx, np.array([0.05, 0.0, 0.0]))
+    caster.GetInputPort("x_Th").FixValue(ctx, np.array([0.05, 0.0, 0.0]))
     simulator.AdvanceTo(0.02)
     np.testing.assert_array_equal(caster.GetOutputPort("gaze").Eval(ctx), out)
     # ... and the next sample along the same ray is cast with the drill where it is now.

@@ -21,7 +21,7 @@ def test_same_scenario_and_seed_give_identical_logs():
         np.testing.assert_array_equal(a[key], b[key])
     s.seed = 1  # the tremor is the random part: another seed, another tremor
     c = simulate_demo(build_haptic_demo(s), s, 3.0)
-    assert not np.array_equal(a["f_hand_T"], c["f_hand_T"])
+    assert not np.array_equal(a["f_hand_Th"], c["f_hand_Th"])
 
 
 def test_w_schedule_switches_the_controller():
@@ -30,7 +30,7 @@ def test_w_schedule_switches_the_controller():
     t, w = logs["t"], logs["w"][:, 0]
     assert np.all(w[t < 1.5] == 1.0) and np.all(w[t >= 1.5] == 0.0)
     # At w = 1 the controller adds the drilling force, at w = 0 it does not.
-    assert np.all(logs["f_add_T"][t >= 1.6, 2] == 0.0)
+    assert np.all(logs["f_add_Th"][t >= 1.6, 2] == 0.0)
 
 
 def test_cli_simulate_writes_logs_and_summary(tmp_path, capsys):

@@ -103,18 +103,18 @@ def _plant_sim(config, x0=None, f_cmd=(0, 0, 0), f_ext=(0, 0, 0)):
     plant = HapticPlant(config, x0)
     sim = Simulator(plant)
     ctx = sim.get_mutable_context()
-    plant.GetInputPort("f_cmd_T").FixValue(ctx, np.array(f_cmd, dtype=float))
-    plant.GetInputPort("f_ext_T").FixValue(ctx, np.array(f_ext, dtype=float))
+    plant.GetInputPort("f_cmd_Th").FixValue(ctx, np.array(f_cmd, dtype=float))
+    plant.GetInputPort("f_ext_Th").FixValue(ctx, np.array(f_ext, dtype=float))
     return plant, sim, ctx
 
 
 def test_gravity_compensated_handle_stays_put_for_10_s():
     plant, sim, ctx = _plant_sim(DeviceConfig(), x0=[0.02, -0.01, 0.03])
-    x0 = plant.GetOutputPort("x_T").Eval(ctx).copy()
+    x0 = plant.GetOutputPort("x_Th").Eval(ctx).copy()
     drift = 0.0
     for t in np.arange(0.5, 10.01, 0.5):
         sim.AdvanceTo(t)
-        drift = max(drift, np.linalg.norm(plant.GetOutputPort("x_T").Eval(ctx) - x0))
+        drift = max(drift, np.linalg.norm(plant.GetOutputPort("x_Th").Eval(ctx) - x0))
     assert drift < 1e-4
 
 
@@ -122,7 +122,7 @@ def test_without_gravity_compensation_the_handle_falls():
     config = DeviceConfig(gravity_compensation=False)
     plant, sim, ctx = _plant_sim(config)
     sim.AdvanceTo(0.1)
-    assert plant.GetOutputPort("x_T").Eval(ctx)[2] > 0.01  # +z is down
+    assert plant.GetOutputPort("x_Th").Eval(ctx)[2] > 0.01  # +z is down
 
 
 def test_work_equals_kinetic_energy_without_losses():
@@ -130,13 +130,13 @@ def test_work_equals_kinetic_energy_without_losses():
     config = DeviceConfig(gravity=0.0, joint_damping=0.0, time_step=0.0002)
     F = np.array([0.5, -0.3, 1.0])
     plant, sim, ctx = _plant_sim(config, f_cmd=F)
-    x0 = plant.GetOutputPort("x_T").Eval(ctx).copy()
+    x0 = plant.GetOutputPort("x_Th").Eval(ctx).copy()
     sim.AdvanceTo(0.05)
     theta = plant.GetOutputPort("theta").Eval(ctx)
     thetadot = plant.GetOutputPort("thetadot").Eval(ctx)
     M = np.array(plant.mech.mass_matrix(plant.mech.jacobian(theta)))
     kinetic = 0.5 * thetadot @ M @ thetadot
-    work = F @ (plant.GetOutputPort("x_T").Eval(ctx) - x0)
+    work = F @ (plant.GetOutputPort("x_Th").Eval(ctx) - x0)
     assert kinetic == pytest.approx(work, rel=0.02)
 
 
@@ -152,7 +152,7 @@ def test_force_ceiling_scales_the_command_and_flags_it():
     for fz in (20.0, 12.0):
         plant, sim, ctx = _plant_sim(config, f_cmd=(0, 0, fz))
         sim.AdvanceTo(0.02)
-        finals.append(plant.GetOutputPort("x_T").Eval(ctx)[2])
+        finals.append(plant.GetOutputPort("x_Th").Eval(ctx)[2])
         flag = plant.GetOutputPort("force_saturated").Eval(ctx)[0]
         assert flag == (1.0 if fz > 12.0 else 0.0)
     assert finals[0] == pytest.approx(finals[1], rel=1e-12)

@@ -146,7 +146,7 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
         t, age = npz["t"], npz["ur5_status"][:, 0]
         safe = (npz["safety_mode"][:, 0] == 3.0).astype(float)
         reasons, v_cmd = npz["safety_reasons"], npz["v_cmd"]
-        x_T = npz["x_T"]
+        x_Th = npz["x_Th"]
     moving = np.max(np.abs(v_cmd), axis=1) > 0.0
     assert moving[: np.argmax(safe > 0.5)].any()  # it drove before the streams went silent
     limit, status_period = 0.1, 0.008
@@ -160,7 +160,7 @@ def test_killing_the_emulator_stops_the_arm_until_the_operator_resets(tmp_path):
     assert np.all(safe[after] == 1.0)
     # The handle is held where it was: the simulated hand, now at w = 0, pushes on, and the
     # hold spring (5000 N/m) lets it yield no more than the device's 12 N allow, 2.4 mm.
-    assert np.max(np.linalg.norm(x_T[after] - x_T[after][0], axis=1)) < 12.0 / 5000.0
+    assert np.max(np.linalg.norm(x_Th[after] - x_Th[after][0], axis=1)) < 12.0 / 5000.0
     fired = {name for name, on in zip(REASONS, reasons[stale[0] + 2], strict=True)
              if on and name not in LIMITING}
     assert fired == {"ur5_stale", "ft_stale"}  # the arm's and the sensor's

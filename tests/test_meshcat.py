@@ -49,14 +49,14 @@ def test_scene_in_meshcat_follows_the_simulation(meshcat):
         assert meshcat.HasPath(path), path
     station = trial.subsystem("station")
     station_context = station.GetMyContextFromRoot(context)
-    x_T = station.GetOutputPort("omega.x_T").Eval(station_context)
+    x_Th = station.GetOutputPort("omega.x_Th").Eval(station_context)
     front = station.GetOutputPort("truth.front").Eval(station_context)[0]
-    assert x_T[2] > 5e-4 and front > 2e-5  # the handle and the drill have moved
+    assert x_Th[2] > 5e-4 and front > 2e-5  # the handle and the drill have moved
     # The AR drill and the handle are drawn where the handle is, in the room frame R: the
-    # registered AR scene's origin moved by x_T (the task frame T_h has the axes of H).
+    # registered AR scene's origin moved by x_Th (the task frame T_h has the axes of H).
     X_RTh = trial.station.geometry.X_RTh
     expected = X_RTh.GetAsMatrix4().copy()
-    expected[:3, 3] = X_RTh @ x_T
+    expected[:3, 3] = X_RTh @ x_Th
     for path in ("/ortho/room/ar/drill", "/ortho/room/handle"):
         np.testing.assert_allclose(_packed_transform(meshcat, path), expected, atol=1e-12)
     # The hole is a unit cylinder scaled to the depth cut, centred half way down the plan.

@@ -79,7 +79,7 @@ class Kit:
         self.sim = Simulator(self.diagram)
         if not arm_only:
             root = self.sim.get_mutable_context()
-            self.station.GetInputPort("participant.f_hand_T").FixValue(
+            self.station.GetInputPort("participant.f_hand_Th").FixValue(
                 self.station.GetMyMutableContextFromRoot(root), np.zeros(3))
             # The driver is up before the trial starts (the station waits for its first
             # status when it initializes): its status at the start, sent once.

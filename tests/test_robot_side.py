@@ -60,7 +60,7 @@ def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
     eq3 = vertebra_pose(patient).GetAsMatrix4() @ np.diag([1, 1, 1, 3.0]) @ X_VT.GetAsMatrix4()
     rng = np.random.default_rng(3)
     for x in rng.uniform(-0.08, 0.08, size=(50, 3)):
-        amap.GetInputPort("x_T").FixValue(ctx, x)
+        amap.GetInputPort("x_Th").FixValue(ctx, x)
         h = eq3 @ np.r_[x, 1.0]
         np.testing.assert_allclose(amap.GetOutputPort("p_WD_des").Eval(ctx), h[:3] / h[3],
                                    rtol=0, atol=1e-15)

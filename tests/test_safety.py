@@ -90,7 +90,7 @@ def test_depth_limit_holds_a_hand_that_keeps_pushing(setting, push):
     # The wall: the handle pressed past k_scale * limit, but no farther than 12 N / wall
     # stiffness. (At w = 0 the rendered thrust of each bite still kicks the handle back.)
     z_wall = s.map.k_scale * limit
-    assert z_wall < logs["x_T"][:, 2].max() < z_wall + 12.0 / s.safety.wall_stiffness
+    assert z_wall < logs["x_Th"][:, 2].max() < z_wall + 12.0 / s.safety.wall_stiffness
     if setting == "robot":  # position-controlled: it reaches the limit and stays
         assert fired(logs, -1) == {"depth_limit"}
         end = logs["t"] > logs["t"][-1] - 1.0
@@ -173,7 +173,7 @@ def test_a_dropped_sensor_stream_gives_the_safe_state_until_reset():
     held = (t > t[k] + 0.01) & (t < 5.0)
     assert np.all(logs["safety_mode"][held, 0] == MODES.index("safe"))
     assert np.all(logs["v_cmd"][held] == 0.0) and np.all(logs["w"][held, 0] == 0.0)
-    assert np.ptp(logs["x_T"][held, 2]) < 12.0 / s.haptic.hold_stiffness
+    assert np.ptp(logs["x_Th"][held, 2]) < 12.0 / s.haptic.hold_stiffness
     depth = logs["depth"][:, 0]
     assert np.ptp(depth[held]) < 2e-5
     after = t > 5.05  # limited at most while the feed restarts softly, then normal
@@ -209,7 +209,7 @@ def test_a_non_finite_reading_gives_the_safe_state():
     after = logs["t"] > logs["t"][k] + 0.01
     assert np.all(logs["safety_mode"][after, 0] == MODES.index("safe"))
     assert np.all(logs["v_cmd"][after] == 0.0) and np.all(logs["w"][after, 0] == 0.0)
-    assert np.all(np.isfinite(logs["f_cmd_T"]))
+    assert np.all(np.isfinite(logs["f_cmd_Th"]))
 
 
 def test_after_a_safe_state_the_feed_restarts_softly():
@@ -287,13 +287,13 @@ def test_non_finite_input_gives_the_safe_state_and_a_reset_clears_it():
     sim.AdvanceTo(0.005)
     assert out("mode")[0] == 0.0 and out("w")[0] == 1.0
     np.testing.assert_array_equal(out("v_cmd"), np.full(6, 0.1))
-    np.testing.assert_array_equal(out("f_cmd_T"), [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(out("f_cmd_Th"), [0.0, 0.0, 1.0])
     fix("f_sensor_T", [0.0, 0.0, np.nan])  # a broken F/T reading
     sim.AdvanceTo(0.008)
     assert out("mode")[0] == MODES.index("safe") and out("reasons")[REASONS.index(
         "non_finite")] == 1.0
     assert out("w")[0] == 0.0 and not out("v_cmd").any()
-    hold = out("f_cmd_T")  # the hold spring, at the handle's place: no force
+    hold = out("f_cmd_Th")  # the hold spring, at the handle's place: no force
     np.testing.assert_allclose(hold, 0.0, atol=1e-12)
     fix("f_sensor_T", [0.0, 0.0, 0.0])
     sim.AdvanceTo(0.02)
@@ -303,10 +303,10 @@ def test_non_finite_input_gives_the_safe_state_and_a_reset_clears_it():
     fix("reset", [0.0])
     sim.AdvanceTo(0.025)
     assert out("mode")[0] == 0.0 and out("w")[0] == 1.0
-    fix("omega.x_T", [np.inf, 0.0, 0.0])  # the handle's position lost
+    fix("omega.x_Th", [np.inf, 0.0, 0.0])  # the handle's position lost
     sim.AdvanceTo(0.03)
     assert out("mode")[0] == MODES.index("safe")
-    np.testing.assert_array_equal(out("f_cmd_T"), [0.0, 0.0, 0.0])  # nothing to hold against
+    np.testing.assert_array_equal(out("f_cmd_Th"), [0.0, 0.0, 0.0])  # nothing to hold against
 
 
 def test_before_a_real_stream_starts_its_nan_values_are_not_a_fault():
@@ -323,13 +323,13 @@ def test_commands_and_targets_pass_unchanged_when_no_rule_fires():
     gate = Gates()
     v = np.array([0.1, -0.2, 0.3, 1e-9, -5.0, 2.0])
     x = np.array([0.001, -0.002, 0.05])
-    out = gate(v_cmd=v, x_T=x, w=[0.7], f_cmd_T=[1.0, 2.0, 3.0], z_target_T=[0.093])
+    out = gate(v_cmd=v, x_Th=x, w=[0.7], f_cmd_Th=[1.0, 2.0, 3.0], z_target_T=[0.093])
     np.testing.assert_array_equal(out["v_cmd"], v)
     np.testing.assert_array_equal(out["x_T_limited"], x)
-    assert out["w"][0] == 0.7 and out["f_cmd_T"].tolist() == [1.0, 2.0, 3.0]
-    out = gate(x_T=[0.001, -0.002, 0.1])  # past the target limit: z capped
+    assert out["w"][0] == 0.7 and out["f_cmd_Th"].tolist() == [1.0, 2.0, 3.0]
+    out = gate(x_Th=[0.001, -0.002, 0.1])  # past the target limit: z capped
     np.testing.assert_array_equal(out["x_T_limited"], [0.001, -0.002, 0.093])
-    out = gate(x_T=x, mode=[2.0])  # feed stopped: w cut, the arm still commanded
+    out = gate(x_Th=x, mode=[2.0])  # feed stopped: w cut, the arm still commanded
     assert out["w"][0] == 0.0 and np.array_equal(out["v_cmd"], v)
     out = gate(mode=[3.0])  # safe: the arm stopped too
     assert out["w"][0] == 0.0 and not out["v_cmd"].any()
@@ -356,8 +356,8 @@ def test_the_haptic_command_never_exceeds_the_devices_ceiling(w, x, xdot, f_sens
     gate = Gates(s.haptic.hold_stiffness, tuple(s.haptic.D), s.safety.wall_stiffness,
                  s.device.max_force, s.haptic.period)
     gate.context.SetDiscreteState(np.r_[np.array(x_hold) * 1e-3, share])
-    out = gate(f_cmd_T=f, x_T=x, xdot_T=xdot, mode=[3.0 * safe], z_wall_T=[z_limit],
-               w=[w])["f_cmd_T"]
+    out = gate(f_cmd_Th=f, x_Th=x, xdot_Th=xdot, mode=[3.0 * safe], z_wall_T=[z_limit],
+               w=[w])["f_cmd_Th"]
     assert np.all(np.isfinite(out))
     assert np.linalg.norm(out) <= s.device.max_force * (1 + 1e-12)
 
@@ -417,7 +417,7 @@ def test_the_supervisor_never_lets_the_commanded_depth_past_the_limit(x, thrust,
     p_T_tip = geometry.X_WT.inverse() @ tip_pose_jacobian(q)[1]
     assert p_T_tip[2] == pytest.approx(arm_depth, abs=1e-6)  # where the supervisor sees it
     x = np.array(x) * 1e-3
-    fix("omega.x_T", x)
+    fix("omega.x_Th", x)
     fix("f_sensor_T", [0.0, 0.0, -thrust])
     fix("reset", [reset])
     sim.AdvanceTo(steps * 0.001)

@@ -39,7 +39,7 @@ def test_w1_robot_drills_the_30_mm_hole_at_the_designed_speed_and_stops(robot_ho
     last = t > t[-1] - 1.0
     assert abs(slope(t[last], depth[last])) < 0.05 * design
     assert summary["impulse_Ns"] == 0.0
-    assert np.max(np.abs(logs["f_hand_T"])) == 0.0
+    assert np.max(np.abs(logs["f_hand_Th"])) == 0.0
 
 
 def test_thrust_rises_in_cortex_and_falls_in_cancellous_bone(robot_hole):
@@ -61,7 +61,7 @@ def test_thrust_rises_in_cortex_and_falls_in_cancellous_bone(robot_hole):
     f_z = logs["f_sensor_T"][cancellous, 2]
     assert np.mean(f_z) == pytest.approx(-np.mean(thrust[cancellous]), rel=0.02)
     # At w = 1 the additional drilling force cancels the axial feedback (0.5 f_s, filtered).
-    f_add = logs["f_add_T"][cancellous, 2]
+    f_add = logs["f_add_Th"][cancellous, 2]
     assert np.mean(f_add) == pytest.approx(0.5 * np.mean(thrust[cancellous]), rel=0.03)
 
 
@@ -79,11 +79,11 @@ def test_w0_attending_hand_drills_the_hole_and_carries_the_thrust():
     assert summary["depth_reached_m"] >= 0.03 - 1e-4
     t = logs["t"]
     dt = np.diff(t, append=t[-1])
-    impulse_z = np.sum(logs["f_hand_T"][:, 2] * dt)
+    impulse_z = np.sum(logs["f_hand_Th"][:, 2] * dt)
     thrust_impulse = np.sum(logs["thrust"][:, 0] * dt)
     assert summary["impulse_Ns"] > 0.0
     # The hand beats the thrust (fed back in full at w = 0) plus the device's damping.
-    damping = 50.0 * (logs["x_T"][-1, 2] - logs["x_T"][0, 2])
+    damping = 50.0 * (logs["x_Th"][-1, 2] - logs["x_Th"][0, 2])
     assert impulse_z == pytest.approx(thrust_impulse + damping, rel=0.05)
 
 

@@ -42,7 +42,7 @@ def test_metrics_on_known_signals():
     p = np.zeros((len(t), 3))
     p[:, 2] = 0.001 * t  # 1 mm/s along the axis
     logs = {"t": t, "attending": attending, "p_tip_T": p,
-            "f_hand_T": np.tile([0.0, 3.0, 4.0], (len(t), 1)), "completion_time": np.array([5.0]),
+            "f_hand_Th": np.tile([0.0, 3.0, 4.0], (len(t), 1)), "completion_time": np.array([5.0]),
             "lateral_offset": np.full((len(t), 1), 2e-4), "thrust": np.full((len(t), 1), 6.0)}
     m = trial_metrics(logs)
     assert m["distraction_displacement_m"] == pytest.approx(0.002 - 0.00001, rel=1e-3)

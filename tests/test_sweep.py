@@ -134,7 +134,7 @@ def test_a_sweep_runs_writes_a_tidy_table_and_resumes_when_extended(tmp_path, ca
     for r in rows:
         with np.load(out / r["log"]) as logs:
             drilling = (logs["t"] > 0.3) & (logs["t"] < float(r["completion_time_s"]))
-            v = np.median(logs["xdot_T"][drilling, 2])
+            v = np.median(logs["xdot_Th"][drilling, 2])
         assert v == pytest.approx(float(r["haptic.v_drill"]), rel=0.2)
     assert float(rows[1]["completion_time_s"]) < float(rows[0]["completion_time_s"])
     assert (out / "fig_sweep_haptic.v_drill.png").stat().st_size > 20_000

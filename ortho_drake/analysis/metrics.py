@@ -49,7 +49,7 @@ def trial_metrics(logs: dict[str, np.ndarray]) -> dict[str, float]:
     phase = distraction_window(logs)
     done = float(logs["completion_time"][0])
     out = {name: float("nan") for name in METRICS}
-    out["impulse_Ns"] = hand_impulse(t, logs["f_hand_T"], done if np.isfinite(done) else np.inf)
+    out["impulse_Ns"] = hand_impulse(t, logs["f_hand_Th"], done if np.isfinite(done) else np.inf)
     out["completion_time_s"] = done
     if "p_tip_T" not in logs:  # a real world: no ground truth
         return out
@@ -70,7 +70,7 @@ def trial_summary(logs: dict[str, np.ndarray]) -> dict[str, float]:
     summary = {"depth_reached_m": float(np.max(depth)),
                **trial_metrics(logs),
                "simulated_s": float(logs["t"][-1]),
-               "peak_handle_force_command_N": float(np.max(np.linalg.norm(logs["f_cmd_T"],
+               "peak_handle_force_command_N": float(np.max(np.linalg.norm(logs["f_cmd_Th"],
                                                                            axis=1)))}
     for name in ("realtime_rate", "overruns", "lag_p50_s", "lag_p99_s", "max_lag_s"):
         if name in logs:

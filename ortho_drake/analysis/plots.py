@@ -84,7 +84,7 @@ def overview_figure(logs: dict[str, np.ndarray], path: Path, title: str) -> plt.
     phase = distraction_window(logs)
     fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     a1.plot(t, smooth(logs["thrust"][:, 0], dt), color="k", label="drilling force")
-    a1.plot(t, smooth(logs["f_hand_T"][:, 2], dt), color="#3b75af", label="participant force")
+    a1.plot(t, smooth(logs["f_hand_Th"][:, 2], dt), color="#3b75af", label="participant force")
     a1.set_ylabel("force (N)")
     a2.plot(t, 1e3 * smooth(logs["depth"][:, 0], dt, deriv=1), color="k")
     a2.set_ylabel("drill velocity (mm/s)")

@@ -1,7 +1,7 @@
 """From gaze samples to the allocation weight: ray caster, segmenter, attention, weight.
 
 ``AttentionPipeline`` is a Diagram with inputs ``gaze_sample`` (15, from the headset, the
-simulated surgeon or a replay) and ``x_T`` (3, the handle, where the AR drill is), and outputs
+simulated surgeon or a replay) and ``x_Th`` (3, the handle, where the AR drill is), and outputs
 ``w`` (1), ``alpha`` (1, filtered), ``alpha_raw`` (1), ``gaze`` (9, the cast sample) and
 ``classified`` (4, the segmented sample).
 """
@@ -45,7 +45,7 @@ class AttentionPipeline(Diagram):
                         estimator.GetInputPort("classified"))
         builder.Connect(estimator.GetOutputPort("alpha"), weight.GetInputPort("alpha"))
         builder.ExportInput(caster.GetInputPort("gaze_sample"), "gaze_sample")
-        builder.ExportInput(caster.GetInputPort("x_T"), "x_T")
+        builder.ExportInput(caster.GetInputPort("x_Th"), "x_Th")
         builder.ExportOutput(weight.GetOutputPort("w"), "w")
         builder.ExportOutput(estimator.GetOutputPort("alpha"), "alpha")
         builder.ExportOutput(estimator.GetOutputPort("alpha_raw"), "alpha_raw")
@@ -69,7 +69,7 @@ def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None 
     scene = GazeScene(scenario.scene, task_geometry(scenario))
     pipeline = builder.AddNamedSystem("attention", AttentionPipeline(scenario, scene))
     home = builder.AddNamedSystem("handle_home", ConstantVectorSource(np.zeros(3)))
-    builder.Connect(home.get_output_port(), pipeline.GetInputPort("x_T"))
+    builder.Connect(home.get_output_port(), pipeline.GetInputPort("x_Th"))
     ports = {}
     if samples is None:
         schedule = builder.AddNamedSystem("distraction", DistractionSchedule(scenario.protocol))
@@ -77,7 +77,7 @@ def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None 
         builder.Connect(zero_depth.get_output_port(), schedule.GetInputPort("depth"))
         eyes = builder.AddNamedSystem("surgeon_gaze", SurgeonGaze(scenario, scene))
         builder.Connect(schedule.GetOutputPort("distracted"), eyes.GetInputPort("distracted"))
-        builder.Connect(home.get_output_port(), eyes.GetInputPort("x_T"))
+        builder.Connect(home.get_output_port(), eyes.GetInputPort("x_Th"))
         headset = builder.AddNamedSystem("gaze", EyeTracker(scenario.eye_tracker, scenario.seed))
         builder.Connect(eyes.GetOutputPort("eye"), headset.GetInputPort("eye"))
         sample_port = headset.GetOutputPort("sample")

@@ -16,13 +16,13 @@ device inputs only, so the same Diagram drives the simulated station or the hard
   it limits the handle position the affine map sees (the depth limit), gates w, the joint
   velocity and the handle force, and holds the safe state.
 
-Inputs (each the station output of the same name): ``omega.x_T``, ``omega.xdot_T``,
+Inputs (each the station output of the same name): ``omega.x_Th``, ``omega.xdot_Th``,
 ``ur5.q_measured``, ``ft.wrench_S``, ``ft.saturated``, the drivers' ``ur5.status`` and
 ``ft.status`` (a simulated device reports fresh ones), ``operator.reset`` (1, clears the
 supervisor's latched faults) and, when w comes from attention, ``gaze.sample`` and
 ``gaze.status``.
-Device commands (each the station input of the same name): ``omega.f_cmd_T``, ``ur5.v_cmd``.
-Status, for logs and displays: ``f_add_T`` (3, N, the additional drilling force inside the
+Device commands (each the station input of the same name): ``omega.f_cmd_Th``, ``ur5.v_cmd``.
+Status, for logs and displays: ``f_add_Th`` (3, N, the additional drilling force inside the
 command), ``fault`` (1, the haptic law's), ``velocity_limited`` (1), ``servo_fault`` (1, the
 servo's inputs not finite: the arm held), ``p_WD_des`` (3, m), ``depth_measured`` (1, m,
 the tip's depth along the plan from the measured joints), ``f_sensor_T`` (3, N),
@@ -55,7 +55,7 @@ from ortho_drake.systems.controller.safety import FRESH, SafetySupervisor
 from ortho_drake.systems.controller.shared_impedance import SharedImpedanceController
 from ortho_drake.systems.controller.ur5_servo import Ur5CartesianServo
 
-DEVICE_COMMANDS = ("omega.f_cmd_T", "ur5.v_cmd")
+DEVICE_COMMANDS = ("omega.f_cmd_Th", "ur5.v_cmd")
 
 
 @dataclass
@@ -99,20 +99,20 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     # The safety supervisor between the laws and the devices (systems/controller/safety.py).
     safety = builder.AddNamedSystem("safety", SafetySupervisor.for_scenario(
         scenario, geometry, watch_gaze=source.pipeline is not None))
-    builder.Connect(safety.GetOutputPort("x_T_limited"), amap.GetInputPort("x_T"))
+    builder.Connect(safety.GetOutputPort("x_T_limited"), amap.GetInputPort("x_Th"))
     builder.Connect(to_task.GetOutputPort("f_sensor_T"), safety.GetInputPort("f_sensor_T"))
     builder.Connect(servo.GetOutputPort("robot_limits"), safety.GetInputPort("robot_limits"))
     builder.Connect(source.w, safety.GetInputPort("w"))
     builder.Connect(servo.GetOutputPort("v_cmd"), safety.GetInputPort("v_cmd"))
-    builder.Connect(impedance.GetOutputPort("f_cmd_T"), safety.GetInputPort("f_cmd_T"))
+    builder.Connect(impedance.GetOutputPort("f_cmd_Th"), safety.GetInputPort("f_cmd_Th"))
     w = safety.GetOutputPort("w")
     builder.Connect(w, impedance.GetInputPort("w"))
 
     # Device outputs in: each fans out to the systems that read it.
-    builder.ExportInput(safety.GetInputPort("omega.x_T"), "omega.x_T")
-    builder.ConnectInput("omega.x_T", impedance.GetInputPort("x_T"))
-    builder.ExportInput(impedance.GetInputPort("xdot_T"), "omega.xdot_T")
-    builder.ConnectInput("omega.xdot_T", safety.GetInputPort("omega.xdot_T"))
+    builder.ExportInput(safety.GetInputPort("omega.x_Th"), "omega.x_Th")
+    builder.ConnectInput("omega.x_Th", impedance.GetInputPort("x_Th"))
+    builder.ExportInput(impedance.GetInputPort("xdot_Th"), "omega.xdot_Th")
+    builder.ConnectInput("omega.xdot_Th", safety.GetInputPort("omega.xdot_Th"))
     builder.ExportInput(servo.GetInputPort("q"), "ur5.q_measured")
     builder.ConnectInput("ur5.q_measured", to_task.GetInputPort("q"))
     builder.ConnectInput("ur5.q_measured", safety.GetInputPort("ur5.q_measured"))
@@ -123,7 +123,7 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     if source.pipeline is not None:
         builder.ExportInput(source.pipeline.GetInputPort("gaze_sample"), "gaze.sample")
         builder.ConnectInput("gaze.sample", safety.GetInputPort("gaze.sample"))
-        builder.ConnectInput("omega.x_T", source.pipeline.GetInputPort("x_T"))
+        builder.ConnectInput("omega.x_Th", source.pipeline.GetInputPort("x_Th"))
         builder.ExportInput(safety.GetInputPort("gaze.status"), "gaze.status")
     else:  # w does not come from the gaze: the supervisor does not watch it
         for name, value in (("gaze.sample", np.zeros(GAZE_SAMPLE_SIZE)),
@@ -132,9 +132,9 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
             builder.Connect(unused.get_output_port(), safety.GetInputPort(name))
 
     # Device commands out, then status.
-    builder.ExportOutput(safety.GetOutputPort("f_cmd_T"), "omega.f_cmd_T")
+    builder.ExportOutput(safety.GetOutputPort("f_cmd_Th"), "omega.f_cmd_Th")
     builder.ExportOutput(safety.GetOutputPort("v_cmd"), "ur5.v_cmd")
-    for name in ("f_add_T", "fault"):
+    for name in ("f_add_Th", "fault"):
         builder.ExportOutput(impedance.GetOutputPort(name), name)
     builder.ExportOutput(servo.GetOutputPort("velocity_limited"), "velocity_limited")
     builder.ExportOutput(servo.GetOutputPort("input_fault"), "servo_fault")

@@ -57,12 +57,12 @@ FAULT_PORTS = {
     "ft_spike": ("ft.wrench_S",), "ft_drift": ("ft.wrench_S",),
     "ft_dropout": ("ft.wrench_S", "ft.status"), "ft_nan": ("ft.wrench_S",),
     "command_delay": ("ur5.v_cmd", "ur5.status"), "command_drop": ("ur5.v_cmd", "ur5.status"),
-    "hand_spike": ("participant.f_hand_T",), "hand_release": ("participant.f_hand_T",),
+    "hand_spike": ("participant.f_hand_Th",), "hand_release": ("participant.f_hand_Th",),
     "far_cortex": (),
 }
 # The ports a fault can act on, their sizes and ends from the port contract.
 FAULTED = ("gaze.sample", "gaze.status", "ft.wrench_S", "ft.status", "ur5.v_cmd", "ur5.status",
-           "participant.f_hand_T")
+           "participant.f_hand_Th")
 PORT_SIZES = {name: CONTRACT[name].size for name in FAULTED}
 # Where each port comes from and goes to in a trial.
 PORT_ENDS = {name: (CONTRACT[name].source, CONTRACT[name].sink) for name in FAULTED}
@@ -217,7 +217,7 @@ class PortFault(LeafSystem):
                     u[:] = np.nan
                 else:  # ft_dropout
                     u = state[:self._n].copy()
-            elif name == "participant.f_hand_T":
+            elif name == "participant.f_hand_Th":
                 if kind == "hand_spike":
                     if (elapsed + 1e-9) % fault.period < HAND_SPIKE_LENGTH:
                         u[2] += fault.size

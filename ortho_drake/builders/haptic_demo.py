@@ -42,7 +42,7 @@ class StandInThrust(LeafSystem):
         super().__init__()
         self.thrust = thrust
         self.period = period
-        self._x = self.DeclareVectorInputPort("x_T", 3)
+        self._x = self.DeclareVectorInputPort("x_Th", 3)
         self._state = self.DeclareDiscreteState(3)  # z_d, z_front, v_cut
         self._alpha = min(period / lag, 1.0)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
@@ -59,10 +59,10 @@ class StandInThrust(LeafSystem):
         output.SetFromVector([0.0, 0.0, -self.thrust * float(np.clip(v_cut / 1e-3, 0.0, 1.0))])
 
 
-LOGGED = {"x_T": ("omega", "x_T"), "xdot_T": ("omega", "xdot_T"),
+LOGGED = {"x_Th": ("omega", "x_Th"), "xdot_Th": ("omega", "xdot_Th"),
           "force_saturated": ("omega", "force_saturated"),
-          "f_cmd_T": ("controller", "f_cmd_T"), "f_add_T": ("controller", "f_add_T"),
-          "fault": ("controller", "fault"), "f_hand_T": ("participant", "participant.f_hand_T"),
+          "f_cmd_Th": ("controller", "f_cmd_Th"), "f_add_Th": ("controller", "f_add_Th"),
+          "fault": ("controller", "fault"), "f_hand_Th": ("participant", "participant.f_hand_Th"),
           "hand_push": ("participant", "hand_push"), "attending": ("participant", "attending"),
           "f_sensor_T": ("thrust", "f_sensor_T")}
 
@@ -90,22 +90,22 @@ def build_haptic_demo(scenario: Scenario) -> DemoRun:
              "w": piecewise_constant(builder, "w", *w_schedule(scenario)),
              "thrust": builder.AddNamedSystem("thrust", StandInThrust(scenario.demo.thrust))}
     omega, ctrl, thrust = parts["omega"], parts["controller"], parts["thrust"]
-    for name in ("x_T", "xdot_T"):
+    for name in ("x_Th", "xdot_Th"):
         builder.Connect(omega.GetOutputPort(name), ctrl.GetInputPort(name))
         builder.Connect(omega.GetOutputPort(name), participant.GetInputPort(f"omega.{name}"))
-    builder.Connect(ctrl.GetOutputPort("f_cmd_T"), omega.GetInputPort("f_cmd_T"))
-    builder.Connect(participant.GetOutputPort("participant.f_hand_T"),
-                    omega.GetInputPort("f_ext_T"))
+    builder.Connect(ctrl.GetOutputPort("f_cmd_Th"), omega.GetInputPort("f_cmd_Th"))
+    builder.Connect(participant.GetOutputPort("participant.f_hand_Th"),
+                    omega.GetInputPort("f_ext_Th"))
     builder.Connect(parts["w"].get_output_port(), ctrl.GetInputPort("w"))
-    builder.Connect(omega.GetOutputPort("x_T"), thrust.GetInputPort("x_T"))
+    builder.Connect(omega.GetOutputPort("x_Th"), thrust.GetInputPort("x_Th"))
     builder.Connect(thrust.get_output_port(), ctrl.GetInputPort("f_sensor_T"))
     # The participant sees the drill depth: handle depth over the AR scale.
     depth = builder.AddNamedSystem("displayed_depth", MatrixGain(
         np.array([[0.0, 0.0, 1.0 / scenario.map.k_scale]])))
-    builder.Connect(omega.GetOutputPort("x_T"), depth.get_input_port())
+    builder.Connect(omega.GetOutputPort("x_Th"), depth.get_input_port())
     builder.Connect(depth.get_output_port(), participant.GetInputPort("truth.depth"))
     no_push = builder.AddNamedSystem("no_push", ConstantVectorSource(np.zeros(3)))
-    builder.Connect(no_push.get_output_port(), participant.GetInputPort("f_push_T"))
+    builder.Connect(no_push.get_output_port(), participant.GetInputPort("f_push_Th"))
     ports = {name: parts[part].GetOutputPort(port) for name, (part, port) in LOGGED.items()}
     ports["w"] = parts["w"].get_output_port()
     loggers = add_loggers(builder, ports, scenario.log_period)
@@ -116,15 +116,15 @@ def build_haptic_demo(scenario: Scenario) -> DemoRun:
 
 def summarize(logs: dict[str, np.ndarray], scenario: Scenario) -> dict[str, float]:
     """Headline figures of a haptic run (handle travel, speed, forces)."""
-    t, z = logs["t"], logs["x_T"][:, 2]
+    t, z = logs["t"], logs["x_Th"][:, 2]
     return {
         "duration_s": float(t[-1]),
         "handle_travel_m": float(z[-1] - z[0]),
         "drill_depth_m": float(z[-1] / scenario.map.k_scale),
         "mean_handle_speed_mps": float((z[-1] - z[0]) / max(t[-1] - t[0], 1e-12)),
-        "max_lateral_m": float(np.max(np.linalg.norm(logs["x_T"][:, :2], axis=1))),
-        "impulse_Ns": hand_impulse(t, logs["f_hand_T"]),
-        "peak_command_N": float(np.max(np.linalg.norm(logs["f_cmd_T"], axis=1))),
+        "max_lateral_m": float(np.max(np.linalg.norm(logs["x_Th"][:, :2], axis=1))),
+        "impulse_Ns": hand_impulse(t, logs["f_hand_Th"]),
+        "peak_command_N": float(np.max(np.linalg.norm(logs["f_cmd_Th"], axis=1))),
         "saturated_fraction": float(np.mean(logs["force_saturated"])),
     }
 

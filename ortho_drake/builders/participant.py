@@ -5,16 +5,16 @@ simulation; on hardware a person stands where it stands. It senses the world thr
 station's outputs (the handle it holds, and the drill depth the AR display shows it) and acts
 on the station's simulation-only inputs.
 
-Inputs: ``omega.x_T`` (3, m) and ``omega.xdot_T`` (3, m/s), the handle; ``truth.depth`` (1, m,
-the drill depth the participant sees); ``f_push_T`` (3, N, any further force on the handle: a
+Inputs: ``omega.x_Th`` (3, m) and ``omega.xdot_Th`` (3, m/s), the handle; ``truth.depth`` (1, m,
+the drill depth the participant sees); ``f_push_Th`` (3, N, any further force on the handle: a
 person at the browser, a test).
-Outputs: ``participant.f_hand_T`` (3, N, all force on the handle from outside: the hand plus
-``f_push_T``) and, unless the gaze is a replayed recording, ``participant.eye`` (12, the true
+Outputs: ``participant.f_hand_Th`` (3, N, all force on the handle from outside: the hand plus
+``f_push_Th``) and, unless the gaze is a replayed recording, ``participant.eye`` (12, the true
 eye state the headset measures), both to the station; ``hand_push`` (1, N, the intent part of
 the axial hand force), ``attending`` (1) and ``distracted`` (1) of the distraction schedule,
 and ``gaze_truth`` (4: timestamp, class, target label, target is a surgery object).
 
-With ``hand.present`` false nobody holds the handle (only ``f_push_T`` acts on it). The
+With ``hand.present`` false nobody holds the handle (only ``f_push_Th`` acts on it). The
 distraction follows the protocol (``DistractionSchedule``) or, in an interactive run, the
 browser's buttons (``MeshcatDistraction``); the hand lets go and the eyes look away alike.
 """
@@ -55,20 +55,20 @@ def make_participant(scenario: Scenario, geometry: TaskGeometry | None = None,
 
     # The hand, and any further push on the handle.
     external = builder.AddNamedSystem("external_force", Adder(2, 3))
-    builder.ExportInput(external.get_input_port(1), "f_push_T")
-    builder.ExportOutput(external.get_output_port(), "participant.f_hand_T")
+    builder.ExportInput(external.get_input_port(1), "f_push_Th")
+    builder.ExportOutput(external.get_output_port(), "participant.f_hand_Th")
     if scenario.hand.present:
         hand = builder.AddNamedSystem("surgeon_hand", SurgeonHand(
             scenario.hand, scenario.protocol.target_depth, scenario.seed,
             max(scenario.protocol.duration, scenario.demo.duration)))
-        builder.ExportInput(hand.GetInputPort("x_T"), "omega.x_T")
-        builder.ExportInput(hand.GetInputPort("xdot_T"), "omega.xdot_T")
+        builder.ExportInput(hand.GetInputPort("x_Th"), "omega.x_Th")
+        builder.ExportInput(hand.GetInputPort("xdot_Th"), "omega.xdot_Th")
         if meshcat is None:
             builder.ConnectInput("truth.depth", hand.GetInputPort("depth"))
         else:
             builder.ExportInput(hand.GetInputPort("depth"), "truth.depth")
         builder.Connect(schedule.GetOutputPort("attending"), hand.GetInputPort("attending"))
-        builder.Connect(hand.GetOutputPort("f_ext_T"), external.get_input_port(0))
+        builder.Connect(hand.GetOutputPort("f_ext_Th"), external.get_input_port(0))
         builder.ExportOutput(hand.GetOutputPort("push"), "hand_push")
     else:
         no_hand = builder.AddNamedSystem("no_hand", ConstantVectorSource(np.zeros(3)))
@@ -83,9 +83,9 @@ def make_participant(scenario: Scenario, geometry: TaskGeometry | None = None,
             scenario, scene or GazeScene(scenario.scene, geometry)))
         builder.Connect(schedule.GetOutputPort("distracted"), eyes.GetInputPort("distracted"))
         if scenario.hand.present:
-            builder.ConnectInput("omega.x_T", eyes.GetInputPort("x_T"))
+            builder.ConnectInput("omega.x_Th", eyes.GetInputPort("x_Th"))
         else:
-            builder.ExportInput(eyes.GetInputPort("x_T"), "omega.x_T")
+            builder.ExportInput(eyes.GetInputPort("x_Th"), "omega.x_Th")
         builder.ExportOutput(eyes.GetOutputPort("eye"), "participant.eye")
         builder.ExportOutput(eyes.GetOutputPort("truth"), "gaze_truth")
 

@@ -6,8 +6,8 @@ ports its real driver has, prefixed by device, and nothing of the paper's contro
 ``make_controller``, ortho_drake/builders/controller.py). docs/architecture.md has the port table.
 
 Device ports (a hardware driver provides exactly these):
-  ``omega``  in ``omega.f_cmd_T`` (3, N, handle force command in the haptic task frame, as the
-             SDK's ``dhdSetForce`` takes it); out ``omega.x_T`` (3, m), ``omega.xdot_T``
+  ``omega``  in ``omega.f_cmd_Th`` (3, N, handle force command in the haptic task frame, as the
+             SDK's ``dhdSetForce`` takes it); out ``omega.x_Th`` (3, m), ``omega.xdot_Th``
              (3, m/s), ``omega.theta`` (3, rad), ``omega.force_saturated`` (1, the SDK's
              motor-saturation flag)
   ``ur5``    in ``ur5.v_cmd`` (6, rad/s, speedj); out ``ur5.q_measured`` (6, rad),
@@ -27,12 +27,12 @@ reading age s, the box's status word, records, bad, gaps, late); the world is th
 there are no ``truth.*`` ports. With ``hardware.gaze: !LcmGazeDriver`` the gaze is the headset's
 over LCM (``hardware/gaze_lcm.py``), with ``gaze.status`` (3: sample age s, good, bad) and no
 ``participant.eye`` input. With ``hardware.omega: !OmegaSdkDriver`` the omega.3 is the real one
-(``hardware/omega_sdk.py``; its ``omega.theta`` is NaN) and there is no ``participant.f_hand_T``
+(``hardware/omega_sdk.py``; its ``omega.theta`` is NaN) and there is no ``participant.f_hand_Th``
 input. With any real device there is also ``operator.reset`` (1, a pulse per reset request from
 the operator's console over LCM, ``hardware/operator_lcm.py``).
 
 Simulation only:
-  in  ``participant.f_hand_T`` (3, N, the participant's hand on the handle, haptic task frame);
+  in  ``participant.f_hand_Th`` (3, N, the participant's hand on the handle, haptic task frame);
       ``participant.eye`` (12, the participant's true eye state, which the simulated headset
       measures; absent when the gaze is a replayed recording)
   out ``truth.*``: what no real device gives, for logs, metrics, the participant's own senses
@@ -215,7 +215,7 @@ def _add_sim_omega(builder: DiagramBuilder, config: SimOmega,
                    parts: StationParts) -> DevicePorts:
     """The simulated omega.3: the participant's hand force goes in."""
     omega = builder.AddNamedSystem("omega", HapticPlant(parts.scenario.device))
-    return {"participant.f_hand_T": omega.GetInputPort("f_ext_T"), **_omega_ports(omega)}
+    return {"participant.f_hand_Th": omega.GetInputPort("f_ext_Th"), **_omega_ports(omega)}
 
 
 def _add_sdk_omega(builder: DiagramBuilder, config: OmegaSdkDriver,
@@ -227,8 +227,8 @@ def _add_sdk_omega(builder: DiagramBuilder, config: OmegaSdkDriver,
 
 
 def _omega_ports(omega) -> DevicePorts:
-    ports: DevicePorts = {"omega.f_cmd_T": omega.GetInputPort("f_cmd_T")}
-    for name in ("x_T", "xdot_T", "theta", "force_saturated"):
+    ports: DevicePorts = {"omega.f_cmd_Th": omega.GetInputPort("f_cmd_Th")}
+    for name in ("x_Th", "xdot_Th", "theta", "force_saturated"):
         ports[f"omega.{name}"] = omega.GetOutputPort(name)
     return ports
 

@@ -37,18 +37,18 @@ from ortho_drake.visual.visualization import add_meshcat
 SETTLE = 2.0  # s simulated after the hole is finished
 
 # Logged ports of each part. A log is named for its port without the device prefix
-# (``omega.x_T`` -> ``x_T``), except those in ``LOG_NAMES``.
+# (``omega.x_Th`` -> ``x_Th``), except those in ``LOG_NAMES``.
 LOGGED = {
-    "station": ("omega.x_T", "omega.xdot_T", "omega.force_saturated", "ur5.q_measured",
+    "station": ("omega.x_Th", "omega.xdot_Th", "omega.force_saturated", "ur5.q_measured",
                 "ur5.v_measured", "ur5.status", "ft.wrench_S", "ft.saturated", "ft.status",
                 "gaze.status",
                 "truth.thrust", "truth.depth",
                 "truth.front", "truth.layer", "truth.lateral_offset", "truth.p_tip_T"),
-    "controller": ("omega.f_cmd_T", "ur5.v_cmd", "f_add_T", "fault", "velocity_limited",
+    "controller": ("omega.f_cmd_Th", "ur5.v_cmd", "f_add_Th", "fault", "velocity_limited",
                    "servo_fault", "p_WD_des", "depth_measured", "f_sensor_T", "w", "alpha",
                    "alpha_raw", "gaze", "classified", "setting", "safety_mode", "safety_reasons",
                    "d_limit"),
-    "participant": ("participant.f_hand_T", "hand_push", "attending", "gaze_truth"),
+    "participant": ("participant.f_hand_Th", "hand_push", "attending", "gaze_truth"),
 }
 LOG_NAMES = {"ft.saturated": "ft_saturated", "ur5.status": "ur5_status", "ft.status": "ft_status",
              "gaze.status": "gaze_status"}
@@ -158,7 +158,7 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
         times, forces = push if push is not None else ([0.0], [[0.0, 0.0, 0.0]])
         push_port = piecewise_constant(builder, "push_schedule", times,
                                        np.asarray(forces).T).get_output_port()
-    builder.Connect(push_port, participant.GetInputPort("f_push_T"))
+    builder.Connect(push_port, participant.GetInputPort("f_push_Th"))
 
     ports = {LOG_NAMES.get(port, port.split(".")[-1]): parts[part].GetOutputPort(port)
              for part, names in LOGGED.items() for port in names
@@ -170,7 +170,7 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     # together (one per 4 ms poll) only partly: run_gaze_only logs each.
     loggers = add_loggers(builder, ports, scenario.log_period) if log else None
     if meshcat is not None:
-        overlay = {"x_T": ports["x_T"], "front": ports["front"], "depth": ports["depth"]}
+        overlay = {"x_Th": ports["x_Th"], "front": ports["front"], "depth": ports["depth"]}
         overlay.update({k: ports[k] for k in ("w", "alpha", "gaze", "classified") if k in ports})
         add_meshcat(builder, overlay, meshcat, scenario, geometry,
                     station.diagram.GetOutputPort("truth.query_object"), scene)

@@ -3,9 +3,11 @@ of a trial, with its size, unit and frame, which side makes it and which reads i
 
 The trial connects these by name (``builders/trial.py``); the fault injector and the safety
 supervisor take their sizes from here, ``docs/architecture.md``'s tables list the same ports
-(tests/test_architecture.py checks both against this and against the built Diagrams). Frames:
-``T_h`` is the haptic task frame (the handle's home, the axes of the device base H), ``T`` the
-robot's task frame (the entry point, +z along the plan), ``S`` the F/T sensor's frame.
+(tests/test_architecture.py checks both against this and against the built Diagrams).
+
+Frames, and the suffix a port's name carries for its frame: ``_Th`` the haptic task frame T_h
+(the handle's home, the axes of the device base H), ``_T`` the robot's task frame T (the entry
+point, +z along the plan), ``_S`` the F/T sensor's frame, ``_W`` the world.
 """
 
 from __future__ import annotations
@@ -30,9 +32,9 @@ STATION, CONTROLLER, PARTICIPANT = "station", "controller", "participant"
 
 # Between the station's devices and the controller: what a hardware driver provides.
 DEVICE_PORTS = (
-    Port("omega.f_cmd_T", 3, "N, T_h", CONTROLLER, STATION),
-    Port("omega.x_T", 3, "m, T_h", STATION, CONTROLLER),
-    Port("omega.xdot_T", 3, "m/s, T_h", STATION, CONTROLLER),
+    Port("omega.f_cmd_Th", 3, "N, T_h", CONTROLLER, STATION),
+    Port("omega.x_Th", 3, "m, T_h", STATION, CONTROLLER),
+    Port("omega.xdot_Th", 3, "m/s, T_h", STATION, CONTROLLER),
     Port("omega.theta", 3, "rad", STATION, CONTROLLER),
     Port("omega.force_saturated", 1, "0/1", STATION, CONTROLLER),
     Port("ur5.v_cmd", 6, "rad/s", CONTROLLER, STATION),
@@ -48,7 +50,7 @@ DEVICE_PORTS = (
 )
 # Simulation only: the participant's hand and eyes on the simulated station.
 PARTICIPANT_PORTS = (
-    Port("participant.f_hand_T", 3, "N, T_h", PARTICIPANT, STATION),
+    Port("participant.f_hand_Th", 3, "N, T_h", PARTICIPANT, STATION),
     Port("participant.eye", 12, "eye state", PARTICIPANT, STATION),
 )
 # Simulation only: the simulated world's truth, for the participant (what the AR display shows)

@@ -94,7 +94,7 @@ class _Fixation:
 
 
 class GazeBehavior:
-    """The generative gaze model; ``sample(t, distracted, x_T)`` advances it to time t."""
+    """The generative gaze model; ``sample(t, distracted, x_Th)`` advances it to time t."""
 
     def __init__(self, scenario: Scenario, scene: GazeScene, seed: int):
         self.s = scenario
@@ -110,7 +110,7 @@ class GazeBehavior:
         self.head_yaw = 0.0
         self.head_pitch = 0.0
         self.t_prev: float | None = None
-        self.x_T = np.zeros(3)
+        self.x_Th = np.zeros(3)
         self.fix = self._choose(0.0, distracted=False)
         self.fix_end = self._duration()
         self.sacc: tuple[float, float, np.ndarray, np.ndarray, _Fixation] | None = None
@@ -134,7 +134,7 @@ class GazeBehavior:
         if label == "path":
             return scene.X_RTh @ np.array([0.0, 0.0, rng.uniform(0.0, self.plan_length) * k])
         if label == "drill":
-            return scene.X_R_drill(self.x_T) @ np.array([0.0, 0.0, -rng.uniform(0.0, 0.06 * k)])
+            return scene.X_R_drill(self.x_Th) @ np.array([0.0, 0.0, -rng.uniform(0.0, 0.06 * k)])
         if label == "display":
             X = RigidTransform(RollPitchYaw(self.s.scene.rpy_RD), self.s.scene.p_RD)
             return X @ np.array([rng.uniform(-0.25, 0.25), -0.02, rng.uniform(-0.15, 0.15)])
@@ -151,7 +151,7 @@ class GazeBehavior:
         eye = self.eye(t)
         want = label_id(label)
         point = self._candidate(label)
-        hit, hit_label = self.scene.cast(eye, point - eye, self.x_T)
+        hit, hit_label = self.scene.cast(eye, point - eye, self.x_Th)
         if hit is not None and hit_label == want:
             return hit
         # The other 19 rays in one Embree call (cast one by one they took up to 8 ms of a
@@ -159,13 +159,13 @@ class GazeBehavior:
         # one is seen: rewound, and only the candidates up to the seen one drawn again.
         start = self.rng.bit_generator.state
         points = np.array([self._candidate(label) for _ in range(20)])
-        seen = np.flatnonzero(self.scene.labels_hit(eye, points[:19] - eye, self.x_T) == want)
+        seen = np.flatnonzero(self.scene.labels_hit(eye, points[:19] - eye, self.x_Th) == want)
         if seen.size == 0:
             return points[19]
         self.rng.bit_generator.state = start
         for _ in range(seen[0] + 1):
             self._candidate(label)
-        hit, _ = self.scene.cast(eye, points[seen[0]] - eye, self.x_T)
+        hit, _ = self.scene.cast(eye, points[seen[0]] - eye, self.x_Th)
         return hit
 
     def _choose(self, t: float, distracted: bool) -> _Fixation:
@@ -219,10 +219,10 @@ class GazeBehavior:
             self.sacc = (t0, t1, d0, d1, nxt)
             self.last_sacc = (t0, t1)
 
-    def sample(self, t: float, distracted: bool, x_T) -> tuple[np.ndarray, np.ndarray]:
+    def sample(self, t: float, distracted: bool, x_Th) -> tuple[np.ndarray, np.ndarray]:
         """The eye state (``EYE_STATE_SIZE``, gaze/sample.py) and the truth [t, class,
         target label, on surgery] at time t."""
-        self.x_T = np.asarray(x_T, dtype=float)
+        self.x_Th = np.asarray(x_Th, dtype=float)
         dt = 0.0 if self.t_prev is None else t - self.t_prev
         self._advance_events(t, distracted)
         period = sample_period(self.s.eye_tracker.rate)

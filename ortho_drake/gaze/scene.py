@@ -156,19 +156,19 @@ class GazeScene:
     def triangle_count(self) -> int:
         return self._static.triangle_count + self._drill.triangle_count
 
-    def X_R_drill(self, x_T: np.ndarray) -> RigidTransform:
-        """Pose of the AR drill when the handle is at x_T (task frame)."""
-        return self.X_RTh @ RigidTransform(np.asarray(x_T, float))
+    def X_R_drill(self, x_Th: np.ndarray) -> RigidTransform:
+        """Pose of the AR drill when the handle is at x_Th (task frame)."""
+        return self.X_RTh @ RigidTransform(np.asarray(x_Th, float))
 
     def cast(self, origin_R: np.ndarray, direction_R: np.ndarray,
-             x_T: np.ndarray | None = None) -> tuple[np.ndarray | None, int]:
+             x_Th: np.ndarray | None = None) -> tuple[np.ndarray | None, int]:
         """First hit of the ray (room frame): (point, label id), or (None, NONE) on a miss."""
         o = np.asarray(origin_R, float)
         d = np.asarray(direction_R, float)
         d = d / np.linalg.norm(d)
         best_t, best_label = self._static.first_hit(o, d)
-        # The drill frame is T_h moved by x_T: the ray in drill coordinates.
-        x = np.zeros(3) if x_T is None else np.asarray(x_T, float)
+        # The drill frame is T_h moved by x_Th: the ray in drill coordinates.
+        x = np.zeros(3) if x_Th is None else np.asarray(x_Th, float)
         t_drill, label = self._drill.first_hit(self._R_ThR @ (o - self._p_RTh) - x,
                                                self._R_ThR @ d)
         if t_drill < best_t:
@@ -178,7 +178,7 @@ class GazeScene:
         return o + best_t * d, best_label
 
     def labels_hit(self, origin_R: np.ndarray, directions_R: np.ndarray,
-                   x_T: np.ndarray | None = None) -> np.ndarray:
+                   x_Th: np.ndarray | None = None) -> np.ndarray:
         """The label id each ray (rows of ``directions_R``, any length > 0) from one origin
         first hits, ``NONE`` on a miss: :meth:`cast` for many rays in one Embree call (20 rays
         cost what two single casts do)."""
@@ -186,7 +186,7 @@ class GazeScene:
         d = np.asarray(directions_R, float)
         d = d / np.linalg.norm(d, axis=1)[:, None]
         best_t, best_label = self._static.first_hits(np.broadcast_to(o, d.shape), d)
-        x = np.zeros(3) if x_T is None else np.asarray(x_T, float)
+        x = np.zeros(3) if x_Th is None else np.asarray(x_Th, float)
         o_drill = self._R_ThR @ (o - self._p_RTh) - x
         t_drill, label = self._drill.first_hits(np.broadcast_to(o_drill, d.shape),
                                                 d @ self._R_ThR.T)

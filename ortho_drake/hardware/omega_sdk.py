@@ -16,7 +16,7 @@ returns whether the device saturated it) and ``close``. Two stand behind it:
 ``OmegaDriver`` is the station's ``omega`` device on a ``HapticDevice``: every ``period`` it
 sends the command (the 12 N ceiling applied first, as the simulated device does; a non-finite
 command is sent as zero force) and reads the handle back, in the haptic task frame T_h:
-x_T = R_HD p_D - p_HTo, xdot_T = R_HD v_D. The device is opened when the run initializes.
+x_Th = R_HD p_D - p_HTo, xdot_Th = R_HD v_D. The device is opened when the run initializes.
 """
 
 from __future__ import annotations
@@ -118,7 +118,7 @@ class SimulatedDeltaDevice:
 
 
 class OmegaDriver(LeafSystem):
-    """Input ``f_cmd_T`` (3, N). State outputs ``x_T`` (3, m), ``xdot_T`` (3, m/s),
+    """Input ``f_cmd_Th`` (3, N). State outputs ``x_Th`` (3, m), ``xdot_Th`` (3, m/s),
     ``theta`` (3, NaN: not read from the device) and ``force_saturated`` (1)."""
 
     def __init__(self, device: HapticDevice, device_config: DeviceConfig,
@@ -128,9 +128,9 @@ class OmegaDriver(LeafSystem):
         self.max_force = device_config.max_force
         self.p_HTo = np.array(device_config.p_HTo, dtype=float)
         self.R_HD = RollPitchYaw(config.rpy_HD).ToRotationMatrix().matrix()
-        self._f = self.DeclareVectorInputPort("f_cmd_T", 3)
+        self._f = self.DeclareVectorInputPort("f_cmd_Th", 3)
         groups = {name: self.DeclareDiscreteState(np.full(size, value)) for name, size, value in
-                  (("x_T", 3, math.nan), ("xdot_T", 3, 0.0), ("theta", 3, math.nan),
+                  (("x_Th", 3, math.nan), ("xdot_Th", 3, 0.0), ("theta", 3, math.nan),
                    ("force_saturated", 1, 0.0))}
         self._groups = groups
         self.DeclareInitializationDiscreteUpdateEvent(self._open)
@@ -140,8 +140,8 @@ class OmegaDriver(LeafSystem):
 
     def _read(self, discrete_state) -> None:
         p_D, v_D = self.device.read()
-        discrete_state.set_value(self._groups["x_T"], self.R_HD @ p_D - self.p_HTo)
-        discrete_state.set_value(self._groups["xdot_T"], self.R_HD @ v_D)
+        discrete_state.set_value(self._groups["x_Th"], self.R_HD @ p_D - self.p_HTo)
+        discrete_state.set_value(self._groups["xdot_Th"], self.R_HD @ v_D)
 
     def _open(self, context, discrete_state):
         self.device.open()

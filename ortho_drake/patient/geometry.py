@@ -72,9 +72,9 @@ class TaskGeometry:
         """Handle depth of the plan's bottom (m, along +z of T_h): k_scale * plan_length."""
         return self.k_scale * self.plan_length
 
-    def p_WD(self, x_T) -> np.ndarray:
-        """Eq. 3: the drill-tip target in W for a handle position x_T in T_h."""
-        return self.X_WT @ (np.asarray(x_T, dtype=float) / self.k_scale)
+    def p_WD(self, x_Th) -> np.ndarray:
+        """Eq. 3: the drill-tip target in W for a handle position x_Th in T_h."""
+        return self.X_WT @ (np.asarray(x_Th, dtype=float) / self.k_scale)
 
 
 def task_geometry(scenario: Scenario) -> TaskGeometry:

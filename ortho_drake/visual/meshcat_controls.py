@@ -26,7 +26,7 @@ PERIOD = 0.01  # s: how often the buttons are polled
 
 
 class MeshcatPush(LeafSystem):
-    """Output ``f_push_T`` (3, N): the value of the slider "push along the axis (N)", along
+    """Output ``f_push_Th`` (3, N): the value of the slider "push along the axis (N)", along
     +z of the task frame (down the drilling axis)."""
 
     SLIDER = "push along the axis (N)"
@@ -37,7 +37,7 @@ class MeshcatPush(LeafSystem):
         if self.SLIDER in meshcat.GetSliderNames():  # a trial built before on this Meshcat
             meshcat.DeleteSlider(self.SLIDER)
         meshcat.AddSlider(self.SLIDER, -max_force, max_force, 0.1, 0.0)
-        self.DeclareVectorOutputPort("f_push_T", 3, self._calc, {self.time_ticket()})
+        self.DeclareVectorOutputPort("f_push_Th", 3, self._calc, {self.time_ticket()})
 
     def _calc(self, context, output):
         output.SetFromVector([0.0, 0.0, self.meshcat.GetSliderValue(self.SLIDER)])

@@ -64,7 +64,7 @@ def _mesh(meshcat: Meshcat, path: str, mesh, color: Rgba) -> None:
 class SceneOverlay(LeafSystem):
     """Publishes the non-plant parts of the scene at ``period``.
 
-    Input ports: ``x_T`` (3, handle), ``front`` (1, m drilled), ``gaze`` (9, cast sample),
+    Input ports: ``x_Th`` (3, handle), ``front`` (1, m drilled), ``gaze`` (9, cast sample),
     ``classified`` (4), ``w`` (1), ``alpha`` (1), ``depth`` (1).
     """
 
@@ -76,7 +76,7 @@ class SceneOverlay(LeafSystem):
         self.scene = scene
         self.geometry = scene.geometry
         self._ports = {name: self.DeclareVectorInputPort(name, n) for name, n in (
-            ("x_T", 3), ("front", 1), ("gaze", 9), ("classified", 4), ("w", 1), ("alpha", 1),
+            ("x_Th", 3), ("front", 1), ("gaze", 9), ("classified", 4), ("w", 1), ("alpha", 1),
             ("depth", 1))}
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
         self.DeclareInitializationPublishEvent(self._publish)
@@ -121,7 +121,7 @@ class SceneOverlay(LeafSystem):
         front = max(float(v["front"][0]), 1e-5)
         m.SetTransform("/ortho/hole", self.geometry.X_WT @ RigidTransform([0, 0, front / 2]))
         m.SetProperty("/ortho/hole", "scale", [1.0, 1.0, front])
-        X_drill = scene.X_R_drill(v["x_T"])
+        X_drill = scene.X_R_drill(v["x_Th"])
         m.SetTransform("/ortho/room/ar/drill", X_drill)
         m.SetTransform("/ortho/room/handle", X_drill)
         gaze, cls = v["gaze"], int(v["classified"][1])
@@ -159,7 +159,7 @@ def add_meshcat(builder, ports: dict, meshcat: Meshcat, scenario: Scenario,
         meshcat, scenario, scene or GazeScene(scenario.scene, geometry)))
     idle = {"gaze": np.r_[0.0, 0.0, -1.0, np.full(6, np.nan)], "classified": [0, -1, -1, 0],
             "alpha": [0.0]}
-    for name in ("x_T", "front", "gaze", "classified", "w", "alpha", "depth"):
+    for name in ("x_Th", "front", "gaze", "classified", "w", "alpha", "depth"):
         if name in ports:
             builder.Connect(ports[name], overlay.GetInputPort(name))
         else:

@@ -39,7 +39,7 @@ def pose_vector(X: RigidTransform) -> np.ndarray:
 class HapticToRobotMap(Diagram):
     """Eq. 3: handle position in the haptic task frame -> drill-tip target in the robot base.
 
-    Input ``x_T`` (3, m). Outputs ``X_WD_des`` (12, ``pose_vector``: the target pose of the
+    Input ``x_Th`` (3, m). Outputs ``X_WD_des`` (12, ``pose_vector``: the target pose of the
     ``drill_tip`` frame, whose rotation is the geometry's ``R_WD0``, the drill axis on the plan
     with the roll about it the initial configuration chose) and ``p_WD_des`` (3, m, its
     position). One C++ ``AffineSystem`` computes the pose, a ``Demultiplexer`` splits off p.
@@ -59,7 +59,7 @@ class HapticToRobotMap(Diagram):
             D=D, y0=y0))
         split = builder.AddNamedSystem("split", Demultiplexer([9, 3]))
         builder.Connect(law.get_output_port(), split.get_input_port())
-        builder.ExportInput(law.get_input_port(), "x_T")
+        builder.ExportInput(law.get_input_port(), "x_Th")
         builder.ExportOutput(law.get_output_port(), "X_WD_des")
         builder.ExportOutput(split.get_output_port(1), "p_WD_des")
         builder.BuildInto(self)

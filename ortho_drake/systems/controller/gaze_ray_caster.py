@@ -20,7 +20,7 @@ _IDLE = np.r_[-np.inf, 0.0, NONE, np.full(6, np.nan)]
 
 
 class GazeRayCaster(LeafSystem):
-    """Input ports: ``gaze_sample`` (15), ``x_T`` (3, handle position, places the AR drill).
+    """Input ports: ``gaze_sample`` (15), ``x_Th`` (3, handle position, places the AR drill).
     Output ``gaze`` (9): [timestamp, valid, label, p_R (3, gaze point; NaN on a miss or when
     invalid), d_R (3, unit gaze direction in the room; NaN when invalid)].
 
@@ -34,17 +34,17 @@ class GazeRayCaster(LeafSystem):
         super().__init__()
         self.scene = scene
         self._sample = self.DeclareVectorInputPort("gaze_sample", GAZE_SAMPLE_SIZE)
-        self._x = self.DeclareVectorInputPort("x_T", 3)
+        self._x = self.DeclareVectorInputPort("x_Th", 3)
         self._gaze = self.DeclareDiscreteState(_IDLE)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / poll_rate, 0.0, self._poll)
         self.DeclareStateOutputPort("gaze", self._gaze)
 
-    def cast(self, sample: np.ndarray, x_T: np.ndarray) -> np.ndarray:
+    def cast(self, sample: np.ndarray, x_Th: np.ndarray) -> np.ndarray:
         nan3 = np.full(3, np.nan)
         if sample[1] < 0.5:
             return np.concatenate([[sample[0], 0.0, NONE], nan3, nan3])
         origin, direction = sample_ray(sample)
-        point, label = self.scene.cast(origin, direction, x_T)
+        point, label = self.scene.cast(origin, direction, x_Th)
         return np.concatenate([[sample[0], 1.0, label], nan3 if point is None else point,
                                direction])
 

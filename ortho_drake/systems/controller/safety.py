@@ -13,7 +13,7 @@ Rules (``REASONS``), by response (``MODES``):
 
 - ``limited`` (while it holds, not latched):
   - ``depth_limit``: the handle is past the depth limit, so the drill's target is capped at
-    the limit (eq. 3 is linear: the target's depth is x_T,z / k_scale, so capping x_T,z at
+    the limit (eq. 3 is linear: the target's depth is x_Th,z / k_scale, so capping x_Th,z at
     k_scale * d_limit caps the target at d_limit) and the handle meets a wall there
     (``safety.wall_stiffness``), a virtual fixture the surgeon feels. d_limit is the plan's
     ``protocol.target_depth + safety.depth_margin``, or where a stopped feed stopped;
@@ -99,7 +99,7 @@ LIMITING = REASONS[:R_LATERAL]
 
 # The packed input of SupervisorLaw, in order (name, size): the controller's port names.
 # The device ports' sizes are the port contract's.
-INPUTS = (("omega.x_T", size("omega.x_T")), ("omega.xdot_T", size("omega.xdot_T")),
+INPUTS = (("omega.x_Th", size("omega.x_Th")), ("omega.xdot_Th", size("omega.xdot_Th")),
           ("ur5.q_measured", size("ur5.q_measured")), ("f_sensor_T", 3),
           ("ft.saturated", size("ft.saturated")), ("ur5.status", size("ur5.status")),
           ("ft.status", size("ft.status")), ("gaze.status", size("gaze.status")),
@@ -326,9 +326,9 @@ def _finite(values) -> sym.Formula:
 
 
 # The gates' packed input and output, in order (name, size).
-GATE_INPUTS = (("x_T", 3), ("xdot_T", 3), ("w", 1), ("v_cmd", 6), ("f_cmd_T", 3), ("mode", 1),
+GATE_INPUTS = (("x_Th", 3), ("xdot_Th", 3), ("w", 1), ("v_cmd", 6), ("f_cmd_Th", 3), ("mode", 1),
                ("z_target_T", 1), ("z_wall_T", 1))
-GATE_OUTPUTS = (("x_T_limited", 3), ("w", 1), ("v_cmd", 6), ("f_cmd_T", 3))
+GATE_OUTPUTS = (("x_T_limited", 3), ("w", 1), ("v_cmd", 6), ("f_cmd_Th", 3))
 
 
 def gates(hold_stiffness: float, damping: tuple[float, float, float], wall_stiffness: float,
@@ -340,7 +340,7 @@ def gates(hold_stiffness: float, damping: tuple[float, float, float], wall_stiff
       the lead cap), what the affine map may turn into the drill's target;
     - ``w``: w, or 0 in feed_stopped and safe (or not finite);
     - ``v_cmd``: the joint velocity, or zeros in safe (or not finite);
-    - ``f_cmd_T``: normally the command plus the wall -wall_stiffness (x_z - z_wall_T) on z
+    - ``f_cmd_Th``: normally the command plus the wall -wall_stiffness (x_z - z_wall_T) on z
       while the handle is past z_wall_T; in safe the hold force K (x_hold - x) - D xdot,
       x_hold where the handle was a period before the safe state began; after it, for
       ``release_time``, a blend that hands the handle back from the hold to the command
@@ -388,14 +388,14 @@ def gates(hold_stiffness: float, damping: tuple[float, float, float], wall_stiff
 class SafetySupervisor(Diagram):
     """The supervisor (module docstring) as one Diagram.
 
-    Inputs: the device outputs and status of ``INPUTS`` by their names (``omega.x_T``,
-    ``omega.xdot_T``, ``ur5.q_measured``, ``f_sensor_T`` (3, N, the sensed force in T),
+    Inputs: the device outputs and status of ``INPUTS`` by their names (``omega.x_Th``,
+    ``omega.xdot_Th``, ``ur5.q_measured``, ``f_sensor_T`` (3, N, the sensed force in T),
     ``ft.saturated``, ``ur5.status``, ``ft.status``, ``gaze.status``, ``gaze.sample``),
     ``reset`` (1), ``robot_limits`` (2: the servo's joint_limited, tool_speed_limited), and the
-    commands to guard: ``w`` (1), ``v_cmd`` (6, rad/s), ``f_cmd_T`` (3, N).
+    commands to guard: ``w`` (1), ``v_cmd`` (6, rad/s), ``f_cmd_Th`` (3, N).
     Outputs: ``x_T_limited`` (3, m, the handle position the affine map may use: z capped at
     k_scale min(d_limit, measured depth + feed_lead)), the guarded
-    ``w``, ``v_cmd``, ``f_cmd_T``; ``mode`` (1, index into ``MODES``), ``reasons`` (13, the
+    ``w``, ``v_cmd``, ``f_cmd_Th``; ``mode`` (1, index into ``MODES``), ``reasons`` (13, the
     flags of ``REASONS``), ``d_limit`` (1, m, the depth the drill may reach).
     """
 
@@ -427,7 +427,7 @@ class SafetySupervisor(Diagram):
         builder.Connect(gate_in.get_output_port(), self.gates.get_input_port())
         builder.Connect(self.gates.get_output_port(), gate_out.get_input_port())
         for i, (name, _) in enumerate(GATE_INPUTS):
-            if name in ("x_T", "xdot_T"):
+            if name in ("x_Th", "xdot_Th"):
                 builder.ConnectInput(f"omega.{name}", gate_in.get_input_port(i))
             elif name in state:
                 builder.Connect(state[name], gate_in.get_input_port(i))

@@ -109,9 +109,9 @@ class SharedImpedanceController(Diagram):
     robot's drive stops (see :func:`shared_impedance_force`).
 
     Input ports: ``w`` (1, allocation weight in [0, 1]), ``f_sensor_T`` (3, drilling force felt
-    at the F/T sensor, in T, N), ``x_T`` (3, m) and ``xdot_T`` (3, m/s) of the handle.
-    Output ports: ``f_cmd_T`` (3, N) the handle force command, held between samples;
-    ``f_add_T`` (3, N) the additional drilling force inside it; ``fault`` (1) 1 while the last
+    at the F/T sensor, in T, N), ``x_Th`` (3, m) and ``xdot_Th`` (3, m/s) of the handle.
+    Output ports: ``f_cmd_Th`` (3, N) the handle force command, held between samples;
+    ``f_add_Th`` (3, N) the additional drilling force inside it; ``fault`` (1) 1 while the last
     sample had a bad input.
     """
 
@@ -125,9 +125,9 @@ class SharedImpedanceController(Diagram):
         outputs = builder.AddNamedSystem("outputs", Demultiplexer([3, 3, 1]))
         builder.Connect(inputs.get_output_port(), law.get_input_port())
         builder.Connect(law.get_output_port(), outputs.get_input_port())
-        for i, name in enumerate(("w", "f_sensor_T", "x_T", "xdot_T")):
+        for i, name in enumerate(("w", "f_sensor_T", "x_Th", "xdot_Th")):
             builder.ExportInput(inputs.get_input_port(i), name)
-        for i, name in enumerate(("f_cmd_T", "f_add_T", "fault")):
+        for i, name in enumerate(("f_cmd_Th", "f_add_Th", "fault")):
             builder.ExportOutput(outputs.get_output_port(i), name)
         builder.BuildInto(self)
         self.set_name("shared_impedance")

@@ -20,7 +20,7 @@ from ortho_drake.gaze.scene import GazeScene
 
 
 class SurgeonGaze(LeafSystem):
-    """Input ports ``distracted`` (1, 1 during the distraction phase) and ``x_T`` (3, handle,
+    """Input ports ``distracted`` (1, 1 during the distraction phase) and ``x_Th`` (3, handle,
     where the AR drill is). Outputs ``eye`` (``EYE_STATE_SIZE``, the true eye state, held
     between samples) and ``truth`` (4): [timestamp, class, target label, target is a surgery
     object]. Before the first sample (t = 0) both are stamped -1 s, the eye closed."""
@@ -32,7 +32,7 @@ class SurgeonGaze(LeafSystem):
         self.seed = scenario.seed if seed is None else seed
         self.period = sample_period(scenario.eye_tracker.rate)
         self._distracted = self.DeclareVectorInputPort("distracted", 1)
-        self._x = self.DeclareVectorInputPort("x_T", 3)
+        self._x = self.DeclareVectorInputPort("x_Th", 3)
         self._behavior = self.DeclareAbstractState(AbstractValue.Make(SharedHandle()))
         placeholder = np.zeros(EYE_STATE_SIZE)
         placeholder[0], placeholder[5], placeholder[11] = -1.0, 1.0, 1.0

@@ -45,7 +45,7 @@ from ortho_drake.framework.noise import TREMOR, gaussian, held
 class HandIntent(LeafSystem):
     """The grip and pushing part of the hand model (no delay, no tremor).
 
-    Input ports: ``x_T`` (3), ``xdot_T`` (3) of the handle; ``cues`` (2): [attending,
+    Input ports: ``x_Th`` (3), ``xdot_Th`` (3) of the handle; ``cues`` (2): [attending,
     displayed drill depth (m)] as the participant perceives them. Outputs: ``state`` (6:
     anchor a (3), push P (N), done, pushing), from which ``grip_force_gain`` gives the grip
     force, ``pushing`` (1, 0 or 1) and ``push`` (1, N), the intent part of the axial force.
@@ -55,8 +55,8 @@ class HandIntent(LeafSystem):
         super().__init__()
         self.config = config
         self.target_depth = target_depth
-        self._x = self.DeclareVectorInputPort("x_T", 3)
-        self._xdot = self.DeclareVectorInputPort("xdot_T", 3)
+        self._x = self.DeclareVectorInputPort("x_Th", 3)
+        self._xdot = self.DeclareVectorInputPort("xdot_Th", 3)
         self._cues = self.DeclareVectorInputPort("cues", 2)
         # State: anchor a (3), push P (1), done (1), pushing (1).
         self._state = self.DeclareDiscreteState(6)
@@ -132,8 +132,8 @@ def tremor_force(config: HandConfig, seed: int, duration: float) -> np.ndarray |
 class SurgeonHand(Diagram):
     """The simulated participant's hand (a small Diagram).
 
-    Input ports: ``x_T`` (3, m), ``xdot_T`` (3, m/s) of the handle; ``attending`` (1, 1 or 0);
-    ``depth`` (1, the drill depth the participant sees, m). Output ports: ``f_ext_T`` (3, N) the
+    Input ports: ``x_Th`` (3, m), ``xdot_Th`` (3, m/s) of the handle; ``attending`` (1, 1 or 0);
+    ``depth`` (1, the drill depth the participant sees, m). Output ports: ``f_ext_Th`` (3, N) the
     hand force on the handle; ``pushing`` (1); ``push`` (1, N) its intent part.
     """
 
@@ -154,25 +154,25 @@ class SurgeonHand(Diagram):
             builder.Connect(mux.get_output_port(), intent.GetInputPort("cues"))
         builder.ExportInput(mux.get_input_port(0), "attending")
         builder.ExportInput(mux.get_input_port(1), "depth")
-        builder.ExportInput(intent.GetInputPort("x_T"), "x_T")
-        builder.ExportInput(intent.GetInputPort("xdot_T"), "xdot_T")
+        builder.ExportInput(intent.GetInputPort("x_Th"), "x_Th")
+        builder.ExportInput(intent.GetInputPort("xdot_Th"), "xdot_Th")
         # The grip force, a linear function of the intent state and the handle, in C++ (it is
         # read at every device step).
         grip_inputs = builder.AddNamedSystem("grip_inputs", Multiplexer([6, 3, 3]))
         grip = builder.AddNamedSystem("grip_force", MatrixGain(grip_force_gain(config)))
         builder.Connect(intent.GetOutputPort("state"), grip_inputs.get_input_port(0))
-        builder.ConnectInput("x_T", grip_inputs.get_input_port(1))
-        builder.ConnectInput("xdot_T", grip_inputs.get_input_port(2))
+        builder.ConnectInput("x_Th", grip_inputs.get_input_port(1))
+        builder.ConnectInput("xdot_Th", grip_inputs.get_input_port(2))
         builder.Connect(grip_inputs.get_output_port(), grip.get_input_port())
         tremor = tremor_force(config, seed, duration)
         if tremor is None:
-            builder.ExportOutput(grip.get_output_port(), "f_ext_T")
+            builder.ExportOutput(grip.get_output_port(), "f_ext_Th")
         else:
             source = builder.AddNamedSystem("tremor", held(tremor, config.period))
             adder = builder.AddNamedSystem("hand_force", Adder(2, 3))
             builder.Connect(source.get_output_port(), adder.get_input_port(0))
             builder.Connect(grip.get_output_port(), adder.get_input_port(1))
-            builder.ExportOutput(adder.get_output_port(), "f_ext_T")
+            builder.ExportOutput(adder.get_output_port(), "f_ext_Th")
         builder.ExportOutput(intent.GetOutputPort("pushing"), "pushing")
         builder.ExportOutput(intent.GetOutputPort("push"), "push")
         builder.BuildInto(self)

@@ -27,16 +27,16 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer
 from ortho_drake.config.scenario import DeviceConfig
 from ortho_drake.robot.delta_kinematics import DeltaMechanism, limit_force, step
 
-# The device state, one discrete group: theta (3), thetadot (3), x_T (3), xdot_T (3),
+# The device state, one discrete group: theta (3), thetadot (3), x_Th (3), xdot_Th (3),
 # saturated (1). One group read and written once a step, split by a C++ Demultiplexer, so no
 # output of the device costs a call into Python.
 STATE_SIZES = (3, 3, 3, 3, 1)
-STATE_NAMES = ("theta", "thetadot", "x_T", "xdot_T", "force_saturated")
+STATE_NAMES = ("theta", "thetadot", "x_Th", "xdot_Th", "force_saturated")
 
 
 class DeltaDynamics(LeafSystem):
-    """The device step of :class:`HapticPlant`: input ``u`` = [f_cmd_T (3), f_ext_T (3)],
-    state output ``state`` = [theta, thetadot, x_T, xdot_T, saturated] (13)."""
+    """The device step of :class:`HapticPlant`: input ``u`` = [f_cmd_Th (3), f_ext_Th (3)],
+    state output ``state`` = [theta, thetadot, x_Th, xdot_Th, saturated] (13)."""
 
     def __init__(self, config: DeviceConfig, mech: DeltaMechanism, x0_T: np.ndarray):
         super().__init__()
@@ -55,8 +55,8 @@ class DeltaDynamics(LeafSystem):
         out = _packed_step(context.get_discrete_state_vector().value(), u, self._parameters,
                            self.p_HTo)
         if out.size == 0:
-            raise ValueError(f"HapticPlant: non-finite input f_cmd_T = {u[:3]}, "
-                             f"f_ext_T = {u[3:]} at t = {context.get_time()}")
+            raise ValueError(f"HapticPlant: non-finite input f_cmd_Th = {u[:3]}, "
+                             f"f_ext_Th = {u[3:]} at t = {context.get_time()}")
         discrete_state.get_mutable_vector().SetFromVector(out)
 
 
@@ -93,10 +93,10 @@ class HapticPlant(Diagram):
     produced at step k-1: the one-sample read-compute-write delay of the real loop.
 
     Input ports:
-      - ``f_cmd_T`` (3): handle force command in T, N (as ``dhdSetForce``).
-      - ``f_ext_T`` (3): force of the hand on the handle in T, N.
+      - ``f_cmd_Th`` (3): handle force command in T, N (as ``dhdSetForce``).
+      - ``f_ext_Th`` (3): force of the hand on the handle in T, N.
     Output ports:
-      - ``x_T`` (3): handle position in T, m.   - ``xdot_T`` (3): handle velocity in T, m/s.
+      - ``x_Th`` (3): handle position in T, m.   - ``xdot_Th`` (3): handle velocity in T, m/s.
       - ``theta`` (3): joint angles, rad.        - ``thetadot`` (3): joint rates, rad/s.
       - ``force_saturated`` (1): 1 while the command norm exceeds ``max_force`` and is scaled
         down to it, else 0.
@@ -116,8 +116,8 @@ class HapticPlant(Diagram):
         outputs = builder.AddNamedSystem("outputs", Demultiplexer(list(STATE_SIZES)))
         builder.Connect(inputs.get_output_port(), self.dynamics.get_input_port())
         builder.Connect(self.dynamics.get_output_port(), outputs.get_input_port())
-        builder.ExportInput(inputs.get_input_port(0), "f_cmd_T")
-        builder.ExportInput(inputs.get_input_port(1), "f_ext_T")
+        builder.ExportInput(inputs.get_input_port(0), "f_cmd_Th")
+        builder.ExportInput(inputs.get_input_port(1), "f_ext_Th")
         for i, name in enumerate(STATE_NAMES):
             builder.ExportOutput(outputs.get_output_port(i), name)
         builder.BuildInto(self)
