@@ -484,7 +484,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _faults(args: argparse.Namespace) -> int:
-    from ortho_drake.study.fault_campaign import format_table, run_campaign
+    from ortho_drake.study.fault_campaign import format_campaign, run_campaign
     from ortho_drake.study.progress import wanted
 
     scenario = _scenario(args)
@@ -496,7 +496,7 @@ def _faults(args: argparse.Namespace) -> int:
                          f"{scenario.protocol.duration}) s")
     rows = run_campaign(scenario, args.out, only, settings, args.workers, args.start,
                         progress=wanted(args.quiet))
-    print(format_table(rows))
+    print(format_campaign(rows))
     print(f"outputs: {args.out}/ (faults.csv, trials/*.npz)")
     return 0 if all(r["pass"] for r in rows) else 1
 

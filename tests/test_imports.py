@@ -1,12 +1,20 @@
 """The package's import graph: no cycle, and no import from a lower layer to a higher one
-(the order is ``ortho_drake.LAYERS``), read from the source with ast (nothing imported)."""
+(the order is ``ortho_drake.LAYERS``), read from the source with ast (nothing imported); and
+each package's exports."""
 
 from __future__ import annotations
 
 import ast
+import importlib
+import subprocess
+import sys
 from pathlib import Path
 
+import pytest
+
 import ortho_drake
+import ortho_drake.config
+from ortho_drake.framework.exports import lazy_exports
 
 PACKAGE = Path(ortho_drake.__file__).parent
 
@@ -95,3 +103,51 @@ def test_the_checks_see_an_upward_import_and_a_cycle():
     assert upward(graph) == ["ortho_drake.config.scenario imports ortho_drake.patient.patient"]
     assert any({"ortho_drake.patient.geometry", "ortho_drake.patient.patient"} <= set(c)
                for c in cycles(graph))
+
+
+def _packages_with_exports() -> list[str]:
+    return sorted(".".join(p.parent.relative_to(PACKAGE.parent).parts)
+                  for p in PACKAGE.rglob("__init__.py") if "EXPORTS = {" in p.read_text())
+
+
+def test_every_public_name_is_exported_and_documented_by_its_package():
+    """Each package's ``__init__`` lists every public class and function of its modules under
+    the module, with what the module holds, and each resolves to the object defined there."""
+    packages = _packages_with_exports()
+    assert len(packages) >= 14
+    missing, wrong = [], []
+    for name in packages:
+        package = importlib.import_module(name)
+        init = (PACKAGE.parent / name.replace(".", "/") / "__init__.py").read_text()
+        for path in sorted((PACKAGE.parent / name.replace(".", "/")).glob("*.py")):
+            if path.name == "__init__.py":
+                continue
+            public = [n.name for n in ast.parse(path.read_text()).body
+                      if isinstance(n, ast.FunctionDef | ast.ClassDef)
+                      and not n.name.startswith("_") and n.name != "main"]
+            listed = package.EXPORTS.get(path.stem, ())
+            missing += [f"{name}.{path.stem}.{n}" for n in public if n not in listed]
+            wrong += [f"{name}.{path.stem}.{n}" for n in listed if n not in public]
+            if public:
+                assert f'    "{path.stem}": (' in init and "# " in init, path
+        for export in package.__all__:
+            obj = getattr(package, export)
+            assert obj.__module__.startswith(name + "."), (name, export, obj.__module__)
+    assert not missing, f"public names not in their package's EXPORTS: {missing}"
+    assert not wrong, f"EXPORTS naming what the module does not define: {wrong}"
+
+
+def test_a_package_imports_its_modules_only_when_a_name_is_used():
+    code = ("import sys, ortho_drake.config, ortho_drake.gaze, ortho_drake.study; "
+            "assert not any(m.startswith(('ortho_drake.config.', 'ortho_drake.gaze.', "
+            "'ortho_drake.study.')) for m in sys.modules), sorted(sys.modules); "
+            "assert 'sklearn' not in sys.modules and 'pydrake' not in sys.modules; "
+            "from ortho_drake.config import load_scenario; "
+            "assert load_scenario().setting == 'robot'; "
+            "assert 'ortho_drake.gaze.fixation' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+    with pytest.raises(AttributeError, match="module 'ortho_drake.config' has no attribute "
+                                             "'load_scenarios'"):
+        ortho_drake.config.load_scenarios  # noqa: B018
+    with pytest.raises(ValueError, match="'f' is exported by both a and b"):
+        lazy_exports("p", {"a": ("f",), "b": ("f",)})

@@ -1,3 +1,55 @@
 """The real devices: drivers behind the station's ports, their LCM types, the UR5 link, the
-emulator's drake-ur-driver, F/T calibration.
-"""
+emulator's drake-ur-driver, F/T calibration."""
+
+from ortho_drake.framework.exports import lazy_exports
+
+# Each module, what it holds and its public names (each imported on first use).
+EXPORTS = {
+    # The clock a driver stamps its messages with and ages its streams by
+    "clock": (
+        "WallClock", "SimulatedClock", "utime",
+    ),
+    # F/T calibration
+    "ft_calibration": (
+        "Calibration", "fit", "NetFtReader", "calibrate",
+    ),
+    # The headset's gaze over LCM
+    "gaze_lcm": (
+        "gaze_message", "decode_gaze", "GazeLcmReceiver",
+    ),
+    # The Mini40 through an ATI Net F/T box, over its RDT (Raw Data Transfer) UDP protocol
+    "netft_rdt": (
+        "describe_status", "request", "counts_per_unit", "parse_record", "NetFtReceiver",
+        "NetFtServer",
+    ),
+    # The omega.3 in process through the Force Dimension SDK, behind a small device interface
+    "omega_sdk": (
+        "HardwareUnavailableError", "HapticDevice", "load_sdk", "ForceDimensionDevice",
+        "SimulatedDeltaDevice", "OmegaDriver",
+    ),
+    # The operator's console over LCM
+    "operator_lcm": (
+        "OperatorReceiver", "send_reset",
+    ),
+    # An LCM message kept as its bytes, for subscribers that must survive bad messages
+    "raw_lcm": (
+        "LcmUnavailableError", "check_lcm", "RawLcmMessage", "add_raw_receiver",
+    ),
+    # drake-ur-driver and the UR5 behind it, for the emulator
+    "ur5_emulator": (
+        "DrakeUrDriverEmulator", "emulated_arm", "emulator_clock", "add_ur5_lcm_emulator",
+    ),
+    # The UR5 over LCM, wire-compatible with drake-ur-driver (the station's ``ur5`` device with
+    # ``hardware.ur5: !LcmUr5Driver``
+    "ur5_lcm": (
+        "follows", "Ur5StatusReceiver", "Ur5CommandSender", "add_ur5_lcm_driver",
+    ),
+    # The UR5 through drake-ur-driver outside a trial: the start-up check, homing and the moves of
+    # the F/T calibration
+    "ur5_link": (
+        "HardwareError", "Ur5Link", "clock_offset", "check_clock", "check_home", "probe",
+        "startup_check",
+    ),
+}
+__all__ = sorted(name for names in EXPORTS.values() for name in names)
+__getattr__, __dir__ = lazy_exports(__name__, EXPORTS)

@@ -201,7 +201,7 @@ def run_campaign(scenario: Scenario, out_dir: Path, faults: tuple[str, ...] | No
     return rows
 
 
-def format_table(rows: list[dict]) -> str:
+def format_campaign(rows: list[dict]) -> str:
     """The campaign's table, as printed."""
     header = (f"{'fault':<22}{'setting':<9}{'past plan (mm)':>15}{'lateral (mm)':>14}"
               f"{'to stop (s)':>13}{'finished':>10}  {'rules fired':<42}{'pass':<5}")
