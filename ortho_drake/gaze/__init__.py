@@ -27,6 +27,11 @@ EXPORTS = {
     "gaze_behavior": (
         "perturb", "GazeBehavior",
     ),
+    # Hand-labelled eye recordings, and how well a fixation detector agrees with their coders
+    "labelled_recordings": (
+        "RecordingError", "LabelledRecording", "read_coder_file", "load_recordings",
+        "headset_view", "score", "data_table", "format_data_table",
+    ),
     # The eye tracker's sample
     "sample": (
         "sample_period", "placeholder_sample", "direction_from_quaternion", "make_sample",

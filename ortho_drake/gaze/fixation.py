@@ -219,11 +219,12 @@ class FixationPipeline:
     order (none, one, or several at the end of a held stretch); ``flush`` the rest. With every
     filter off a sample comes back at once with the classifier's class."""
 
-    def __init__(self, config: SegmenterConfig, seed: int = 0, method: str = "gmm"):
+    def __init__(self, config: SegmenterConfig, seed: int = 0, method: str = "gmm",
+                 ivt_threshold: float = IVT_THRESHOLD):
         if method not in ("gmm", "ivt"):
             raise ValueError(f"method = {method!r}: must be 'gmm' or 'ivt'")
-        self.classifier = (OnlineFixationSegmenter if method == "gmm" else IvtSegmenter)(
-            config, seed)
+        self.classifier = (OnlineFixationSegmenter(config, seed) if method == "gmm"
+                           else IvtSegmenter(config, seed, ivt_threshold))
         self.before = [GapFill(config.gap_fill), MovingMedian(config.median_window)]
         self.after = MergeAndDiscard(config.merge_time, config.merge_angle, config.min_fixation)
         self.config = config
@@ -263,15 +264,17 @@ class FixationPipeline:
 
 
 def segment_fixations(timestamps, directions, valid=None, config: SegmenterConfig | None = None,
-                      seed: int = 0, eye_positions=None, method: str = "gmm") -> np.ndarray:
+                      seed: int = 0, eye_positions=None, method: str = "gmm",
+                      ivt_threshold: float = IVT_THRESHOLD) -> np.ndarray:
     """Classes (FIXATION 0, SACCADE 1, INVALID -1) of a recorded gaze sequence.
 
     ``timestamps`` (N, s, strictly increasing); ``directions`` (N x 3) gaze directions, or gaze
     points if ``eye_positions`` (N x 3, the eye in the same frame) is given; ``valid`` (N, bool,
     default all). Runs the same ``FixationPipeline`` (event filters, online algorithm and refit
     schedule) as the FixationSegmenter system (``method="ivt"``: the I-VT baseline instead of
-    the GMM). Returns an int array, one class per sample; ``== FIXATION`` is the fixation
-    mask. Gap fill-in gives filled samples a class of their own: the mask counts them.
+    the GMM, at ``ivt_threshold`` deg/s). Returns an int array, one class per sample;
+    ``== FIXATION`` is the fixation mask. Gap fill-in gives filled samples a class of their
+    own: the mask counts them.
     """
     t = np.asarray(timestamps, dtype=float)
     d = np.asarray(directions, dtype=float)
@@ -280,7 +283,7 @@ def segment_fixations(timestamps, directions, valid=None, config: SegmenterConfi
     if eye_positions is not None:
         d = d - np.asarray(eye_positions, dtype=float)
     ok = np.ones(len(t), bool) if valid is None else np.asarray(valid, dtype=bool)
-    pipeline = FixationPipeline(config or SegmenterConfig(), seed, method)
+    pipeline = FixationPipeline(config or SegmenterConfig(), seed, method, ivt_threshold)
     out = [s for i in range(len(t)) for s in pipeline.push(float(t[i]), d[i], bool(ok[i]))]
     out += pipeline.flush()
     return np.array([s.cls for s in out], int)

@@ -9,10 +9,16 @@ fixations.
 ``python -m ortho_drake.gaze.fixation_evaluation`` prints the README's table: GMM pipeline and
 I-VT at 30, 60, 90 and 120 Hz and three noise levels, with every filter, and with each step
 switched off in turn.
+
+``python -m ortho_drake.gaze.fixation_evaluation --data DIR`` scores the same two detectors on
+hand-labelled recordings instead (``gaze/labelled_recordings.py``: the Lund 2013 set's format,
+a folder per stimulus kind; a lab's own recordings in that layout), at ``--rates`` and
+``--noises``, against each recording's coders, and prints a row per stimulus kind and detector.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses as dc
 import sys
 
@@ -74,8 +80,49 @@ def format_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _numbers(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected numbers separated by commas, "
+                                         "e.g. 30,60,90") from None
+    if not all(v >= 0 and v == v for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: every value must be >= 0")
+    return values
+
+
 def main(argv: list[str] | None = None) -> int:
-    print(format_table(table()))
+    parser = argparse.ArgumentParser(prog="python -m ortho_drake.gaze.fixation_evaluation",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=str, default=None,
+                        help="a folder of labelled recordings (<kind>/<name>_labelled_<coder>"
+                             ".mat); without it, the synthetic eye's table")
+    parser.add_argument("--rates", type=_numbers, default=(30.0, 60.0, 90.0),
+                        help="headset rates, Hz (30,60,90)")
+    parser.add_argument("--noises", type=_numbers, default=(0.1, 0.3, 0.5),
+                        help="added noise, deg RMS per axis (0.1,0.3,0.5)")
+    parser.add_argument("--ivt-threshold", type=float, default=45.0,
+                        help="the I-VT baseline's threshold on --data, deg/s (45)")
+    args = parser.parse_args(argv)
+    if args.data is None:
+        print(format_table(table()))
+        return 0
+    from ortho_drake.gaze.labelled_recordings import (
+        RecordingError,
+        data_table,
+        format_data_table,
+        load_recordings,
+    )
+
+    if not all(r > 0 for r in args.rates):
+        parser.error(f"--rates {args.rates}: every rate must be > 0 Hz")
+    try:
+        recordings = load_recordings(args.data)
+    except RecordingError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(format_data_table(data_table(recordings, args.rates, args.noises,
+                                       ivt_threshold=args.ivt_threshold), args.ivt_threshold))
     return 0
 
 

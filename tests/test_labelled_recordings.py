@@ -1,0 +1,168 @@
+"""Hand-labelled recordings in the Lund 2013 layout: the loader, the headset view, the scoring
+rule, the command line; on files the tests write with scipy.io.savemat."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.io
+from sklearn.metrics import cohen_kappa_score
+
+from ortho_drake.config.scenario import SegmenterConfig
+from ortho_drake.gaze.fixation import FIXATION, segment_fixations
+from ortho_drake.gaze.fixation_evaluation import main
+from ortho_drake.gaze.labelled_recordings import (
+    RecordingError,
+    headset_view,
+    load_recordings,
+    score,
+)
+
+SCREEN = dict(sampFreq=500.0, screenDim=np.array([0.38, 0.30]),
+              screenRes=np.array([1024.0, 768.0]), viewDist=0.67)
+
+
+def _write(path, x, y, labels, **fields):
+    pos = np.column_stack([np.full(len(x), np.nan), np.zeros(len(x)), np.zeros(len(x)), x, y,
+                           labels])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scipy.io.savemat(path, {"ETdata": {"pos": pos, **{**SCREEN, **fields}}})
+
+
+def _viewing(seed: int, seconds: float = 20.0):
+    """Free viewing at 500 Hz: fixations of 0.2-0.6 s on points of the screen (px, 0.05 px of
+    jitter), 30-60 ms saccades between them; labels 1 and 2; a 0.1 s loss (0, 0) mid-way."""
+    rng = np.random.default_rng(seed)
+    x, y, labels = [], [], []
+    at = rng.uniform([100, 100], [924, 668])
+    while len(x) < seconds * 500:
+        for _ in range(int(rng.uniform(0.2, 0.6) * 500)):
+            p = at + rng.normal(0, 0.05, 2)
+            x.append(p[0]), y.append(p[1]), labels.append(1)
+        to = rng.uniform([100, 100], [924, 668])
+        n = int(rng.uniform(0.03, 0.06) * 500)
+        for k in range(1, n + 1):
+            p = at + (to - at) * (0.5 - 0.5 * math.cos(math.pi * k / n))
+            x.append(p[0]), y.append(p[1]), labels.append(2)
+        at = to
+    x, y, labels = (np.array(v[:int(seconds * 500)]) for v in (x, y, labels))
+    lost = slice(len(x) // 2, len(x) // 2 + 50)
+    x[lost], y[lost], labels[lost] = 0.0, 0.0, 5
+    return x, y, labels
+
+
+def test_pixels_become_rays_from_the_eye_and_lost_samples_are_invalid(tmp_path):
+    x = np.array([512.0, 1024.0, 0.0, 512.0, 256.0])
+    y = np.array([384.0, 384.0, 0.0, 768.0, 192.0])
+    _write(tmp_path / "img" / "A1_labelled_RA.mat", x, y, [1, 1, 5, 2, 4])
+    (rec,) = load_recordings(tmp_path)
+    assert (rec.name, rec.stimulus, rec.rate, list(rec.labels)) == ("A1", "img", 500.0, ["RA"])
+    np.testing.assert_array_equal(rec.valid, [True, True, False, True, True])
+    np.testing.assert_allclose(rec.t, np.arange(5) / 500.0)
+    # The screen's centre is straight ahead; its right edge 0.19 m to the side at 0.67 m.
+    np.testing.assert_allclose(rec.directions[0], [0, 0, 1], atol=1e-15)
+    assert math.degrees(math.atan2(rec.directions[1][0], rec.directions[1][2])) == \
+        pytest.approx(math.degrees(math.atan(0.19 / 0.67)))
+    np.testing.assert_allclose(rec.directions[3], np.array([0, 0.15, 0.67]) / math.hypot(
+        0.15, 0.67))
+    np.testing.assert_allclose(rec.directions[4], np.array([-0.095, -0.075, 0.67]) / np.linalg.norm(
+        [-0.095, -0.075, 0.67]))
+    np.testing.assert_array_equal(rec.labels["RA"], [1, 1, 5, 2, 4])
+
+
+def test_two_coders_join_on_the_samples_they_share(tmp_path):
+    x, y, labels = _viewing(0, 2.0)
+    other = np.where(labels == 1, 1, 3)
+    _write(tmp_path / "dots" / "B2_trial1_labelled_MN.mat", x, y, labels)
+    _write(tmp_path / "dots" / "B2_trial1_labelled_RA.mat", x[:-1], y[:-1], other[:-1])
+    (rec,) = load_recordings(tmp_path)
+    assert sorted(rec.labels) == ["MN", "RA"] and len(rec.t) == len(x) - 1
+    np.testing.assert_array_equal(rec.labels["RA"], other[:-1])
+    # Different gaze in the two files is not one recording.
+    _write(tmp_path / "dots" / "B2_trial1_labelled_RA.mat", x + 1.0, y, other)
+    with pytest.raises(RecordingError, match="B2_trial1_labelled_RA.mat: not the same gaze "
+                                             "samples as coder MN's file of B2_trial1"):
+        load_recordings(tmp_path)
+
+
+def test_the_headset_view_keeps_every_kth_sample_with_the_stated_noise(tmp_path):
+    x, y, labels = _viewing(1, 10.0)
+    _write(tmp_path / "img" / "C3_labelled_RA.mat", x, y, labels)
+    (rec,) = load_recordings(tmp_path)
+    index, t, d, valid = headset_view(rec, 30.0, 0.0)
+    np.testing.assert_array_equal(index, np.arange(0, 5000, 17))  # 29.4 Hz
+    np.testing.assert_allclose(d, rec.directions[index], atol=1e-15)  # no noise: the same
+    index, t, d, valid = headset_view(rec, 30.0, 0.5, seed=3)
+    angle = np.degrees(np.arccos(np.clip(np.sum(d * rec.directions[index], 1), -1, 1)))
+    # Two axes of 0.5 deg RMS each: the angle's RMS is 0.5 * sqrt(2).
+    assert np.sqrt(np.mean(angle ** 2)) == pytest.approx(0.5 * math.sqrt(2), rel=0.1)
+    again = headset_view(rec, 30.0, 0.5, seed=3)[2]
+    np.testing.assert_array_equal(d, again)  # seeded: the same noise in every process
+
+
+def test_the_score_is_the_sample_weighted_mean_of_each_recordings_coder_mean(tmp_path):
+    recordings = []
+    for k, seconds in enumerate((6.0, 14.0)):
+        x, y, labels = _viewing(10 + k, seconds)
+        second = labels.copy()
+        second[::50] = 3  # the second coder disagrees here and there
+        _write(tmp_path / "img" / f"D{k}_labelled_MN.mat", x, y, labels)
+        _write(tmp_path / "img" / f"D{k}_labelled_RA.mat", x, y, second)
+    recordings = load_recordings(tmp_path)
+    config = SegmenterConfig()
+    expected, weights = [], []
+    for rec in recordings:
+        index, t, d, valid = headset_view(rec, 30.0, 0.3)
+        found = (segment_fixations(t, d, valid, config) == FIXATION)[valid]
+        expected.append(np.mean([cohen_kappa_score(lab[index][valid] == 1, found)
+                                 for lab in rec.labels.values()]))
+        weights.append(valid.sum())
+    result = score(recordings, 30.0, 0.3, "gmm", config)
+    assert list(result) == ["img"]
+    assert result["img"] == pytest.approx(np.average(expected, weights=weights), rel=1e-12)
+    # The detectors find the saccades (at 29.4 Hz one sample or two of each); the I-VT baseline
+    # at 45 deg/s through the same path, and at 1000 deg/s, where it finds none: kappa ~ 0.
+    assert result["img"] > 0.5
+    assert score(recordings, 30.0, 0.3, "ivt")["img"] > 0.5
+    assert abs(score(recordings, 30.0, 0.3, "ivt", ivt_threshold=1000.0)["img"]) < 0.1
+
+
+def test_the_command_line_prints_a_row_per_kind_and_detector(tmp_path, capsys):
+    for kind in ("img", "video"):
+        x, y, labels = _viewing(20, 6.0)
+        _write(tmp_path / kind / f"E_{kind}_labelled_RA.mat", x, y, labels)
+    assert main(["--data", str(tmp_path), "--rates", "30,60", "--noises", "0.3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "| stimulus, detector | 30 Hz, 0.3° | 60 Hz, 0.3° |"
+    assert [line.split(" |")[0] for line in lines[2:]] == [
+        "| img, GMM pipeline", "| img, I-VT 45 deg/s", "| video, GMM pipeline",
+        "| video, I-VT 45 deg/s"]
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda d: None, "no <name>_labelled_<coder>.mat files"),
+    (lambda d: (d / "img").mkdir() or (d / "img" / "F_labelled_RA.mat").write_text("no"),
+     "F_labelled_RA.mat: not a readable MATLAB file"),
+    (lambda d: _write(d / "img" / "G_labelled_RA.mat", [1.0, 2.0], [1.0, 2.0], [1, 1],
+                      viewDist=0.0), "G_labelled_RA.mat: ETdata.viewDist = 0.0, must be > 0"),
+    (lambda d: (d / "img").mkdir() or scipy.io.savemat(d / "img" / "H_labelled_RA.mat",
+                                                       {"ETdata": {"pos": np.zeros((3, 6))}}),
+     "H_labelled_RA.mat: ETdata has no field 'sampFreq'"),
+    (lambda d: (d / "img").mkdir() or scipy.io.savemat(d / "img" / "J_labelled_RA.mat",
+                                                       {"other": np.zeros(3)}),
+     "J_labelled_RA.mat: no ETdata struct in it"),
+])
+def test_a_bad_folder_or_file_is_named_with_what_is_wrong(tmp_path, capsys, make, message):
+    make(tmp_path)
+    with pytest.raises(RecordingError, match=message):
+        load_recordings(tmp_path)
+    assert main(["--data", str(tmp_path)]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_bad_rates_and_a_missing_folder_are_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["--data", str(tmp_path), "--rates", "thirty"])
+    assert stop.value.code == 2 and "'thirty': expected numbers" in capsys.readouterr().err
+    assert main(["--data", str(tmp_path / "none")]) == 2
+    assert "not a folder" in capsys.readouterr().err
