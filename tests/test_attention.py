@@ -9,6 +9,7 @@ from ortho_drake.builders.attention_pipeline import run_gaze_only
 from ortho_drake.config.scenario import AttentionConfig, SegmenterConfig, load_scenario
 from ortho_drake.gaze.fixation import (
     FIXATION,
+    GMM_REG_COVAR,
     INVALID,
     SACCADE,
     AttentionLevel,
@@ -17,6 +18,7 @@ from ortho_drake.gaze.fixation import (
     allocation_weight,
     most_likely_component,
     segment_fixations,
+    two_means_start,
 )
 from ortho_drake.gaze.gaze_behavior import TRUTH_FIXATION
 from ortho_drake.gaze.sample import sample_period
@@ -202,3 +204,36 @@ def test_the_gmm_finds_two_clusters_on_the_surgeons_gaze_and_keeps_them():
     for single, fixation_mean, saccade_mean, weight in fits:
         assert not single and 3.0 < fixation_mean < 20.0 and saccade_mean > 80.0
         assert weight > 0.05
+
+
+def test_a_fresh_fit_starts_from_the_two_means_partition_without_a_kmeans_fit(monkeypatch):
+    """The fresh GMM's start: the speeds' two-means partition (a threshold at the midpoint of
+    its two means), found directly; scikit-learn's KMeans (20-40 ms, a stall of a hardware
+    run's 1 kHz loop) is not called."""
+    rng = np.random.default_rng(5)
+    x = np.r_[rng.gamma(2.0, 3.0, 560), rng.normal(180.0, 60.0, 40)].clip(0.1)
+    weights, precisions = two_means_start(x, np.percentile(x, [25.0, 95.0]))
+    low_share = weights[0]
+    threshold = np.sort(x)[int(round(low_share * len(x))) - 1]
+    low = x <= threshold
+    # A fixed point of Lloyd's iteration: the threshold is the midpoint of the two means.
+    assert x[low].max() <= 0.5 * (x[low].mean() + x[~low].mean()) < x[~low].min()
+    np.testing.assert_allclose(precisions[:, 0, 0], 1.0 / (np.array(
+        [x[low].var(), x[~low].var()]) + GMM_REG_COVAR))
+    # All speeds equal: no partition, half the weight and the overall spread each.
+    w, p = two_means_start(np.full(50, 3.0), np.array([3.0, 3.0]))
+    np.testing.assert_array_equal(w, [0.5, 0.5])
+    np.testing.assert_array_equal(p[:, 0, 0], [1.0 / GMM_REG_COVAR] * 2)
+
+    import sklearn.mixture._base
+
+    def no_kmeans(*args, **kwargs):
+        raise AssertionError("a fresh fit ran KMeans")
+
+    monkeypatch.setattr(sklearn.mixture._base.cluster, "KMeans", no_kmeans)
+    segmenter = OnlineFixationSegmenter(SegmenterConfig(), seed=0)
+    for k, speed in enumerate(x):
+        segmenter._classify(k / 30.0, float(speed))
+    assert segmenter.refits >= 19 and not segmenter.single_cluster
+    means = np.sort(segmenter.model.means_[:, 0])
+    assert means[0] < 15.0 and 120.0 < means[1] < 240.0

@@ -23,7 +23,8 @@ larger mean are saccades, the others fixations. Decisions, documented:
 - Refit schedule: at the first sample at or after each multiple of ``refit_interval`` (in
   sample time), on the samples of the last ``history`` seconds: warm-started from the last
   fit when that had two clusters, else a fresh fit started at the speeds' 25th and 95th
-  percentiles, every component at least 1 deg/s wide; classification of a sample uses
+  percentiles (weights and widths those of the speeds' two-means partition), every component
+  at least 1 deg/s wide; classification of a sample uses
   the model fitted so far (a refit at a sample happens before it is classified).
 - A sample is a saccade if the saccade component is the more probable one and its speed is
   above the fixation component's mean: the saccade component is much wider, and without the
@@ -103,6 +104,32 @@ def most_likely_component(model: GaussianMixture, x: float) -> int:
     return int(model._estimate_weighted_log_prob(np.array([[float(x)]])).argmax(axis=1)[0])
 
 
+def two_means_start(x: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The weights and precisions (2, 1, 1) the GMM starts from: those of the two-means
+    partition of the 1-D speeds x, found by Lloyd's iteration from the two start means (in one
+    dimension a partition is a threshold, the midpoint of its two means), each variance widened
+    by ``GMM_REG_COVAR`` — what scikit-learn's ``init_params="kmeans"`` computes, without a
+    KMeans fit. A side left empty (all speeds equal) takes the overall spread and half the
+    weight."""
+    lo, hi = float(start[0]), float(start[1])
+    low = x <= 0.5 * (lo + hi)
+    for _ in range(100):
+        if low.all() or not low.any():
+            break
+        lo, hi = float(x[low].mean()), float(x[~low].mean())
+        again = x <= 0.5 * (lo + hi)
+        if np.array_equal(again, low):
+            break
+        low = again
+    if low.all() or not low.any():
+        weights = np.array([0.5, 0.5])
+        var = np.full(2, x.var())
+    else:
+        weights = np.array([low.mean(), 1.0 - low.mean()])
+        var = np.array([x[low].var(), x[~low].var()])
+    return weights, (1.0 / (var + GMM_REG_COVAR)).reshape(2, 1, 1)
+
+
 class OnlineFixationSegmenter:
     """Classifies gaze samples one at a time (see the module docstring)."""
 
@@ -169,9 +196,15 @@ class OnlineFixationSegmenter:
             # Fresh, started at the fixation bulk and the saccade tail. (Started on the
             # extremes, or warm-started from such a fit, a component can collapse onto one
             # sample and stay there after it leaves the history: one cluster for good.)
-            start = np.percentile(data[:, 0], [25.0, 95.0])[:, None]
+            start = np.percentile(data[:, 0], [25.0, 95.0])
+            weights, precisions = two_means_start(data[:, 0], start)
+            # Every start parameter given, so scikit-learn's own initialisation (a KMeans fit,
+            # 20-40 ms, a stall of the 1 kHz loop on hardware) has nothing to decide:
+            # "random_from_data" is its cheapest, and its draw is overridden.
             gmm = GaussianMixture(n_components=2, random_state=self.seed, n_init=1,
-                                  means_init=start, reg_covar=GMM_REG_COVAR, warm_start=True)
+                                  init_params="random_from_data", weights_init=weights,
+                                  means_init=start[:, None], precisions_init=precisions,
+                                  reg_covar=GMM_REG_COVAR, warm_start=True)
         gmm.fit(data)
         means = gmm.means_[:, 0]
         self.model = gmm
