@@ -1,6 +1,7 @@
 """Prints (and writes) a JSON object of speed figures with their targets.
 
     python -m benchmarks [--out benchmarks/results.json] [--quick] [--timers]
+                         [--markdown docs/performance.md]
 
 Figures (median of repeats, with min and max):
 1. real-time factor of the full shared-control Diagram (default scenario, 60 s simulated) and of
@@ -8,11 +9,14 @@ Figures (median of repeats, with min and max):
    constant command: no Python system); their cost ratio; simulator steps per simulated second;
 2. cost per 1 kHz tick of the interaction path (shared impedance controller update, allocation
    weight, affine map), mean / p50 / p99 in microseconds;
-3. GMM refit time at the configured history, 30 Hz and 90 Hz gaze;
+3. GMM refit time at the configured history, 30 Hz and 90 Hz gaze: warm-started (every
+   second) and fresh (the first fit, and after a one-cluster fit);
 4. ray cast per gaze sample against the default scene, with its triangle count;
 5. study throughput, trials per minute with 1 worker and with 2 (a short study).
-With ``--timers``, the cost of every Python system callback per simulated millisecond, in all
-and its own, and what the rest of the trial costs (benchmarks/timers.py).
+With ``--markdown FILE`` the figures are also written as one table, with the machine and the
+date, between FILE's ``<!-- benchmarks -->`` and ``<!-- /benchmarks -->`` lines (the
+performance page). With ``--timers``, the cost of every Python system callback per simulated
+millisecond, in all and its own, and what the rest of the trial costs (benchmarks/timers.py).
 Targets (2-core machine): cost <= 3x the bare reference, 1000 steps per simulated second;
 1 kHz path p99 <= 100 us;
 GMM refit <= 5 ms; ray cast <= 200 us on >= 20k triangles; 2 workers >= 1.8x 1 worker.
@@ -147,7 +151,7 @@ def interaction_path(ticks: int) -> dict:
     ctrl = SharedImpedanceController(s.haptic)
     weight, amap = AllocationWeight(s.attention), HapticToRobotMap(task_geometry(s))
     cc, wc, mc = (system.CreateDefaultContext() for system in (ctrl, weight, amap))
-    ports = [ctrl.GetInputPort(n) for n in ("w", "f_sensor_T", "x_T", "xdot_T")]
+    ports = [ctrl.GetInputPort(n) for n in ("w", "f_sensor_T", "x_Th", "xdot_Th")]
     values = [p.FixValue(cc, np.zeros(p.size())) for p in ports]  # updated in place below
     alpha = weight.get_input_port().FixValue(wc, [0.0])
     x_map = amap.get_input_port().FixValue(mc, np.zeros(3))
@@ -215,12 +219,20 @@ def gmm_refit(repeats: int) -> dict:
         g = logs["gaze"]
         for row in g:
             seg.push(float(row[0]), row[6:9], row[1] > 0.5)
-        times = []
+        times, fresh = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
             seg._refit()
             times.append((time.perf_counter() - t0) * 1e3)
+        warm = seg.model
+        for _ in range(repeats):
+            seg.model = None  # as at the first fit: started afresh
+            t0 = time.perf_counter()
+            seg._refit()
+            fresh.append((time.perf_counter() - t0) * 1e3)
+        seg.model = warm
         out[f"{int(rate)}Hz_ms"] = _stats(times)
+        out[f"{int(rate)}Hz_fresh_ms"] = _stats(fresh)
         out[f"{int(rate)}Hz_history_samples"] = len(seg.history)
     return out
 
@@ -261,15 +273,78 @@ def study_throughput() -> dict:
     return out
 
 
+MARKS = ("<!-- benchmarks -->", "<!-- /benchmarks -->")
+
+
+def markdown(result: dict) -> str:
+    """The figures of one run as the performance page's table, with its machine and date."""
+    rt, ip, sv = result["real_time"], result["interaction_path_1kHz"], result["supervisor_1kHz"]
+    gm, rc, st = result["gmm_refit"], result["ray_cast"], result["study_throughput"]
+    ok = result["targets"]
+
+    def mark(key: str) -> str:
+        return "met" if ok[key] else "**missed**"
+
+    def span(f: dict, fmt: str = ".2f") -> str:
+        return f"{f['median']:{fmt}} ({f['min']:{fmt}}–{f['max']:{fmt}}, {f['repeats']} runs)"
+
+    m = result["machine"]
+    rows = [
+        ("full shared-control trial, real-time factor", span(rt["full_diagram_rtf"]), "—"),
+        ("… its cost per simulated ms", f"{rt['full_us_per_simulated_ms']:.0f} µs", "—"),
+        ("bare reference (UR5 plant + C++ joint controller), real-time factor",
+         span(rt["bare_reference_rtf"], ".1f"), "—"),
+        ("cost of the trial over the bare reference", f"{rt['cost_ratio_full_over_bare']:.1f}×",
+         f"≤ 3× — {mark('cost_le_3x_bare')}"),
+        ("simulator steps per simulated second", f"{rt['simulator_steps_per_simulated_s']:.1f}",
+         f"1000 — {mark('steps_1000_per_s')}"),
+        ("1 kHz interaction path (weight, impedance law, affine map), mean / p50 / p99",
+         f"{ip['mean_us']:.0f} / {ip['p50_us']:.0f} / {ip['p99_us']:.0f} µs",
+         f"p99 ≤ 100 µs — {mark('path_p99_le_100us')}"),
+        ("safety supervisor tick, mean / p50 / p99",
+         f"{sv['mean_us']:.0f} / {sv['p50_us']:.0f} / {sv['p99_us']:.0f} µs", "—"),
+        (f"GMM refit, warm, 30 Hz ({gm['30Hz_history_samples']} samples) / 90 Hz "
+         f"({gm['90Hz_history_samples']})",
+         f"{gm['30Hz_ms']['median']:.1f} / {gm['90Hz_ms']['median']:.1f} ms",
+         f"≤ 5 ms — {mark('gmm_refit_le_5ms')}"),
+        ("GMM fit afresh, 30 Hz / 90 Hz",
+         f"{gm['30Hz_fresh_ms']['median']:.1f} / {gm['90Hz_fresh_ms']['median']:.1f} ms", "—"),
+        (f"ray cast per gaze sample ({rc['triangles']:,} triangles)",
+         f"{rc['per_sample_us']['median']:.0f} µs",
+         f"≤ 200 µs — {mark('ray_cast_le_200us_on_20k')}"),
+        ("study throughput, 1 / 2 workers (short trials)",
+         f"{st['1_worker_trials_per_min']:.1f} / {st['2_worker_trials_per_min']:.1f} trials/min "
+         f"(×{st['speedup_2_over_1']:.2f})", f"≥ 1.8× — {mark('two_workers_ge_1_8x')}"),
+    ]
+    lines = [f"Measured {result['date']} on {m['cores']} cores, \"{m['cpu']}\", Python "
+             f"{m['python']} (`python -m benchmarks --markdown docs/performance.md`; medians, "
+             "with min–max where repeated).", "", "| figure | measured | target |",
+             "|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    return "\n".join(lines)
+
+
+def write_markdown(path: Path, table: str) -> None:
+    """Replaces what is between the page's two marks with ``table``."""
+    text = path.read_text()
+    begin, end = (text.find(mark) for mark in MARKS)
+    if begin < 0 or end < begin:
+        raise SystemExit(f"--markdown {path}: needs a {MARKS[0]} line and a {MARKS[1]} line "
+                         "after it, where the table goes")
+    path.write_text(text[:begin + len(MARKS[0])] + "\n" + table + "\n" + text[end:])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results.json"))
     parser.add_argument("--quick", action="store_true", help="fewer repeats, 10 s simulated")
     parser.add_argument("--timers", action="store_true",
                         help="also time every Python system callback (a separate trial)")
+    parser.add_argument("--markdown", type=Path, default=None,
+                        help="also write the figures as the table of this page")
     args = parser.parse_args()
     quick = args.quick
-    result = {"machine": machine()}
+    result = {"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M")}
     result["real_time"] = real_time_factor(10.0 if quick else 60.0, 1 if quick else 3)
     result["interaction_path_1kHz"] = interaction_path(2000 if quick else 20000)
     result["supervisor_1kHz"] = supervisor_tick(2000 if quick else 20000)
@@ -293,6 +368,8 @@ def main() -> None:
     print(text)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text + "\n")
+    if args.markdown is not None:
+        write_markdown(args.markdown, markdown(result))
 
 
 if __name__ == "__main__":

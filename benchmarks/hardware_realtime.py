@@ -1,10 +1,12 @@
 """How a hardware trial keeps real time against the emulated kit, measured.
 
     python -m benchmarks.hardware_realtime [--duration 600] [--beside-study] [--json FILE]
+                                           [--setting robot]
 
 Runs, inside a private network namespace it makes (``unshare -n``; root, as CI has), the
 emulator (``ortho-drake emulate``: drake-ur-driver's rules, the Net F/T box) and hardware-mode
-trials (``ortho-drake simulate``, robot setting: the whole 30 mm hole, about a minute each) one
+trials (``ortho-drake simulate``, the ``--setting``, robot by default: the whole 30 mm hole,
+about a minute each; ``shared`` adds the simulated surgeon's eyes and the gaze pipeline) one
 after the other, each against a freshly started emulator, until ``--duration`` s have been
 drilled, and records every
 ``lcmt_ur_command`` as it arrives. Prints, as JSON: each trial's own report of its lag behind
@@ -34,8 +36,8 @@ import numpy as np
 URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
-def _scenario() -> str:
-    return (f"{{setting: robot, hardware: {{ur5: !LcmUr5Driver {{lcm_url: '{URL}'}}, ft: "
+def _scenario(setting: str) -> str:
+    return (f"{{setting: {setting}, hardware: {{ur5: !LcmUr5Driver {{lcm_url: '{URL}'}}, ft: "
             "!NetFtDriver {address: 127.0.0.1, port: 49152}}}")
 
 
@@ -52,7 +54,7 @@ def _inside(args: argparse.Namespace) -> dict:
     """The measurement, once inside the namespace."""
     subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
     subprocess.run(["ip", "route", "add", "224.0.0.0/4", "dev", "lo"], check=True)
-    text = _scenario()
+    text = _scenario(args.setting)
     cli = [sys.executable, "-m", "ortho_drake.cli"]
     out = Path(tempfile.mkdtemp(prefix="hardware_realtime_"))
     emulator = None
@@ -106,7 +108,8 @@ def _inside(args: argparse.Namespace) -> dict:
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
                     "python": platform.python_version()},
         "date": time.strftime("%Y-%m-%d %H:%M"),
-        "drilled_s": drilled, "trials": len(trials), "beside_study": args.beside_study,
+        "setting": args.setting, "drilled_s": drilled, "trials": len(trials),
+        "beside_study": args.beside_study,
         "lag_ms": {"p50": 1e3 * float(np.median([s["lag_p50_s"] for s in summaries])),
                    "p99": 1e3 * max(s["lag_p99_s"] for s in summaries),
                    "max": 1e3 * max(s["max_lag_s"] for s in summaries)},
@@ -132,11 +135,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--beside-study", action="store_true",
                         help="a one-worker study runs beside the trial")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    parser.add_argument("--setting", choices=("robot", "shared"), default="robot",
+                        help="the trials' setting (robot)")
     parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if not args.inside:
         command = ["unshare", "-n", sys.executable, "-m", "benchmarks.hardware_realtime",
-                   "--inside", "--duration", str(args.duration)]
+                   "--inside", "--duration", str(args.duration), "--setting", args.setting]
         command += ["--beside-study"] if args.beside_study else []
         command += ["--json", str(args.json)] if args.json else []
         return subprocess.run(command).returncode
