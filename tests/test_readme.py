@@ -113,3 +113,27 @@ def test_the_readme_is_a_guide():
     assert len(lines) <= 300
     for page in sorted((ROOT / "docs").glob("*.md")):
         assert f"docs/{page.name}" in "\n".join(lines), f"the README does not link {page.name}"
+
+
+def test_the_performance_page_holds_one_table_written_by_the_benchmark(tmp_path):
+    """The page's table is one run's, between the marks `python -m benchmarks --markdown`
+    writes it into; writing again replaces it, and a page without the marks is refused."""
+    import sys
+
+    sys.path.insert(0, str(ROOT))
+    try:
+        from benchmarks.__main__ import MARKS, write_markdown
+    finally:
+        sys.path.remove(str(ROOT))
+    page = (ROOT / "docs" / "performance.md").read_text()
+    assert page.count(MARKS[0]) == 1 and page.count(MARKS[1]) == 1
+    table = page[page.index(MARKS[0]):page.index(MARKS[1])]
+    assert re.search(r"Measured \d{4}-\d\d-\d\d \d\d:\d\d on \d+ cores", table)
+    assert table.count("\n| ") >= 10
+    copy = tmp_path / "p.md"
+    copy.write_text(f"intro\n{MARKS[0]}\nold\n{MARKS[1]}\nafter\n")
+    write_markdown(copy, "| new |")
+    assert copy.read_text() == f"intro\n{MARKS[0]}\n| new |\n{MARKS[1]}\nafter\n"
+    copy.write_text("no marks\n")
+    with pytest.raises(SystemExit, match="needs a <!-- benchmarks --> line"):
+        write_markdown(copy, "| new |")
