@@ -17,7 +17,7 @@ import json
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from ortho_drake.builders.preflight import preflight
+from ortho_drake.builders.preflight_checks import preflight
 from ortho_drake.builders.trial import build_trial
 from ortho_drake.config.scenario import load_scenario
 

@@ -16,7 +16,7 @@ import json
 import numpy as np
 
 from ortho_drake.builders.attention_pipeline import run_gaze_only
-from ortho_drake.builders.preflight import preflight
+from ortho_drake.builders.preflight_checks import preflight
 from ortho_drake.config.scenario import load_scenario, with_overrides
 
 DISTRACTION = {"protocol.distraction_onset": "time", "protocol.distraction_start": 5.0,

@@ -256,7 +256,7 @@ def _where_trials_run(parser: argparse.ArgumentParser) -> None:
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
-    from ortho_drake.builders.preflight import preflight
+    from ortho_drake.builders.preflight_checks import preflight
 
     scenario = load_scenario(args.scenario_file, args.scenario_name, args.scenario_text)
     if getattr(args, "setting", None) is not None:

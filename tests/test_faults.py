@@ -14,7 +14,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from ortho_drake.builders.faults import COMMAND_TIMEOUT, PORT_SIZES, PortFault, world_scenario
-from ortho_drake.builders.preflight import preflight
+from ortho_drake.builders.preflight_checks import preflight
 from ortho_drake.config.scenario import FaultConfig, ScenarioError, load_scenario
 from ortho_drake.study.fault_campaign import CAMPAIGN, evaluate
 from ortho_drake.systems.controller.safety import FRESH, REASONS

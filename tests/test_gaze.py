@@ -5,7 +5,7 @@ import pytest
 import trimesh
 from pydrake.math import RollPitchYaw
 
-from ortho_drake.builders.preflight import preflight
+from ortho_drake.builders.preflight_checks import preflight
 from ortho_drake.config.scenario import Scenario, ScenarioError, load_scenario
 from ortho_drake.gaze.gaze_behavior import GazeBehavior
 from ortho_drake.gaze.sample import direction_from_quaternion, make_sample, sample_ray

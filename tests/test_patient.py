@@ -6,7 +6,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from ortho_drake.builders.faults import entry_cortex, world_scenario
-from ortho_drake.builders.preflight import preflight
+from ortho_drake.builders.preflight_checks import preflight
 from ortho_drake.builders.trial import run_trial
 from ortho_drake.config.scenario import ScenarioError, load_scenario
 from ortho_drake.gaze.scene import vertebra_mesh

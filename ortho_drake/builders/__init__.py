@@ -40,7 +40,7 @@ EXPORTS = {
         "make_participant",
     ),
     # The checks of a scenario against the world it names, before anything is built or run
-    "preflight": (
+    "preflight_checks": (
         "preflight",
     ),
     # Simulating a built Diagram the way every run of the project does

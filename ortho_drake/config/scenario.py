@@ -826,7 +826,7 @@ def _validate_fields(obj: Any, prefix: str) -> None:
 def validate(s: Scenario) -> Scenario:
     """Checks every range and cross-field rule; raises ScenarioError naming field and value.
     What needs the world the scenario names (its CT, its gaze recording, the fiducials'
-    registration, a fault's depth in the bone) is checked by ``builders/preflight.py``."""
+    registration, a fault's depth in the bone) is checked by ``builders/preflight_checks.py``."""
     _validate_fields(s, "")
     if s.setting not in SETTINGS:
         raise ScenarioError(f"setting = {s.setting!r}: must be one of {SETTINGS}")

@@ -31,7 +31,7 @@ import numpy as np
 
 from ortho_drake.builders.faults import COMMAND_TIMEOUT
 from ortho_drake.builders.logs import write_npz
-from ortho_drake.builders.preflight import preflight
+from ortho_drake.builders.preflight_checks import preflight
 from ortho_drake.builders.trial import run_trial
 from ortho_drake.config.scenario import (
     FaultConfig,

@@ -24,7 +24,7 @@ import numpy as np
 
 from ortho_drake.analysis.metrics import METRICS
 from ortho_drake.analysis.statistics import holm, paired_comparison
-from ortho_drake.builders.preflight import preflight
+from ortho_drake.builders.preflight_checks import preflight
 from ortho_drake.config.scenario import Scenario
 from ortho_drake.study.batch import Batch, TrialJob, run_batch
 from ortho_drake.study.population import SETTINGS, setting_order, trial_scenario

@@ -38,7 +38,7 @@ import yaml
 
 from ortho_drake.analysis.metrics import METRICS
 from ortho_drake.analysis.statistics import holm, mean_interval, paired_comparison
-from ortho_drake.builders.preflight import preflight
+from ortho_drake.builders.preflight_checks import preflight
 from ortho_drake.config.scenario import Scenario, ScenarioError, UniqueKeyLoader, with_overrides
 from ortho_drake.study.batch import Batch, TrialJob, run_batch
 from ortho_drake.study.population import DRAWN, SETTINGS
