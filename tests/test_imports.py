@@ -130,6 +130,10 @@ def test_every_public_name_is_exported_and_documented_by_its_package():
             wrong += [f"{name}.{path.stem}.{n}" for n in listed if n not in public]
             if public:
                 assert f'    "{path.stem}": (' in init and "# " in init, path
+        modules = {p.stem for p in (PACKAGE.parent / name.replace(".", "/")).iterdir()
+                   if p.suffix == ".py" or (p.is_dir() and (p / "__init__.py").exists())}
+        # A name that is also a module's would be the module once that is imported.
+        assert not set(package.__all__) & modules, (name, set(package.__all__) & modules)
         for export in package.__all__:
             obj = getattr(package, export)
             assert obj.__module__.startswith(name + "."), (name, export, obj.__module__)
