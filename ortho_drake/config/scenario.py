@@ -1177,17 +1177,27 @@ def _parse_yaml(text: str, where: str) -> Any:
         raise ScenarioError(f"{where}: YAML syntax error{at}: {problem}") from None
 
 
+def _read_scenario_file(filename: str | Path) -> tuple[Path, dict]:
+    """The scenario file's path and its mapping of scenario names (ScenarioError naming the
+    file if it cannot be found or read, is not text, or is not such a mapping)."""
+    try:
+        path = find_file(filename, "scenario file")
+        text = path.read_text()
+    except (MissingFileError, OSError) as e:
+        raise ScenarioError(str(e)) from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"scenario file {str(filename)!r}: not a text (YAML) file "
+                            f"(byte {e.start} is not UTF-8)") from None
+    raw = _parse_yaml(text, str(filename)) or {}
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{filename}: expected a mapping of scenario names")
+    return path, raw
+
+
 def scenario_names(filename: str | Path) -> list[str]:
     """The names of the scenarios in a scenario file, sorted (ScenarioError if it cannot be
     read or is not a mapping of names)."""
-    try:
-        path = find_file(filename, "scenario file")
-        raw = _parse_yaml(path.read_text(), str(filename)) or {}
-    except (MissingFileError, OSError) as e:
-        raise ScenarioError(str(e)) from None
-    if not isinstance(raw, dict):
-        raise ScenarioError(f"{filename}: expected a mapping of scenario names")
-    return sorted(raw)
+    return sorted(_read_scenario_file(filename)[1])
 
 
 def load_scenario(filename: str | Path | None = None, scenario_name: str | None = None,
@@ -1208,17 +1218,7 @@ def load_scenario(filename: str | Path | None = None, scenario_name: str | None 
             f"scenario name {scenario_name!r} needs a scenario file to look it up in, e.g. "
             f"--scenario_file diagrams/scenarios.yaml (shipped; names: {', '.join(names)})")
     if filename is not None:
-        try:
-            path = find_file(filename, "scenario file")
-            text = path.read_text()
-        except (MissingFileError, OSError) as e:
-            raise ScenarioError(str(e)) from None
-        except UnicodeDecodeError as e:
-            raise ScenarioError(f"scenario file {str(filename)!r}: not a text (YAML) file "
-                                f"(byte {e.start} is not UTF-8)") from None
-        raw = _parse_yaml(text, str(filename)) or {}
-        if not isinstance(raw, dict):
-            raise ScenarioError(f"{filename}: expected a mapping of scenario names")
+        path, raw = _read_scenario_file(filename)
         if scenario_name is None:
             raise ScenarioError(f"{filename}: give a scenario name, one of {sorted(raw)}")
         if scenario_name not in raw:
