@@ -17,6 +17,7 @@ from ortho_drake.config.scenario import (
     dump_scenario,
     load_scenario,
     scenario_names,
+    with_overrides,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,6 +77,12 @@ def test_devices_are_chosen_by_tag_and_a_tagged_override_keeps_the_files_fields(
             "scenario text: hardware.ur5 without a tag is the simulated device, but the scenario "
             "it overrides has !LcmUr5Driver: write ur5: !LcmUr5Driver {...}")):
         load_scenario(f, "lab", "{hardware: {ur5: {ack_timeout: 0.2}}}")
+    # Dotted overrides over a real device are merged the same way, so refused the same way.
+    real = load_scenario(scenario_text="{hardware: {gaze: !LcmGazeDriver {}}}")
+    with pytest.raises(ScenarioError, match=re.escape(
+            "overrides: hardware.gaze without a tag is the simulated device, but the scenario "
+            "it overrides has !LcmGazeDriver")):
+        with_overrides(real, {"hardware.gaze.timeout": 0.3})
     # The simulated streams are watched with their own timeouts (faults can age them).
     s = load_scenario(scenario_text="{hardware: {ft: {timeout: 0.02}, ur5: {ack_timeout: 0.2}}}")
     assert (s.hardware.ft.timeout, s.hardware.ur5.ack_timeout) == (0.02, 0.2)

@@ -1254,6 +1254,7 @@ def with_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
         node[name] = value
     _check_fields_are_leaves(tree, Scenario, "")
     _check_yaml_against_schema(tree, _schema_for_check(Scenario), "")
+    _check_kept_devices(tree, scenario, "overrides")
     text = yaml.safe_dump(tree, default_flow_style=True)
     return validate(yaml_load_typed(schema=Scenario, data=text, defaults=scenario))
 
