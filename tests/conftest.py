@@ -120,7 +120,7 @@ class Gates:
         self.context = self.simulator.get_mutable_context()
         self.values = {"x_Th": np.zeros(3), "xdot_Th": np.zeros(3), "w": [1.0],
                        "v_cmd": np.zeros(6), "f_cmd_Th": np.zeros(3), "mode": [0.0],
-                       "z_target_T": [1.0], "z_wall_T": [1.0]}
+                       "z_target_Th": [1.0], "z_wall_Th": [1.0]}
         self.layout = GATE_INPUTS
 
     def __call__(self, until: float | None = None, **values) -> dict[str, np.ndarray]:

@@ -610,7 +610,7 @@ def test_handle_gate_passes_the_command_until_safe_then_holds_where_the_handle_w
 
     def run(x, xdot, safe, until, z_wall=1.0):
         return gate(until, f_cmd_Th=f, x_Th=x, xdot_Th=xdot, mode=[3.0 * safe],
-                    z_wall_T=[z_wall])["f_cmd_Th"]
+                    z_wall_Th=[z_wall])["f_cmd_Th"]
 
     np.testing.assert_array_equal(run([0.0, 0.0, 0.01], [0, 0, 0.001], 0.0, 0.01), f)
     # Safe: the handle is pulled back to where it was (z = 10 mm), damped.

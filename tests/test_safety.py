@@ -323,12 +323,12 @@ def test_commands_and_targets_pass_unchanged_when_no_rule_fires():
     gate = Gates()
     v = np.array([0.1, -0.2, 0.3, 1e-9, -5.0, 2.0])
     x = np.array([0.001, -0.002, 0.05])
-    out = gate(v_cmd=v, x_Th=x, w=[0.7], f_cmd_Th=[1.0, 2.0, 3.0], z_target_T=[0.093])
+    out = gate(v_cmd=v, x_Th=x, w=[0.7], f_cmd_Th=[1.0, 2.0, 3.0], z_target_Th=[0.093])
     np.testing.assert_array_equal(out["v_cmd"], v)
-    np.testing.assert_array_equal(out["x_T_limited"], x)
+    np.testing.assert_array_equal(out["x_Th_limited"], x)
     assert out["w"][0] == 0.7 and out["f_cmd_Th"].tolist() == [1.0, 2.0, 3.0]
     out = gate(x_Th=[0.001, -0.002, 0.1])  # past the target limit: z capped
-    np.testing.assert_array_equal(out["x_T_limited"], [0.001, -0.002, 0.093])
+    np.testing.assert_array_equal(out["x_Th_limited"], [0.001, -0.002, 0.093])
     out = gate(x_Th=x, mode=[2.0])  # feed stopped: w cut, the arm still commanded
     assert out["w"][0] == 0.0 and np.array_equal(out["v_cmd"], v)
     out = gate(mode=[3.0])  # safe: the arm stopped too
@@ -356,7 +356,7 @@ def test_the_haptic_command_never_exceeds_the_devices_ceiling(w, x, xdot, f_sens
     gate = Gates(s.haptic.hold_stiffness, tuple(s.haptic.D), s.safety.wall_stiffness,
                  s.device.max_force, s.haptic.period)
     gate.context.SetDiscreteState(np.r_[np.array(x_hold) * 1e-3, share])
-    out = gate(f_cmd_Th=f, x_Th=x, xdot_Th=xdot, mode=[3.0 * safe], z_wall_T=[z_limit],
+    out = gate(f_cmd_Th=f, x_Th=x, xdot_Th=xdot, mode=[3.0 * safe], z_wall_Th=[z_limit],
                w=[w])["f_cmd_Th"]
     assert np.all(np.isfinite(out))
     assert np.linalg.norm(out) <= s.device.max_force * (1 + 1e-12)
@@ -421,7 +421,7 @@ def test_the_supervisor_never_lets_the_commanded_depth_past_the_limit(x, thrust,
     fix("f_sensor_T", [0.0, 0.0, -thrust])
     fix("reset", [reset])
     sim.AdvanceTo(steps * 0.001)
-    x_limited = supervisor.GetOutputPort("x_T_limited").Eval(ctx)
+    x_limited = supervisor.GetOutputPort("x_Th_limited").Eval(ctx)
     p_T = geometry.X_WT.inverse() @ geometry.p_WD(x_limited)
     d_max = s.protocol.target_depth + s.safety.depth_margin
     assert p_T[2] <= d_max + 1e-12

@@ -99,7 +99,7 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     # The safety supervisor between the laws and the devices (systems/controller/safety.py).
     safety = builder.AddNamedSystem("safety", SafetySupervisor.for_scenario(
         scenario, geometry, watch_gaze=source.pipeline is not None))
-    builder.Connect(safety.GetOutputPort("x_T_limited"), amap.GetInputPort("x_Th"))
+    builder.Connect(safety.GetOutputPort("x_Th_limited"), amap.GetInputPort("x_Th"))
     builder.Connect(to_task.GetOutputPort("f_sensor_T"), safety.GetInputPort("f_sensor_T"))
     builder.Connect(servo.GetOutputPort("robot_limits"), safety.GetInputPort("robot_limits"))
     builder.Connect(source.w, safety.GetInputPort("w"))

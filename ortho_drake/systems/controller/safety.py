@@ -108,7 +108,7 @@ INPUTS = (("omega.x_Th", size("omega.x_Th")), ("omega.xdot_Th", size("omega.xdot
 FRESH = {"ur5.status": [0.0, 7.0, 1.0, 0.0, 0.0], "ft.status": [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
          "gaze.status": [0.0, 1.0, 0.0]}
 # The law's state, in order (name, size).
-STATE = (("mode", 1), ("flags", N_REASONS), ("z_target_T", 1), ("z_wall_T", 1),
+STATE = (("mode", 1), ("flags", N_REASONS), ("z_target_Th", 1), ("z_wall_Th", 1),
          ("d_limit", 1), ("depth", 1), ("lateral", 1), ("thrust", 1), ("thrust_peak", 1),
          ("contact_depth", 1), ("lead_cap", 1))
 
@@ -327,8 +327,8 @@ def _finite(values) -> sym.Formula:
 
 # The gates' packed input and output, in order (name, size).
 GATE_INPUTS = (("x_Th", 3), ("xdot_Th", 3), ("w", 1), ("v_cmd", 6), ("f_cmd_Th", 3), ("mode", 1),
-               ("z_target_T", 1), ("z_wall_T", 1))
-GATE_OUTPUTS = (("x_T_limited", 3), ("w", 1), ("v_cmd", 6), ("f_cmd_Th", 3))
+               ("z_target_Th", 1), ("z_wall_Th", 1))
+GATE_OUTPUTS = (("x_Th_limited", 3), ("w", 1), ("v_cmd", 6), ("f_cmd_Th", 3))
 
 
 def gates(hold_stiffness: float, damping: tuple[float, float, float], wall_stiffness: float,
@@ -336,12 +336,12 @@ def gates(hold_stiffness: float, damping: tuple[float, float, float], wall_stiff
     """What the supervisor lets through, in one closed-form system (Drake C++): input
     ``GATE_INPUTS`` packed, output ``GATE_OUTPUTS`` packed, feedthrough.
 
-    - ``x_T_limited``: the handle position with z capped at z_target_T (the depth limit and
+    - ``x_Th_limited``: the handle position with z capped at z_target_Th (the depth limit and
       the lead cap), what the affine map may turn into the drill's target;
     - ``w``: w, or 0 in feed_stopped and safe (or not finite);
     - ``v_cmd``: the joint velocity, or zeros in safe (or not finite);
-    - ``f_cmd_Th``: normally the command plus the wall -wall_stiffness (x_z - z_wall_T) on z
-      while the handle is past z_wall_T; in safe the hold force K (x_hold - x) - D xdot,
+    - ``f_cmd_Th``: normally the command plus the wall -wall_stiffness (x_z - z_wall_Th) on z
+      while the handle is past z_wall_Th; in safe the hold force K (x_hold - x) - D xdot,
       x_hold where the handle was a period before the safe state began; after it, for
       ``release_time``, a blend that hands the handle back from the hold to the command
       linearly (a hand that pushed against the hold does not lunge when it ends); zero if
@@ -393,7 +393,7 @@ class SafetySupervisor(Diagram):
     ``ft.saturated``, ``ur5.status``, ``ft.status``, ``gaze.status``, ``gaze.sample``),
     ``reset`` (1), ``robot_limits`` (2: the servo's joint_limited, tool_speed_limited), and the
     commands to guard: ``w`` (1), ``v_cmd`` (6, rad/s), ``f_cmd_Th`` (3, N).
-    Outputs: ``x_T_limited`` (3, m, the handle position the affine map may use: z capped at
+    Outputs: ``x_Th_limited`` (3, m, the handle position the affine map may use: z capped at
     k_scale min(d_limit, measured depth + feed_lead)), the guarded
     ``w``, ``v_cmd``, ``f_cmd_Th``; ``mode`` (1, index into ``MODES``), ``reasons`` (13, the
     flags of ``REASONS``), ``d_limit`` (1, m, the depth the drill may reach).
