@@ -17,7 +17,7 @@ EXPORTS = {
     ),
     # How well the fixation pipeline finds fixations in eye data it was not tuned on
     "fixation_evaluation": (
-        "kappa", "variants", "table", "format_table",
+        "kappa", "variants", "table", "format_table", "data_table", "format_data_table",
     ),
     # The event filters around the fixation classifier, as streaming stages (Olsen 2012)
     "fixation_filters": (
@@ -30,7 +30,7 @@ EXPORTS = {
     # Hand-labelled eye recordings, and how well a fixation detector agrees with their coders
     "labelled_recordings": (
         "RecordingError", "LabelledRecording", "read_coder_file", "load_recordings",
-        "headset_view", "score", "data_table", "format_data_table",
+        "headset_view", "score",
     ),
     # The eye tracker's sample
     "sample": (

@@ -28,6 +28,13 @@ from ortho_drake.config.scenario import SegmenterConfig
 from ortho_drake.gaze.eye_movements import FIXATION as TRUE_FIXATION
 from ortho_drake.gaze.eye_movements import record
 from ortho_drake.gaze.fixation import FILTERS_OFF, FIXATION, segment_fixations, without_filters
+from ortho_drake.gaze.labelled_recordings import (
+    DATA_IVT_THRESHOLD,
+    LabelledRecording,
+    RecordingError,
+    load_recordings,
+    score,
+)
 
 RATES = (30.0, 60.0, 90.0, 120.0)  # Hz: the HoloLens 2's 30, its extended 60/90, and 120
 NOISES = (0.1, 0.3, 1.0)  # deg RMS: a good lab tracker, a headset, a poor calibration
@@ -66,18 +73,45 @@ def table(config: SegmenterConfig | None = None, duration: float = 120.0, seed: 
     return rows
 
 
+def _markdown(title: str, rows: list[dict], name) -> str:
+    """A markdown table of ``rows`` (rate, noise, kappa): a row per ``name(row)``, in the order
+    first met, a column per rate and noise."""
+    cols = sorted({(r["rate"], r["noise"]) for r in rows})
+    head = f"| {title} | " + " | ".join(f"{rate:g} Hz, {noise:g}°" for rate, noise in cols)
+    lines = [head + " |", "|---|" + "---:|" * len(cols)]
+    value = {(name(r), r["rate"], r["noise"]): r["kappa"] for r in rows}
+    for row in dict.fromkeys(name(r) for r in rows):
+        lines.append(f"| {row} | " + " | ".join(f"{value[(row, *c)]:.2f}" for c in cols) + " |")
+    return "\n".join(lines)
+
+
 def format_table(rows: list[dict]) -> str:
     """A markdown table: a row per variant and method, a column per rate and noise."""
-    cols = sorted({(r["rate"], r["noise"]) for r in rows})
-    head = "| pipeline | " + " | ".join(f"{rate:g} Hz, {noise:g}°" for rate, noise in cols)
-    lines = [head + " |", "|---|" + "---:|" * len(cols)]
-    keys = list(dict.fromkeys((r["variant"], r["method"]) for r in rows))
-    value = {(r["variant"], r["method"], r["rate"], r["noise"]): r["kappa"] for r in rows}
-    for variant, method in keys:
-        name = f"{'GMM' if method == 'gmm' else 'I-VT'}, {variant}"
-        lines.append(f"| {name} | " + " | ".join(
-            f"{value[(variant, method, *c)]:.2f}" for c in cols) + " |")
-    return "\n".join(lines)
+    return _markdown("pipeline", rows, lambda r: f"{'GMM' if r['method'] == 'gmm' else 'I-VT'}, "
+                                                 f"{r['variant']}")
+
+
+def data_table(recordings: list[LabelledRecording], rates, noises,
+               config: SegmenterConfig | None = None,
+               ivt_threshold: float = DATA_IVT_THRESHOLD, seed: int = 0) -> list[dict]:
+    """Rows (stimulus, method, rate, noise, kappa) of the GMM pipeline and I-VT on labelled
+    recordings (``labelled_recordings.score``)."""
+    rows = []
+    for method in ("gmm", "ivt"):
+        for rate in rates:
+            for noise in noises:
+                kappas = score(recordings, rate, noise, method, config, ivt_threshold, seed)
+                rows += [dict(stimulus=stimulus, method=method, rate=rate, noise=noise,
+                              kappa=kappa) for stimulus, kappa in kappas.items()]
+    return rows
+
+
+def format_data_table(rows: list[dict], ivt_threshold: float = DATA_IVT_THRESHOLD) -> str:
+    """A markdown table: a row per stimulus kind and detector, a column per rate and noise."""
+    detector = {"gmm": "GMM pipeline", "ivt": f"I-VT {ivt_threshold:g} deg/s"}
+    rows = sorted(rows, key=lambda r: (r["stimulus"], r["method"] != "gmm"))
+    return _markdown("stimulus, detector", rows,
+                     lambda r: f"{r['stimulus']}, {detector[r['method']]}")
 
 
 def _numbers(text: str) -> tuple[float, ...]:
@@ -101,19 +135,13 @@ def main(argv: list[str] | None = None) -> int:
                         help="headset rates, Hz (30,60,90)")
     parser.add_argument("--noises", type=_numbers, default=(0.1, 0.3, 0.5),
                         help="added noise, deg RMS per axis (0.1,0.3,0.5)")
-    parser.add_argument("--ivt-threshold", type=float, default=45.0,
-                        help="the I-VT baseline's threshold on --data, deg/s (45)")
+    parser.add_argument("--ivt-threshold", type=float, default=DATA_IVT_THRESHOLD,
+                        help="the I-VT baseline's threshold on --data, deg/s "
+                             f"({DATA_IVT_THRESHOLD:g})")
     args = parser.parse_args(argv)
     if args.data is None:
         print(format_table(table()))
         return 0
-    from ortho_drake.gaze.labelled_recordings import (
-        RecordingError,
-        data_table,
-        format_data_table,
-        load_recordings,
-    )
-
     if not all(r > 0 for r in args.rates):
         parser.error(f"--rates {args.rates}: every rate must be > 0 Hz")
     try:

@@ -42,6 +42,7 @@ from ortho_drake.config.scenario import SegmenterConfig
 from ortho_drake.gaze.fixation import FIXATION, segment_fixations
 
 CODER_FIXATION = 1  # the coders' label of a fixation
+DATA_IVT_THRESHOLD = 45.0  # deg/s: the I-VT threshold this data set's comparisons quote
 FILE_NAME = re.compile(r"^(?P<name>.+)_labelled_(?P<coder>[A-Za-z0-9]+)\.mat$")
 
 
@@ -154,11 +155,11 @@ def headset_view(recording: LabelledRecording, rate: float, noise: float, seed: 
 
 
 def score(recordings: list[LabelledRecording], rate: float, noise: float, method: str = "gmm",
-          config: SegmenterConfig | None = None, ivt_threshold: float = 45.0,
+          config: SegmenterConfig | None = None, ivt_threshold: float = DATA_IVT_THRESHOLD,
           seed: int = 0) -> dict[str, float]:
     """Kappa per stimulus kind (the module docstring's rule) of ``segment_fixations`` with
-    ``method`` ("gmm", or "ivt" at ``ivt_threshold`` deg/s: 45, the threshold this data set's
-    comparisons quote) on every recording at ``rate`` and ``noise``."""
+    ``method`` ("gmm", or "ivt" at ``ivt_threshold`` deg/s) on every recording at ``rate`` and
+    ``noise``."""
     config = config or SegmenterConfig()
     sums = collections.defaultdict(lambda: [0.0, 0])
     for rec in recordings:
@@ -173,29 +174,3 @@ def score(recordings: list[LabelledRecording], rate: float, noise: float, method
         sums[rec.stimulus][1] += n
     return {stimulus: total / n for stimulus, (total, n) in sorted(sums.items()) if n}
 
-
-def data_table(recordings: list[LabelledRecording], rates, noises, config: SegmenterConfig
-               | None = None, ivt_threshold: float = 45.0, seed: int = 0) -> list[dict]:
-    """Rows (stimulus, method, rate, noise, kappa) of the GMM pipeline and I-VT."""
-    rows = []
-    for method in ("gmm", "ivt"):
-        for rate in rates:
-            for noise in noises:
-                kappas = score(recordings, rate, noise, method, config, ivt_threshold, seed)
-                rows += [dict(stimulus=stimulus, method=method, rate=rate, noise=noise,
-                              kappa=kappa) for stimulus, kappa in kappas.items()]
-    return rows
-
-
-def format_data_table(rows: list[dict], ivt_threshold: float = 45.0) -> str:
-    """A markdown table: a row per stimulus kind and method, a column per rate and noise."""
-    cols = sorted({(r["rate"], r["noise"]) for r in rows})
-    lines = ["| stimulus, detector | " + " | ".join(f"{rate:g} Hz, {noise:g}°"
-                                                    for rate, noise in cols) + " |",
-             "|---|" + "---:|" * len(cols)]
-    value = {(r["stimulus"], r["method"], r["rate"], r["noise"]): r["kappa"] for r in rows}
-    for stimulus in sorted({r["stimulus"] for r in rows}):
-        for method, label in (("gmm", "GMM pipeline"), ("ivt", f"I-VT {ivt_threshold:g} deg/s")):
-            lines.append(f"| {stimulus}, {label} | " + " | ".join(
-                f"{value[(stimulus, method, *c)]:.2f}" for c in cols) + " |")
-    return "\n".join(lines)
