@@ -97,7 +97,7 @@ def test_controller_alone_on_plain_sources_computes_eqs_3_4_and_9(setting, w):
         return diagram.GetOutputPort(name).Eval(context)
 
     # F/T to the task frame, gravity compensated.
-    np.testing.assert_allclose(out("f_sensor_T"), f_bone_T, atol=1e-9)
+    np.testing.assert_allclose(out("estimate.f_sensor_T"), f_bone_T, atol=1e-9)
     # Eq. 9 with K(w) = diag(k_x, k_y, w k_z,max), x_d of eq. 8, f_fdbk = (1 - 0.5 w) f_sensor,
     # and the additional drilling force -w f_fdbk,z along z.
     h = s.haptic
@@ -107,16 +107,16 @@ def test_controller_alone_on_plain_sources_computes_eqs_3_4_and_9(setting, w):
     f_add = np.array([0.0, 0.0, -w * f_fdbk[2]])
     expected = K * (x_d - x) - np.asarray(h.D) * xdot + f_fdbk + f_add
     np.testing.assert_allclose(out("omega.f_cmd_Th"), expected, atol=1e-9)
-    np.testing.assert_allclose(out("f_add_Th"), f_add, atol=1e-12)
-    assert out("w")[0] == w and out("fault")[0] == 0.0
+    np.testing.assert_allclose(out("impedance.f_add_Th"), f_add, atol=1e-12)
+    assert out("safety.w")[0] == w and out("impedance.fault")[0] == 0.0
     # Eq. 3: the drill-tip target; eq. 4: J(q) u = [K_R e_R; K_p (p_d - p)], e_R = 0 here (the
     # target keeps the initial rotation).
     p_d = geometry.X_WT.translation() + R_WT @ x / geometry.k_scale
-    np.testing.assert_allclose(out("p_WD_des"), p_d, atol=1e-12)
+    np.testing.assert_allclose(out("map.p_WD_des"), p_d, atol=1e-12)
     twist = np.r_[np.zeros(3), s.robot.kp_position * (p_d - _tip(q))]
     np.testing.assert_allclose(_jacobian(q) @ out("ur5.v_cmd"), twist, atol=1e-6)
-    assert out("velocity_limited")[0] == 0.0
-    assert out("safety_mode")[0] == 0.0 and not out("safety_reasons").any()
+    assert out("servo.velocity_limited")[0] == 0.0
+    assert out("safety.mode")[0] == 0.0 and not out("safety.reasons").any()
 
 
 def test_the_shared_controller_reads_the_headset_and_nothing_else_new():
@@ -164,8 +164,13 @@ def test_station_holds_no_controller_and_controller_no_device_or_truth():
         assert wiring[("controller", i)] == source
     commands = {controller.get_output_port(i).get_name()
                 for i in range(controller.num_output_ports())
-                if "." in controller.get_output_port(i).get_name()}
+                if controller.get_output_port(i).get_name().split(".")[0] in ("omega", "ur5")}
     assert commands == set(DEVICE_COMMANDS) and commands <= station_in
+    # Its other outputs are status, each named for a stage of the controller, none a device.
+    stages = {n.split(".")[0] for i in range(controller.num_output_ports())
+              if (n := controller.get_output_port(i).get_name()) not in commands}
+    assert stages == {"impedance", "servo", "map", "estimate", "safety", "attention"}
+    assert not stages & {n.split(".")[0] for n in station_in | station_out}
     # Simulation-only ports are the participant's and the truth's, nothing else.
     assert {n for n in station_in if n not in DEVICE_COMMANDS} == {"participant.f_hand_Th",
                                                                      "participant.eye"}
@@ -268,14 +273,36 @@ def test_the_built_trial_and_the_docs_keep_the_port_contract():
     trial = build_trial(s, log=False)
     read = 0
     for port in CONTRACT.values():
-        source, sink = trial.subsystem(port.source), trial.subsystem(port.sink)
+        source = trial.subsystem(port.source)
+        if port.only == "interactive":  # a browser's: not in this trial
+            assert not source.HasOutputPort(port.name)
+            continue
         assert source.GetOutputPort(port.name).size() == port.size, port.name
+        if port.sink == "logs":
+            continue
+        sink = trial.subsystem(port.sink)
         if sink.HasInputPort(port.name):
             assert sink.GetInputPort(port.name).size() == port.size, port.name
             read += 1
-    assert read >= len(CONTRACT) // 2
+    assert read >= len([p for p in CONTRACT.values() if p.sink != "logs"]) // 2
+    controller = trial.subsystem("controller")
+    outputs = {controller.get_output_port(i).get_name()
+               for i in range(controller.num_output_ports())}
+    assert outputs == {p.name for p in CONTRACT.values()
+                       if p.source == "controller" and p.only != "interactive"}
     page = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
     listed = {}
     for names, size in re.findall(r"^\| (`[a-z0-9]+\.[^|]+) \| [a-z() ]+ \| (\d+) \|", page, re.M):
         listed.update(dict.fromkeys(re.findall(r"`([^`]+)`", names), int(size)))
     assert listed == {p.name: p.size for p in CONTRACT.values()}
+
+
+def test_every_logged_port_has_its_own_log_name():
+    """A trial's logs drop the stage from a port's name but for the words that need it; no two
+    logged ports may share a log."""
+    from ortho_drake.builders.trial import LOGGED, log_name
+
+    names = [log_name(port) for ports in LOGGED.values() for port in ports]
+    assert len(set(names)) == len(names)
+    assert (log_name("safety.mode"), log_name("servo.fault"), log_name("safety.w"),
+            log_name("hand_push")) == ("safety_mode", "servo_fault", "w", "hand_push")

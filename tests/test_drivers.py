@@ -386,7 +386,7 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     arm = builder.AddSystem(VectorLogSink(12, 0.01))
     builder.Connect(ur5.plant.get_state_output_port(ur5.instance), arm.get_input_port())
     target = builder.AddSystem(VectorLogSink(3, 0.01))
-    builder.Connect(controller.GetOutputPort("p_WD_des"), target.get_input_port())
+    builder.Connect(controller.GetOutputPort("map.p_WD_des"), target.get_input_port())
     diagram = builder.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
@@ -411,7 +411,8 @@ def test_the_controller_drives_a_real_world_station_by_port_name():
     finally:
         server.socket.close()
         station.GetSubsystemByName("ft").socket.close()
-    f_sensor = controller.GetOutputPort("f_sensor_T").Eval(controller.GetMyContextFromRoot(ctx))
+    f_sensor = controller.GetOutputPort("estimate.f_sensor_T").Eval(
+        controller.GetMyContextFromRoot(ctx))
     np.testing.assert_allclose(f_sensor, 0.0, atol=1e-5)  # the weight compensated, no bone
     from ortho_drake.robot.ur5_fk import tip_state
 
@@ -526,7 +527,7 @@ def test_shared_station_with_the_headset_over_lcm_has_its_ports():
     # The supervisor watches every stream (a simulated one reports fresh) and the gaze's
     # because w comes from it.
     assert {"gaze.status", "ur5.status", "ft.status", "operator.reset"} <= needs
-    assert controller.HasOutputPort("safety_mode")
+    assert controller.HasOutputPort("safety.mode")
     with pytest.raises(ScenarioError, match="gaze comes from one of them"):
         load_scenario(scenario_text="{gaze_replay: example_gaze.csv, "
                                     "hardware: {gaze: !LcmGazeDriver {}}}")
@@ -786,10 +787,10 @@ def test_a_console_reset_clears_the_latch_whatever_millisecond_it_arrives(period
         state[S_FLAGS + R_UR5_STALE] = 1.0  # as if the arm's status had gone stale
         law_context.SetDiscreteState(state)
         sim.AdvanceTo(start + period + 0.001 * phase + 0.0005)
-        assert out("safety_mode")[0] == MODES.index("safe")  # latched: the arm is fresh
+        assert out("safety.mode")[0] == MODES.index("safe")  # latched: the arm is fresh
         send_reset(s.hardware.operator, lcm)
         sim.AdvanceTo(sim.get_context().get_time() + 2 * period)
-        if {n for n, on in zip(REASONS, out("safety_reasons"), strict=True)
+        if {n for n, on in zip(REASONS, out("safety.reasons"), strict=True)
                 if on and n not in LIMITING}:
             missed.append(phase)
     assert missed == []

@@ -155,7 +155,7 @@ def test_ray_caster_casts_each_sample_once_where_the_drill_was_and_keeps_blinks_
     eye = np.array(s.scene.p_R_eye)
     at_drill = scene.X_RTh @ np.array([0.0, 0.0, -0.1]) - eye  # the AR drill at home
     sample = make_sample(0.5, True, eye, RotationMatrix(), np.zeros(3), at_drill)
-    caster.GetInputPort("gaze_sample").FixValue(ctx, sample)
+    caster.GetInputPort("sample").FixValue(ctx, sample)
     simulator.AdvanceTo(0.01)
     out = caster.GetOutputPort("gaze").Eval(ctx).copy()
     assert out[0] == 0.5 and out[1] == 1.0 and LABELS[int(out[2])] == "drill"
@@ -165,12 +165,12 @@ def test_ray_caster_casts_each_sample_once_where_the_drill_was_and_keeps_blinks_
     np.testing.assert_array_equal(caster.GetOutputPort("gaze").Eval(ctx), out)
     # ... and the next sample along the same ray is cast with the drill where it is now.
     sample[0] = 0.533
-    caster.GetInputPort("gaze_sample").FixValue(ctx, sample)
+    caster.GetInputPort("sample").FixValue(ctx, sample)
     simulator.AdvanceTo(0.03)
     out = caster.GetOutputPort("gaze").Eval(ctx)
     assert out[0] == 0.533 and LABELS[int(out[2])] != "drill"
     sample[0], sample[1] = 0.6, 0.0  # a blink
-    caster.GetInputPort("gaze_sample").FixValue(ctx, sample)
+    caster.GetInputPort("sample").FixValue(ctx, sample)
     simulator.AdvanceTo(0.04)
     out = caster.GetOutputPort("gaze").Eval(ctx)
     assert out[1] == 0.0 and out[2] == NONE and np.all(np.isnan(out[3:]))

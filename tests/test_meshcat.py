@@ -163,7 +163,8 @@ def test_browser_buttons_start_and_end_a_distraction_and_switch_setting(meshcat)
     controller, participant = trial.subsystem("controller"), trial.subsystem("participant")
 
     def inputs():
-        return (controller.GetOutputPort("w").Eval(controller.GetMyContextFromRoot(context))[0],
+        return (controller.GetOutputPort("safety.w").Eval(
+                    controller.GetMyContextFromRoot(context))[0],
                 participant.GetOutputPort("attending").Eval(
                     participant.GetMyContextFromRoot(context))[0])
 
@@ -228,7 +229,7 @@ def test_the_reset_button_clears_a_latched_safe_state(meshcat, safety, clicks, a
 
     def mode():
         context = controller.GetMyContextFromRoot(simulator.get_context())
-        return controller.GetOutputPort("safety_mode").Eval(context)[0]
+        return controller.GetOutputPort("safety.mode").Eval(context)[0]
 
     for click in clicks:
         simulator.AdvanceTo(click)

@@ -70,7 +70,7 @@ class Kit:
             controller = builder.AddNamedSystem("controller", make_controller(s, geometry).diagram)
             connect_by_name(builder, station, controller)
             connect_by_name(builder, controller, station)
-            for name, size in (("safety_mode", 1), ("safety_reasons", len(REASONS)),
+            for name, size in (("safety.mode", 1), ("safety.reasons", len(REASONS)),
                                ("ur5.v_cmd", 6)):
                 self.logs[name] = builder.AddSystem(VectorLogSink(size, 0.002))
                 builder.Connect(controller.GetOutputPort(name), self.logs[name].get_input_port())
@@ -95,12 +95,12 @@ class Kit:
         return log.sample_times(), log.data().T
 
     def first_safe(self) -> float:
-        t, mode = self.log("safety_mode")
+        t, mode = self.log("safety.mode")
         safe = np.flatnonzero(mode[:, 0] == MODES.index("safe"))
         return t[safe[0]] if safe.size else np.inf
 
     def reasons_at(self, t: float) -> set[str]:
-        times, flags = self.log("safety_reasons")
+        times, flags = self.log("safety.reasons")
         row = flags[np.searchsorted(times, t)]
         return {n for n, on in zip(REASONS, row, strict=True) if on}
 
@@ -143,12 +143,12 @@ def test_protective_stop_mid_hole_is_a_latched_safe_state_at_drilling_speed(kits
     t, v = kit.log("ur5.v_cmd")
     assert np.max(np.abs(v[t < 4.0])) > 1e-4  # it was drilling
     assert np.all(v[t > t_safe + 0.002] == 0.0)
-    _, mode = kit.log("safety_mode")
+    _, mode = kit.log("safety.mode")
     assert mode[-1, 0] == MODES.index("safe")  # the stop is over: still latched
     send_reset(kit.scenario.hardware.operator, kit.lcm)
     kit.advance(6.5)
     t, v = kit.log("ur5.v_cmd")
-    _, mode = kit.log("safety_mode")
+    _, mode = kit.log("safety.mode")
     assert mode[-1, 0] != MODES.index("safe")
     assert np.max(np.abs(v[t > 6.0])) > 1e-4  # the arm drills again
 

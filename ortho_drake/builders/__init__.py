@@ -54,8 +54,8 @@ EXPORTS = {
     ),
     # One drilling trial: the participant, the station and the controller, connected by port name
     "trial": (
-        "Trial", "connect_by_name", "reset_pulse", "build_trial", "simulate_trial", "warm_up",
-        "run_trial",
+        "Trial", "connect_by_name", "log_name", "reset_pulse", "build_trial", "simulate_trial",
+        "warm_up", "run_trial",
     ),
     # The one place that decides where the allocation weight w comes from
     "w_source": (

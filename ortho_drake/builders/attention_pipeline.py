@@ -1,6 +1,6 @@
 """From gaze samples to the allocation weight: ray caster, segmenter, attention, weight.
 
-``AttentionPipeline`` is a Diagram with inputs ``gaze_sample`` (15, from the headset, the
+``AttentionPipeline`` is a Diagram with inputs ``gaze.sample`` (15, from the headset, the
 simulated surgeon or a replay) and ``x_Th`` (3, the handle, where the AR drill is), and outputs
 ``w`` (1), ``alpha`` (1, filtered), ``alpha_raw`` (1), ``gaze`` (9, the cast sample) and
 ``classified`` (4, the segmented sample).
@@ -44,7 +44,7 @@ class AttentionPipeline(Diagram):
         builder.Connect(segmenter.GetOutputPort("classified"),
                         estimator.GetInputPort("classified"))
         builder.Connect(estimator.GetOutputPort("alpha"), weight.GetInputPort("alpha"))
-        builder.ExportInput(caster.GetInputPort("gaze_sample"), "gaze_sample")
+        builder.ExportInput(caster.GetInputPort("sample"), "gaze.sample")
         builder.ExportInput(caster.GetInputPort("x_Th"), "x_Th")
         builder.ExportOutput(weight.GetOutputPort("w"), "w")
         builder.ExportOutput(estimator.GetOutputPort("alpha"), "alpha")
@@ -84,8 +84,8 @@ def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None 
         ports["truth"] = eyes.GetOutputPort("truth")
     else:
         sample_port = builder.AddNamedSystem("gaze", GazeReplaySource(samples)).GetOutputPort(
-            "gaze_sample")
-    builder.Connect(sample_port, pipeline.GetInputPort("gaze_sample"))
+            "sample")
+    builder.Connect(sample_port, pipeline.GetInputPort("gaze.sample"))
     ports["sample"] = sample_port
     for name in ("gaze", "classified", "alpha", "alpha_raw", "w"):
         ports[name] = pipeline.GetOutputPort(name)

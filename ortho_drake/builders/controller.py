@@ -22,15 +22,16 @@ Inputs (each the station output of the same name): ``omega.x_Th``, ``omega.xdot_
 supervisor's latched faults) and, when w comes from attention, ``gaze.sample`` and
 ``gaze.status``.
 Device commands (each the station input of the same name): ``omega.f_cmd_Th``, ``ur5.v_cmd``.
-Status, for logs and displays: ``f_add_Th`` (3, N, the additional drilling force inside the
-command), ``fault`` (1, the haptic law's), ``velocity_limited`` (1), ``servo_fault`` (1, the
-servo's inputs not finite: the arm held), ``p_WD_des`` (3, m), ``depth_measured`` (1, m,
-the tip's depth along the plan from the measured joints), ``f_sensor_T`` (3, N),
-``w`` (1, as the supervisor lets it through), ``safety_mode`` (1, index into
-``safety.MODES``), ``safety_reasons`` (13, the flags of ``safety.REASONS``), ``d_limit`` (1, m,
-the depth the drill may reach) and, with attention, ``alpha``, ``alpha_raw`` (1), ``gaze``
-(9), ``classified`` (4); in an interactive run ``setting`` (1, the index of the chosen w
-source).
+Status, for logs and displays, each named for the stage that makes it (sizes, units and frames
+in ``framework/ports.py: STATUS_PORTS``): ``impedance.f_add_Th`` (the additional drilling
+force inside the command), ``impedance.fault`` (the haptic law's inputs not finite),
+``servo.velocity_limited``, ``servo.fault`` (the servo's inputs not finite: the arm held),
+``map.p_WD_des``, ``estimate.depth_measured`` (the tip's depth along the plan from the measured
+joints), ``estimate.f_sensor_T``, ``safety.w`` (w as the supervisor lets it through),
+``safety.mode`` (an index into ``safety.MODES``), ``safety.reasons`` (the flags of
+``safety.REASONS``), ``safety.d_limit`` (the depth the drill may reach) and, with attention,
+``attention.alpha``, ``attention.alpha_raw``, ``attention.gaze``, ``attention.classified``; in
+an interactive run ``meshcat.setting`` (the index of the chosen w source).
 """
 
 from __future__ import annotations
@@ -121,7 +122,7 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
         builder.ExportInput(safety.GetInputPort(name), name)
     builder.ExportInput(safety.GetInputPort("reset"), "operator.reset")
     if source.pipeline is not None:
-        builder.ExportInput(source.pipeline.GetInputPort("gaze_sample"), "gaze.sample")
+        builder.ExportInput(source.pipeline.GetInputPort("gaze.sample"), "gaze.sample")
         builder.ConnectInput("gaze.sample", safety.GetInputPort("gaze.sample"))
         builder.ConnectInput("omega.x_Th", source.pipeline.GetInputPort("x_Th"))
         builder.ExportInput(safety.GetInputPort("gaze.status"), "gaze.status")
@@ -134,24 +135,25 @@ def make_controller(scenario: Scenario, geometry: TaskGeometry | None = None,
     # Device commands out, then status.
     builder.ExportOutput(safety.GetOutputPort("f_cmd_Th"), "omega.f_cmd_Th")
     builder.ExportOutput(safety.GetOutputPort("v_cmd"), "ur5.v_cmd")
+    # Status out, each named for the stage that makes it (the trial's logs drop the stage:
+    # ortho_drake/builders/trial.py).
     for name in ("f_add_Th", "fault"):
-        builder.ExportOutput(impedance.GetOutputPort(name), name)
-    builder.ExportOutput(servo.GetOutputPort("velocity_limited"), "velocity_limited")
-    builder.ExportOutput(servo.GetOutputPort("input_fault"), "servo_fault")
-    builder.ExportOutput(amap.GetOutputPort("p_WD_des"), "p_WD_des")
+        builder.ExportOutput(impedance.GetOutputPort(name), f"impedance.{name}")
+    builder.ExportOutput(servo.GetOutputPort("velocity_limited"), "servo.velocity_limited")
+    builder.ExportOutput(servo.GetOutputPort("input_fault"), "servo.fault")
+    builder.ExportOutput(amap.GetOutputPort("p_WD_des"), "map.p_WD_des")
     depth = builder.AddNamedSystem("measured_depth", MeasuredDepth(geometry.X_WT))
     builder.ConnectInput("ur5.q_measured", depth.get_input_port())
-    builder.ExportOutput(depth.get_output_port(), "depth_measured")
-    builder.ExportOutput(to_task.GetOutputPort("f_sensor_T"), "f_sensor_T")
-    builder.ExportOutput(w, "w")
-    builder.ExportOutput(safety.GetOutputPort("mode"), "safety_mode")
-    builder.ExportOutput(safety.GetOutputPort("reasons"), "safety_reasons")
-    builder.ExportOutput(safety.GetOutputPort("d_limit"), "d_limit")
+    builder.ExportOutput(depth.get_output_port(), "estimate.depth_measured")
+    builder.ExportOutput(to_task.GetOutputPort("f_sensor_T"), "estimate.f_sensor_T")
+    builder.ExportOutput(w, "safety.w")
+    for name in ("mode", "reasons", "d_limit"):
+        builder.ExportOutput(safety.GetOutputPort(name), f"safety.{name}")
     if source.pipeline is not None:
         for name in ("alpha", "alpha_raw", "gaze", "classified"):
-            builder.ExportOutput(source.pipeline.GetOutputPort(name), name)
+            builder.ExportOutput(source.pipeline.GetOutputPort(name), f"attention.{name}")
     if source.setting is not None:
-        builder.ExportOutput(source.setting, "setting")
+        builder.ExportOutput(source.setting, "meshcat.setting")
     diagram = builder.Build()
     diagram.set_name("controller")
     return Controller(diagram, geometry, source.names)

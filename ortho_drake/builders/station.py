@@ -274,7 +274,7 @@ def _add_sim_gaze(builder: DiagramBuilder, config: SimGaze,
     if scenario.gaze_replay:
         tracker = builder.AddNamedSystem("gaze", GazeReplaySource(
             load_gaze_csv(scenario.gaze_replay)))
-        return {"gaze.sample": tracker.GetOutputPort("gaze_sample"), **ports}
+        return {"gaze.sample": tracker.GetOutputPort("sample"), **ports}
     tracker = builder.AddNamedSystem("gaze", EyeTracker(scenario.eye_tracker, scenario.seed))
     return {"participant.eye": tracker.GetInputPort("eye"),
             "gaze.sample": tracker.GetOutputPort("sample"), **ports}

@@ -36,22 +36,32 @@ from ortho_drake.visual.visualization import add_meshcat
 
 SETTLE = 2.0  # s simulated after the hole is finished
 
-# Logged ports of each part. A log is named for its port without the device prefix
-# (``omega.x_Th`` -> ``x_Th``), except those in ``LOG_NAMES``.
+# Logged ports of each part. A log is named for its port without the stage or device that
+# makes it (``omega.x_Th`` -> ``x_Th``), except the words that say nothing without it
+# (``ur5.status`` -> ``ur5_status``, ``safety.mode`` -> ``safety_mode``).
 LOGGED = {
     "station": ("omega.x_Th", "omega.xdot_Th", "omega.force_saturated", "ur5.q_measured",
                 "ur5.v_measured", "ur5.status", "ft.wrench_S", "ft.saturated", "ft.status",
                 "gaze.status",
                 "truth.thrust", "truth.depth",
                 "truth.front", "truth.layer", "truth.lateral_offset", "truth.p_tip_T"),
-    "controller": ("omega.f_cmd_Th", "ur5.v_cmd", "f_add_Th", "fault", "velocity_limited",
-                   "servo_fault", "p_WD_des", "depth_measured", "f_sensor_T", "w", "alpha",
-                   "alpha_raw", "gaze", "classified", "setting", "safety_mode", "safety_reasons",
-                   "d_limit"),
+    "controller": ("omega.f_cmd_Th", "ur5.v_cmd", "impedance.f_add_Th", "impedance.fault",
+                   "servo.velocity_limited", "servo.fault", "map.p_WD_des",
+                   "estimate.depth_measured", "estimate.f_sensor_T", "safety.w",
+                   "attention.alpha", "attention.alpha_raw", "attention.gaze",
+                   "attention.classified", "meshcat.setting", "safety.mode",
+                   "safety.reasons", "safety.d_limit"),
     "participant": ("participant.f_hand_Th", "hand_push", "attending", "gaze_truth"),
 }
-LOG_NAMES = {"ft.saturated": "ft_saturated", "ur5.status": "ur5_status", "ft.status": "ft_status",
-             "gaze.status": "gaze_status"}
+QUALIFIED = ("status", "saturated", "fault", "mode", "reasons")
+
+
+def log_name(port: str) -> str:
+    """The name of ``port``'s log (see ``LOGGED``)."""
+    stage, _, name = port.rpartition(".")
+    return f"{stage}_{name}" if stage and name in QUALIFIED else name
+
+
 # Logged only when the controller uses attention (a shared or interactive run).
 ATTENTION_LOGS = ("alpha", "alpha_raw", "gaze", "classified", "gaze_truth")
 
@@ -139,7 +149,7 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
     if real_world:
         # No simulated world to tell the depth: the participant sees the measured one, as the
         # AR display would show it.
-        builder.Connect(controller.diagram.GetOutputPort("depth_measured"),
+        builder.Connect(controller.diagram.GetOutputPort("estimate.depth_measured"),
                         participant.GetInputPort("truth.depth"))
 
     if resets and not interactive:
@@ -160,10 +170,10 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
                                        np.asarray(forces).T).get_output_port()
     builder.Connect(push_port, participant.GetInputPort("f_push_Th"))
 
-    ports = {LOG_NAMES.get(port, port.split(".")[-1]): parts[part].GetOutputPort(port)
+    ports = {log_name(port): parts[part].GetOutputPort(port)
              for part, names in LOGGED.items() for port in names
              if parts[part].HasOutputPort(port)}
-    if not controller.diagram.HasOutputPort("gaze"):  # no attention: the eyes are not logged
+    if not controller.diagram.HasOutputPort("attention.gaze"):  # no attention: no eyes logged
         ports = {name: port for name, port in ports.items() if name not in ATTENTION_LOGS}
     # Gaze-rate signals are logged at the scenario's log period too (10 ms < 1/90 s), so the
     # log holds every headset sample; the classified samples the segmenter's filters release
@@ -190,7 +200,7 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
     if not st.HasOutputPort("truth.depth"):
         st = trial.subsystem("controller")
     depth_port = st.GetOutputPort("truth.depth" if st.HasOutputPort("truth.depth")
-                                  else "depth_measured")
+                                  else "estimate.depth_measured")
     target = scenario.protocol.target_depth - scenario.protocol.completion_tolerance
     done_at: list[float] = []
     contexts = []  # the station's context, looked up once (the Simulator keeps one context)
@@ -229,7 +239,7 @@ def warm_up(scenario: Scenario) -> None:
     simulator = Simulator(trial.diagram)
     simulator.AdvanceTo(0.02)
     controller = trial.subsystem("controller")  # read on hardware only: the hole's depth
-    controller.GetOutputPort("depth_measured").Eval(
+    controller.GetOutputPort("estimate.depth_measured").Eval(
         controller.GetMyContextFromRoot(simulator.get_context()))
 
 

@@ -64,7 +64,7 @@ class WSource:
 def add_w_source(builder: DiagramBuilder, scenario: Scenario, scene: GazeScene | None,
                  meshcat: Meshcat | None = None) -> WSource:
     """Adds w's source for the scenario's setting; ``scene`` (needed for ``shared`` and for
-    interactive runs) builds the attention pipeline, whose ``gaze_sample`` and ``x_Th`` inputs
+    interactive runs) builds the attention pipeline, whose ``gaze.sample`` and ``x_Th`` inputs
     the caller connects; with a ``meshcat`` the browser chooses the setting."""
     pipeline = None
     if scene is not None:

@@ -3,7 +3,9 @@ of a trial, with its size, unit and frame, which side makes it and which reads i
 
 The trial connects these by name (``builders/trial.py``); the fault injector and the safety
 supervisor take their sizes from here, ``docs/architecture.md``'s tables list the same ports
-(tests/test_architecture.py checks both against this and against the built Diagrams).
+(tests/test_architecture.py checks both against this and against the built Diagrams). The
+controller's status outputs, which only the logs and displays read, are here too, each named
+for the stage that makes it (``safety.mode``).
 
 Frames, and the suffix a port's name carries for its frame: ``_Th`` the haptic task frame T_h
 (the handle's home, the axes of the device base H), ``_T`` the robot's task frame T (the entry
@@ -26,9 +28,10 @@ class Port:
     unit: str
     source: str
     sink: str
+    only: str = ""  # when the port exists only in some trials: which
 
 
-STATION, CONTROLLER, PARTICIPANT = "station", "controller", "participant"
+STATION, CONTROLLER, PARTICIPANT, LOGS = "station", "controller", "participant", "logs"
 
 # Between the station's devices and the controller: what a hardware driver provides.
 DEVICE_PORTS = (
@@ -63,7 +66,27 @@ TRUTH_PORTS = (
     Port("truth.lateral_offset", 1, "m", STATION, PARTICIPANT),
     Port("truth.p_tip_T", 3, "m, T", STATION, PARTICIPANT),
 )
-CONTRACT = {port.name: port for port in (*DEVICE_PORTS, *PARTICIPANT_PORTS, *TRUTH_PORTS)}
+# The controller's status, for the logs and displays.
+STATUS_PORTS = (
+    Port("impedance.f_add_Th", 3, "N, T_h", CONTROLLER, LOGS),
+    Port("impedance.fault", 1, "0/1", CONTROLLER, LOGS),
+    Port("servo.velocity_limited", 1, "0/1", CONTROLLER, LOGS),
+    Port("servo.fault", 1, "0/1", CONTROLLER, LOGS),
+    Port("map.p_WD_des", 3, "m, W", CONTROLLER, LOGS),
+    Port("estimate.depth_measured", 1, "m", CONTROLLER, LOGS),
+    Port("estimate.f_sensor_T", 3, "N, T", CONTROLLER, LOGS),
+    Port("safety.w", 1, "0..1", CONTROLLER, LOGS),
+    Port("safety.mode", 1, "index", CONTROLLER, LOGS),
+    Port("safety.reasons", 14, "flags", CONTROLLER, LOGS),
+    Port("safety.d_limit", 1, "m", CONTROLLER, LOGS),
+    Port("attention.alpha", 1, "0..1", CONTROLLER, LOGS, "attention"),
+    Port("attention.alpha_raw", 1, "0..1", CONTROLLER, LOGS, "attention"),
+    Port("attention.gaze", 9, "s, 0/1, label, m, R; unit, R", CONTROLLER, LOGS, "attention"),
+    Port("attention.classified", 4, "s, class, label, 0/1", CONTROLLER, LOGS, "attention"),
+    Port("meshcat.setting", 1, "index", CONTROLLER, LOGS, "interactive"),
+)
+CONTRACT = {port.name: port for port in (*DEVICE_PORTS, *PARTICIPANT_PORTS, *TRUTH_PORTS,
+                                         *STATUS_PORTS)}
 
 
 def size(name: str) -> int:

@@ -23,6 +23,7 @@ from pydrake.systems.framework import LeafSystem
 
 from ortho_drake.config.scenario import AttentionConfig, SegmenterConfig
 from ortho_drake.framework.grid_event import declare_grid_update
+from ortho_drake.framework.ports import size
 from ortho_drake.framework.shared_state import SharedHandle
 from ortho_drake.gaze.fixation import INVALID, AttentionLevel, FixationPipeline
 from ortho_drake.gaze.scene import is_surgery
@@ -46,7 +47,7 @@ class FixationSegmenter(LeafSystem):
         super().__init__()
         self.config = config
         self.seed = seed
-        self._gaze = self.DeclareVectorInputPort("gaze", 9)
+        self._gaze = self.DeclareVectorInputPort("gaze", size("attention.gaze"))
         self._algo = self.DeclareAbstractState(AbstractValue.Make(SharedHandle()))
         self._out = self.DeclareDiscreteState(np.array([-np.inf, INVALID, -1.0, 0.0]))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)

@@ -20,7 +20,8 @@ _IDLE = np.r_[-np.inf, 0.0, NONE, np.full(6, np.nan)]
 
 
 class GazeRayCaster(LeafSystem):
-    """Input ports: ``gaze_sample`` (15), ``x_Th`` (3, handle position, places the AR drill).
+    """Input ports: ``sample`` (15, ``gaze/sample.py``), ``x_Th`` (3, handle position, places
+    the AR drill).
     Output ``gaze`` (9): [timestamp, valid, label, p_R (3, gaze point; NaN on a miss or when
     invalid), d_R (3, unit gaze direction in the room; NaN when invalid)].
 
@@ -33,7 +34,7 @@ class GazeRayCaster(LeafSystem):
     def __init__(self, scene: GazeScene, poll_rate: float):
         super().__init__()
         self.scene = scene
-        self._sample = self.DeclareVectorInputPort("gaze_sample", GAZE_SAMPLE_SIZE)
+        self._sample = self.DeclareVectorInputPort("sample", GAZE_SAMPLE_SIZE)
         self._x = self.DeclareVectorInputPort("x_Th", 3)
         self._gaze = self.DeclareDiscreteState(_IDLE)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / poll_rate, 0.0, self._poll)

@@ -165,7 +165,7 @@ def write_gaze_csv(path: str | Path, samples: np.ndarray) -> None:
 
 
 class GazeReplaySource(LeafSystem):
-    """Output ``gaze_sample`` (15): the last recorded sample with timestamp <= t (an invalid
+    """Output ``sample`` (15): the last recorded sample with timestamp <= t (an invalid
     placeholder stamped -1 s before the first)."""
 
     def __init__(self, samples: np.ndarray):
@@ -177,7 +177,7 @@ class GazeReplaySource(LeafSystem):
         self.samples = samples
         self.times = samples[:, 0]
         self.placeholder = placeholder_sample()
-        self.DeclareVectorOutputPort("gaze_sample", GAZE_SAMPLE_SIZE, self._calc,
+        self.DeclareVectorOutputPort("sample", GAZE_SAMPLE_SIZE, self._calc,
                                      {self.time_ticket()})
 
     def _calc(self, context, output):
