@@ -35,7 +35,7 @@ def test_the_bone_along_the_plan_follows_the_ct():
     assert set(np.array(names)[inner]) == {"cancellous"}
     np.testing.assert_allclose(rho[inner], phantom.HU_CANCELLOUS * 1e-3, atol=0.02)
     assert rho[:6].max() > 0.36 and rho[-6:].max() > 0.36
-    assert task_geometry(s).bone_length == pytest.approx(depth[-1] * 1e-3 + 0.125e-3)
+    assert sum(x.thickness for x in layers) == pytest.approx(depth[-1] * 1e-3 + 0.125e-3)
     # Without a CT: the layers of the scenario.
     layered = load_scenario("diagrams/scenarios.yaml", "synthetic_bone")
     assert bone_layers(layered.patient, 0.03) == layered.patient.layers

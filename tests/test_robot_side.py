@@ -27,13 +27,18 @@ from ortho_drake.config.scenario import (
 )
 from ortho_drake.config.tool import tool_parameters
 from ortho_drake.models.ur5 import kinematic_ur5, ur5_model
-from ortho_drake.patient.geometry import task_frame, task_geometry, vertebra_pose
+from ortho_drake.patient.geometry import plan_frame, task_frame, task_geometry, vertebra_pose
 from ortho_drake.patient.plan import plan_rotation
 from ortho_drake.robot.ur5_fk import sensor_rotation
 from ortho_drake.systems.controller.affine_map import HapticToRobotMap, pose_vector
 from ortho_drake.systems.controller.ft_to_task_force import FtToTaskForce
 from ortho_drake.systems.controller.ur5_servo import Ur5CartesianServo
-from ortho_drake.systems.station.drill_bone import feed_for_thrust, layer_at, thrust_steady
+from ortho_drake.systems.station.drill_bone import (
+    _layer_at,
+    feed_for_thrust,
+    layer_tops,
+    thrust_steady,
+)
 from ortho_drake.systems.station.ft_sensor import FtTransducer
 
 
@@ -43,8 +48,8 @@ def test_affine_map_3_mm_of_handle_is_1_mm_along_an_oblique_plan():
     axis = X_WT.rotation().col(2)
     assert np.max(np.abs(axis)) < 0.95  # not along any base axis
     # The geometry of this plan (the map needs the frames and the scale, not the arm's pose).
-    geometry = dataclasses.replace(task_geometry(Scenario()), X_WV=vertebra_pose(patient),
-                                   X_WT=X_WT, R_VT=plan_rotation(patient.d_V), k_scale=3.0,
+    geometry = dataclasses.replace(task_geometry(Scenario()), X_WT=X_WT,
+                                   X_VT=plan_frame(patient), k_scale=3.0,
                                    R_WD0=X_WT.rotation())
     amap = HapticToRobotMap(geometry)
     p0 = geometry.p_WD(np.zeros(3))
@@ -162,7 +167,8 @@ def test_servo_scales_commands_to_the_joint_velocity_limit_and_flags_it():
 
 def test_bone_layers_and_thrust_law():
     p = PatientConfig()
-    assert [layer_at(p, d) for d in (-0.001, 0.0005, 0.01, 0.037, 0.05)] == [-1, 0, 1, 2, -1]
+    tops = layer_tops(p.layers)  # the compiled lookup of the drill-bone update
+    assert [_layer_at(d, tops) for d in (-0.001, 0.0005, 0.01, 0.037, 0.05)] == [-1, 0, 1, 2, -1]
     rho = p.layers[1].density
     f = thrust_steady(p, 0.5, rho)
     assert f == pytest.approx(p.thrust_C * 0.5**p.thrust_a * rho**p.thrust_b)

@@ -66,7 +66,7 @@ def vertebra_mesh(geometry: TaskGeometry, k_scale: float) -> trimesh.Trimesh:
         mesh.apply_transform(geometry.X_VT.inverse().GetAsMatrix4())
         mesh.apply_scale(k_scale)
         return mesh
-    R_TV = geometry.R_VT.inverse()  # real vertebra axes seen from the task frame
+    R_TV = geometry.X_VT.rotation().inverse()  # real vertebra axes seen from the task frame
     parts = []
     # Pedicle along the planned path, the body beyond it (both in the task frame).
     parts.append(_cylinder_between([0, 0, -0.002], [0, 0, 0.016], 0.0045))

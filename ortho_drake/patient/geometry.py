@@ -9,8 +9,7 @@ Frames (docs/architecture.md has the full list):
   (eq. 3) takes to the entry point. The AR scene is registered to T_h.
 
 The plan is the pilot hole: from the entry point ``plan_length`` = ``protocol.target_depth``
-along +z of T. ``bone_length`` is the bone along the plan (the layers' total), which is
-longer: the far cortex lies beyond the hole's bottom.
+along +z of T (the bone goes on beyond it: the far cortex lies past the hole's bottom).
 
 ``TaskGeometry`` also holds the UR5's initial configuration q0 (drill tip at the entry point,
 axis on the plan, elbow up, by inverse kinematics) and the drill's rotation there, whose roll
@@ -26,7 +25,7 @@ import trimesh
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from ortho_drake.config.scenario import PatientConfig, Scenario
-from ortho_drake.patient.patient import bone_layers, surface_V
+from ortho_drake.patient.patient import surface_V
 from ortho_drake.patient.plan import plan_rotation
 from ortho_drake.patient.registration import register_fiducials
 from ortho_drake.robot.ur5_ik import solve_initial_configuration, tip_rotation
@@ -53,13 +52,9 @@ def task_frame(patient: PatientConfig) -> RigidTransform:
 class TaskGeometry:
     """Frames and lengths of one trial (see the module docstring)."""
 
-    X_WV: RigidTransform
     X_WT: RigidTransform
-    R_VT: RotationMatrix      # the plan's rotation in the vertebra frame
-    d_V: tuple[float, float, float]  # the planned direction in V (as given)
     k_scale: float            # AR scale: handle motion / drill motion (eq. 3)
     plan_length: float        # m: depth of the planned hole along +z of T
-    bone_length: float        # m: bone along the plan (all layers)
     X_RH: RigidTransform      # haptic device base in the room
     X_RTh: RigidTransform     # haptic task frame (handle home, AR scene) in the room
     q0: np.ndarray            # rad: the UR5's initial configuration
@@ -86,10 +81,6 @@ def task_geometry(scenario: Scenario) -> TaskGeometry:
     X_RH = RigidTransform(RollPitchYaw(scenario.scene.rpy_RH),
                           np.asarray(scenario.scene.p_RH, dtype=float))
     return TaskGeometry(
-        X_WV=vertebra_pose(p), X_WT=X_WT, R_VT=plan_rotation(p.d_V),
-        d_V=tuple(float(v) for v in p.d_V), k_scale=scenario.map.k_scale,
-        plan_length=scenario.protocol.target_depth,
-        bone_length=sum(layer.thickness for layer in bone_layers(
-            p, scenario.protocol.target_depth)),
+        X_WT=X_WT, k_scale=scenario.map.k_scale, plan_length=scenario.protocol.target_depth,
         X_RH=X_RH, X_RTh=X_RH @ RigidTransform(np.asarray(scenario.device.p_HTo, dtype=float)),
         q0=q0, R_WD0=tip_rotation(q0), X_VT=X_VT, surface_V=surface_V(p))

@@ -6,7 +6,7 @@ from ortho_drake.framework.exports import lazy_exports
 EXPORTS = {
     # The drill-bone interaction along the planned path
     "drill_bone": (
-        "thrust_steady", "feed_for_thrust", "layer_tops", "layer_at", "DrillBoneLaw",
+        "thrust_steady", "feed_for_thrust", "layer_tops", "DrillBoneLaw",
         "DrillBoneForce",
     ),
     # The simulated HoloLens 2 eye tracker

@@ -68,6 +68,8 @@ def _feed_for_thrust(thrust, density, C_, a, b, f0):
 
 @njit(cache=True)
 def _layer_at(depth, tops):
+    """Index of the layer at ``depth`` (m along the plan) for layers ending at ``tops``; -1
+    before the entry or past the bone."""
     if depth < 0.0:
         return -1
     for i in range(tops.size):
@@ -93,11 +95,6 @@ def feed_for_thrust(patient: PatientConfig, thrust: float, density: float) -> fl
 def layer_tops(layers: list[BoneLayer]) -> np.ndarray:
     """The depth (m) at which each layer ends, from the entry."""
     return np.cumsum([layer.thickness for layer in layers])
-
-
-def layer_at(patient: PatientConfig, depth: float) -> int:
-    """Index of the layer at a depth along the plan; -1 before the entry or past the bone."""
-    return _layer_at(float(depth), layer_tops(patient.layers))
 
 
 @njit(cache=True)
