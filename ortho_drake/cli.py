@@ -18,6 +18,7 @@ import traceback
 from collections.abc import Callable
 from pathlib import Path
 
+from ortho_drake.config.resources import project_version
 from ortho_drake.config.scenario import (
     OmegaSdkDriver,
     Scenario,
@@ -109,20 +110,11 @@ def _single_run(parser: argparse.ArgumentParser) -> None:
                         help="with --graphviz: simulate after writing the wiring")
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("ortho-drake")
-    except PackageNotFoundError:  # a source tree that is not installed
-        return "(not installed)"
-
-
 def _parser() -> argparse.ArgumentParser:
     formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(prog="ortho-drake", description=__doc__,
                                      epilog=EXAMPLES, formatter_class=formatter)
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {project_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sim = sub.add_parser("simulate", parents=[_common("out")], formatter_class=formatter,
                          help="simulate one drilling trial (the whole loop)",

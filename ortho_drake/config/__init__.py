@@ -6,7 +6,7 @@ from ortho_drake.framework.exports import lazy_exports
 EXPORTS = {
     # Files the package ships (``ortho_drake/data/``) and how a path given by a user finds them
     "resources": (
-        "MissingFileError", "find_file",
+        "MissingFileError", "find_file", "project_version",
     ),
     # Scenario configuration
     "scenario": (

@@ -8,6 +8,7 @@ folder. Anything else is an error that names the path and what was wanted.
 
 from __future__ import annotations
 
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 DATA = Path(__file__).parents[1] / "data"
@@ -34,3 +35,12 @@ def find_file(path: str | Path, what: str) -> Path:
         return shipped
     raise MissingFileError(f"{what} {str(path)!r}: no such file (from {Path.cwd()}; shipped "
                            f"files usable by name: {', '.join(sorted(SHIPPED))})")
+
+
+def project_version() -> str:
+    """The installed package's version, or "unknown" in a source tree that is not installed
+    (a study's rows and trial keys carry it, ``ortho-drake --version`` prints it)."""
+    try:
+        return version("ortho-drake")
+    except PackageNotFoundError:
+        return "unknown"

@@ -29,7 +29,7 @@ EXPORTS = {
     ),
     # A batch of trials' results, written as each trial finishes, so an interrupted run resumes
     "results": (
-        "project_version", "trial_key", "ResultsError", "ResultsTable",
+        "trial_key", "ResultsError", "ResultsTable",
     ),
     # The user study in simulation (paper Sec. IV)
     "study": (

@@ -17,9 +17,10 @@ import numpy as np
 
 from ortho_drake.analysis.metrics import trial_metrics
 from ortho_drake.builders.trial import run_trial
+from ortho_drake.config.resources import project_version
 from ortho_drake.config.scenario import Scenario, dump_scenario, load_scenario
 from ortho_drake.study.progress import bar
-from ortho_drake.study.results import ResultsTable, project_version, trial_key
+from ortho_drake.study.results import ResultsTable, trial_key
 from ortho_drake.study.workers import run_tasks, scheduler_address
 
 

@@ -19,7 +19,6 @@ import hashlib
 import json
 import os
 import zipfile
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +26,7 @@ import yaml
 
 from ortho_drake.analysis.metrics import METRICS
 from ortho_drake.builders.logs import write_npz
+from ortho_drake.config.resources import project_version
 
 TABLE = "trials.csv"
 BASE = "scenario.yaml"
@@ -38,13 +38,6 @@ MANIFEST = ".ortho-drake-files"
 TEXT = ("key", "version", "setting", "log")
 INTEGER = ("participant", "order", "seed")
 FLOAT = (*METRICS, "sim_time_s", "wall_s")
-
-
-def project_version() -> str:
-    try:
-        return version("ortho-drake")
-    except PackageNotFoundError:  # run from a source tree that is not installed
-        return "unknown"
 
 
 def trial_key(scenario_text: str) -> str:
