@@ -86,6 +86,12 @@ def follows(target_qd: np.ndarray, previous_qd: np.ndarray, commands: np.ndarray
     return after < before - ACK_FLOOR
 
 
+def _nothing_to_follow(followed: float, in_effect: np.ndarray) -> bool:
+    """Whether the "not following" clock restarts whatever the arm does: it never started, or
+    every command in effect is within ``ACK_FLOOR`` of standing still."""
+    return math.isnan(followed) or np.max(np.abs(in_effect)) <= ACK_FLOOR
+
+
 class Ur5StatusReceiver(LeafSystem):
     """Inputs ``status_message`` (RawLcmMessage of ``lcmt_ur_status``) and ``v_cmd`` (6, what
     we command). State outputs ``q_measured`` (6, rad), ``v_measured`` (6, rad/s) and
@@ -158,7 +164,7 @@ class Ur5StatusReceiver(LeafSystem):
                 discrete_state.set_value(self._q, q)
                 discrete_state.set_value(self._v, v)
         in_effect = commands[replaced >= now - self.window - gap]
-        if np.max(np.abs(in_effect)) <= ACK_FLOOR or math.isnan(followed) or (
+        if _nothing_to_follow(followed, in_effect) or (
                 fresh and follows(target_qd, previous_qd, in_effect)):
             followed = now  # nothing to follow, or the arm follows
         discrete_state.set_value(self._seen, np.concatenate(
@@ -172,7 +178,7 @@ class Ur5StatusReceiver(LeafSystem):
         arrived, stamp, followed = seen[1], seen[2], seen[3]
         in_effect = recent[:6 * RECENT].reshape(RECENT, 6)[
             recent[6 * RECENT:] >= now - self.window]
-        if math.isnan(followed) or np.max(np.abs(in_effect)) <= ACK_FLOOR:
+        if _nothing_to_follow(followed, in_effect):
             followed = now
             kept = seen.copy()
             kept[3] = now
