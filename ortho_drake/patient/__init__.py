@@ -5,9 +5,9 @@ from ortho_drake.framework.exports import lazy_exports
 
 # Each module, what it holds and its public names (each imported on first use).
 EXPORTS = {
-    # The bone surface of a CT
+    # The bone surface of a CT, at the cortex's half-maximum
     "bone_mesh": (
-        "bone_surface",
+        "bone_surface", "outward_normals", "half_maximum",
     ),
     # CT volumes
     "ct": (
@@ -19,7 +19,7 @@ EXPORTS = {
     ),
     # The patient a scenario describes
     "patient": (
-        "PatientError", "patient_ct", "bone_layers", "surface_V",
+        "PatientError", "patient_ct", "bone_layers", "cortical_split", "surface_V",
     ),
     # A synthetic lumbar vertebra as a CT volume, built by code so that nothing needs a download
     "phantom": (

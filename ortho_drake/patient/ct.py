@@ -50,6 +50,18 @@ class CtVolume:
         ijk = self.to_voxel(p_V)
         return np.all((ijk >= 0.0) & (ijk <= np.array(self.hu.shape) - 1.0), axis=1)
 
+    def crop(self, lo_V, hi_V) -> CtVolume:
+        """The part of the volume (whole voxels) covering the box from ``lo_V`` to ``hi_V``
+        (m, in V), clipped to the volume."""
+        corners = np.array([[x, y, z] for x in (lo_V[0], hi_V[0]) for y in (lo_V[1], hi_V[1])
+                            for z in (lo_V[2], hi_V[2])], dtype=float)
+        ijk = self.to_voxel(corners)
+        start = np.clip(np.floor(ijk.min(axis=0)).astype(int), 0, np.array(self.hu.shape) - 1)
+        stop = np.clip(np.ceil(ijk.max(axis=0)).astype(int) + 1, 1, self.hu.shape)
+        affine = self.affine.copy()
+        affine[:3, 3] = self.affine[:3, :3] @ start + self.affine[:3, 3]
+        return CtVolume(self.hu[start[0]:stop[0], start[1]:stop[1], start[2]:stop[2]], affine)
+
     def sample(self, p_V) -> np.ndarray:
         """HU at points of V (N x 3, m), trilinear; outside the volume -1000 (air)."""
         return map_coordinates(self.hu, self.to_voxel(p_V).T, order=1, mode="constant",

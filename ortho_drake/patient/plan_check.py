@@ -2,25 +2,41 @@
 stay inside the bone's outer cortex (for a pedicle hole: inside the pedicle, not through its
 wall into the canal or out laterally).
 
-The bone is where the CT's HU (trilinear) is at or above the bone threshold. At each depth
-along the plan, rays perpendicular to the axis (24 directions) are marched outwards to the
-first point that is not bone: the shortest is the axis's distance to the outer cortex there
-(through the pedicle's wall into the canal, or out laterally), and the drill of radius r
-clears the cortex by that distance minus r. The check starts at the first depth where the
-drill's whole circumference is in bone (before it, the drill is still entering through the
-entry cortex) and runs to the target; the smallest clearance is reported, a negative one is
-a breach. Rays perpendicular to the axis do not see the entry surface, so the entry does not
-count as a breach.
+The bone's surface near the plan is the CT's iso-surface at the bone threshold, each vertex
+moved to the local half-maximum of the cortex's edge (``bone_mesh.half_maximum``: partial
+volume puts a fixed threshold outside the true cortex). The drill is the cylinder of radius r
+around the plan from the entry to the target. Its clearance is the smallest distance from that
+cylinder to the bone's wall, each surface point's distance measured in 3-D (so a wall that
+the plan meets at an angle counts with its true distance, not along a ray across the axis).
+
+Not walls are the faces the drill crosses: a face is a part of the surface whose normal is
+within 45 deg of the plan's axis (it faces along the drill, not beside it), and the faces
+excluded are those the drill's footprint (the cylinder of radius r along the axis) meets,
+facing back where the drill comes in (the entry face, at any angle to the plan) or facing
+forward beyond the target (the far face the drill would cross next). The rest of the surface is
+wall; a wall inside the drill's cylinder is a breach, reported at the depth where the drill's
+edge first leaves the bone and at the depth where its axis does (which, for a wall the plan
+meets at an angle theta, is about r / tan(theta) deeper).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 
 import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
 
-from ortho_drake.patient.ct import CtVolume
-from ortho_drake.patient.plan import plan_rotation
+from ortho_drake.patient.bone_mesh import NORMAL_SIGMA, bone_surface, outward_normals
+from ortho_drake.patient.ct import CtError, CtVolume
+
+# A surface whose normal is within 50 deg of the plan's axis faces along the drill: a face it
+# crosses, not a wall beside it. Measured on a block scanned in 0.5 x 0.5 x 1.25 mm voxels
+# (tests/test_plan_check_geometry.py): a face at 40 deg to the plan has normals 37-46 deg from
+# its axis, a wall along it 0-20 deg from square to it.
+FACE_COS = math.cos(math.radians(50.0))
+RIM = 2.0 * NORMAL_SIGMA  # m
 
 
 class PlanError(ValueError):
@@ -29,7 +45,7 @@ class PlanError(ValueError):
 
 @dc.dataclass(frozen=True)
 class PlanReport:
-    """The smallest clearance between the drill and the outer cortex, m, the depth along the
+    """The smallest clearance between the drill and the bone's wall, m, the depth along the
     plan where it is (m from the entry) and that point of the axis in V (m)."""
 
     clearance: float
@@ -38,7 +54,7 @@ class PlanReport:
 
 
 def check_plan(ct: CtVolume, entry_V, direction_V, depth: float, radius: float,
-               threshold: float, step: float = 0.25e-3, reach: float = 0.012) -> PlanReport:
+               threshold: float, reach: float = 0.012) -> PlanReport:
     """The clearance report of the plan from ``entry_V`` along ``direction_V`` for ``depth``
     m with a drill of ``radius`` m; PlanError if it leaves the volume, never gets the drill
     into bone, or breaches the cortex. Clearances beyond ``reach`` m count as ``reach``."""
@@ -50,34 +66,86 @@ def check_plan(ct: CtVolume, entry_V, direction_V, depth: float, radius: float,
         if not ct.contains(p[None, :])[0]:
             lo = ct.affine[:3, 3]
             hi = ct.affine[:3, :3] @ (np.array(ct.hu.shape) - 1.0) + lo
-            raise PlanError(f"the plan's {name} {_mm(p)} mm is outside the CT volume "
+            raise PlanError(f"the plan's {name} {_mm(p)} mm in V is outside the CT volume "
                             f"(corners {_mm(lo)} and {_mm(hi)} mm)")
-    s = np.arange(0.0, depth + 0.5 * step, step)
-    axis = entry[None, :] + s[:, None] * d[None, :]
-    u, v = plan_rotation(d).matrix()[:, :2].T  # the axes across the plan
-    angles = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
-    rays = np.cos(angles)[:, None] * u + np.sin(angles)[:, None] * v  # 24 x 3
-    r = np.arange(0.0, reach + 0.5e-4, 1e-4)  # along each ray, m
-    points = axis[:, None, None, :] + r[None, None, :, None] * rays[None, :, None, :]
-    hu = ct.sample(points.reshape(-1, 3)).reshape(len(s), len(angles), len(r))
-    out = hu < threshold
-    # Distance to the first non-bone point along each ray (reach if none), then the nearest.
-    first = np.where(out.any(axis=2), r[np.argmax(out, axis=2)], reach)
-    lateral = first.min(axis=1)
-    inside = np.flatnonzero(lateral >= radius)
-    if inside.size == 0:
-        raise PlanError(f"the drill (radius {radius * 1e3:.3g} mm) is never inside the bone "
-                        f"along the plan from {_mm(entry)} mm: its axis is at most "
-                        f"{lateral.max() * 1e3:.2f} mm from the bone's surface (is the entry "
-                        "point on the bone and the direction into it?)")
-    k = inside[0] + int(np.argmin(lateral[inside[0]:]))
-    report = PlanReport(float(lateral[k] - radius), float(s[k]), axis[k])
+    # The bone along the axis: the drill must get into it.
+    s = np.arange(0.0, depth + 0.5 * ct.spacing.min(), 0.5 * ct.spacing.min())
+    if not np.any(ct.sample(entry + s[:, None] * d) >= threshold):
+        raise PlanError(f"the drill's axis is never inside the bone along the plan from "
+                        f"{_mm(entry)} mm for {depth * 1e3:.1f} mm (is the entry point on the "
+                        "bone and the direction into it?)")
+    near, mesh = _surface_near(ct, entry, target, reach, threshold)
+    if mesh is None:  # no bone surface within reach of the drill
+        return PlanReport(reach, 0.0, entry.copy())
+    p = mesh.vertices - entry
+    a = p @ d
+    rho = np.linalg.norm(p - a[:, None] * d, axis=1)
+    n_d = outward_normals(near, mesh.vertices) @ d
+    footprint = rho <= radius
+    crossed = (_crossed(mesh, n_d <= -FACE_COS, footprint, footprint & (a <= depth))
+               | _crossed(mesh, n_d >= FACE_COS, footprint, footprint & (a <= depth),
+                          beyond=True))
+    # The edge where a crossed face meets a wall is a blurred corner, rounded inwards by the
+    # scan: the wall counts from RIM away from the face.
+    wall = ~crossed
+    if crossed.any():
+        wall &= cKDTree(mesh.vertices[crossed]).query(mesh.vertices)[0] > RIM
+    # Distance from each wall point to the drill's cylinder (negative: inside it).
+    beyond = np.where(a < 0.0, -a, np.maximum(a - depth, 0.0))
+    distance = np.where(beyond > 0.0, np.hypot(np.maximum(rho - radius, 0.0), beyond),
+                        rho - radius)
+    distance = np.where(wall, distance, np.inf)
+    k = int(np.argmin(distance))
+    if not np.isfinite(distance[k]) or distance[k] >= reach:
+        return PlanReport(reach, 0.0, entry.copy())
+    along = float(np.clip(a[k], 0.0, depth))
+    report = PlanReport(float(distance[k]), along, entry + along * d)
     if report.clearance < 0.0:
+        inside = wall & (distance < 0.0)
+        edge = float(a[inside].min())
+        axis = _axis_leaves(mesh, wall, entry, d, depth)
         raise PlanError(
-            f"the drill breaches the cortex {report.depth * 1e3:.1f} mm along the plan, at "
-            f"{_mm(report.point_V)} mm in V: its axis is {lateral[k] * 1e3:.2f} mm from the "
-            f"bone's surface, less than the drill's radius {radius * 1e3:.3g} mm")
+            f"the drill breaches the cortex: its edge leaves the bone {edge * 1e3:.1f} mm along "
+            "the plan, " + (f"its axis {axis * 1e3:.1f} mm" if axis is not None else
+                            "its axis stays in the bone to the target")
+            + f"; the wall comes {-report.clearance * 1e3:.2f} mm into the drill's radius "
+            f"{radius * 1e3:.3g} mm at {_mm(report.point_V)} mm in V "
+            f"({report.depth * 1e3:.1f} mm along the plan)")
     return report
+
+
+def _surface_near(ct: CtVolume, entry, target, reach: float,
+                  threshold: float) -> tuple[CtVolume, trimesh.Trimesh | None]:
+    """The part of the CT within the plan's box grown by ``reach``, and its bone surface
+    (half-maximum, in V; None without bone)."""
+    margin = reach + 2.0 * ct.spacing.max()
+    near = ct.crop(np.minimum(entry, target) - margin, np.maximum(entry, target) + margin)
+    try:
+        return near, bone_surface(near, threshold, max_faces=None, largest_only=False)
+    except CtError:  # no bone in the box
+        return near, None
+
+
+def _crossed(mesh: trimesh.Trimesh, face: np.ndarray, footprint: np.ndarray,
+             drilled: np.ndarray, beyond: bool = False) -> np.ndarray:
+    """The vertices of the connected pieces of ``face`` vertices that the drill's ``footprint``
+    meets: where it is ``drilled``, or (``beyond``) only beyond it (a face crossed inside the
+    drilled length, going out, is a breach, not the target's face)."""
+    edges = mesh.edges_unique
+    keep = face[edges[:, 0]] & face[edges[:, 1]]
+    labels = trimesh.graph.connected_component_labels(edges[keep], node_count=len(face))
+    met, inside = np.unique(labels[face & footprint]), np.unique(labels[face & drilled])
+    pieces = np.setdiff1d(met, inside) if beyond else inside
+    return face & np.isin(labels, pieces)
+
+
+def _axis_leaves(mesh: trimesh.Trimesh, wall: np.ndarray, entry, d, depth: float):
+    """The depth (m) where the plan's axis first crosses a wall triangle before the target,
+    or None."""
+    hits, _, triangles = mesh.ray.intersects_location([entry], [d], multiple_hits=True)
+    along = (hits - entry) @ d
+    crossing = wall[mesh.faces[triangles]].all(axis=1) & (along > 0.0) & (along <= depth)
+    return float(along[crossing].min()) if crossing.any() else None
 
 
 def _mm(p) -> str:
