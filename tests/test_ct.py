@@ -79,7 +79,7 @@ def test_nifti_round_trip_keeps_hu_and_affine(ct, tmp_path):
     assert back.spacing == pytest.approx([0.5e-3] * 3)
 
 
-def _write_dicom_series(folder, hu, spacing_rc, slice_step, origin):
+def _write_dicom_series(folder, hu, spacing_rc, slice_step, origin, bits=16):
     uid = generate_uid()
     for k in [2, 0, 3, 1]:  # out of order on disk: the loader sorts by position
         meta = FileMetaDataset()
@@ -95,11 +95,12 @@ def _write_dicom_series(folder, hu, spacing_rc, slice_step, origin):
         ds.PixelSpacing = list(spacing_rc)
         ds.ImageOrientationPatient = [1, 0, 0, 0, 1, 0]
         ds.ImagePositionPatient = [origin[0], origin[1], origin[2] + k * slice_step]
-        ds.RescaleSlope, ds.RescaleIntercept = 1, -1024
-        ds.BitsAllocated, ds.BitsStored, ds.HighBit = 16, 16, 15
-        ds.PixelRepresentation, ds.SamplesPerPixel = 1, 1
+        ds.RescaleSlope, ds.RescaleIntercept = 1, (-1024 if bits == 16 else -1000)
+        ds.BitsAllocated, ds.BitsStored, ds.HighBit = bits, bits, bits - 1
+        ds.PixelRepresentation, ds.SamplesPerPixel = int(bits == 16), 1
         ds.PhotometricInterpretation = "MONOCHROME2"
-        ds.PixelData = (hu[:, :, k].T + 1024).astype(np.int16).tobytes()
+        stored = hu[:, :, k].T - ds.RescaleIntercept
+        ds.PixelData = stored.astype(np.int16 if bits == 16 else np.uint8).tobytes()
         ds.save_as(folder / f"slice{k}.dcm", enforce_file_format=True)
 
 
@@ -176,3 +177,70 @@ def test_damaged_scans_are_one_line_naming_the_file_and_what_is_wrong(tmp_path):
             load_ct(path)
             pytest.fail(f"{path.name} loaded")
         assert "\n" not in str(error.value), path
+
+
+# What scanners and PACS write: the compressed transfer syntaxes of DICOM PS3.5 Sec. 8 and
+# Annex A.4, each decoded by GDCM through pydicom's pixel-data plugins.
+CODECS = {
+    "JPEGLosslessProcess14_1": pydicom.uid.JPEGLosslessSV1,
+    "JPEGLosslessProcess14": pydicom.uid.JPEGLossless,
+    "JPEGLSLossless": pydicom.uid.JPEGLSLossless,
+    "JPEG2000Lossless": pydicom.uid.JPEG2000Lossless,
+    "RLELossless": pydicom.uid.RLELossless,
+}
+
+
+def _transcode(path, syntax: str) -> None:
+    """Rewrites the DICOM file at ``path`` in GDCM's transfer syntax ``syntax`` (GDCM, not
+    pydicom, encodes: the decoder is not tested against its own encoder)."""
+    import gdcm
+
+    reader = gdcm.ImageReader()
+    reader.SetFileName(str(path))
+    assert reader.Read(), path
+    change = gdcm.ImageChangeTransferSyntax()
+    change.SetTransferSyntax(gdcm.TransferSyntax(getattr(gdcm.TransferSyntax, syntax)))
+    change.SetInput(reader.GetImage())
+    assert change.Change(), syntax
+    writer = gdcm.ImageWriter()
+    writer.SetFileName(str(path))
+    writer.SetFile(reader.GetFile())
+    writer.SetImage(change.GetOutput())
+    assert writer.Write(), path
+
+
+@pytest.mark.parametrize("syntax", sorted(CODECS))
+def test_compressed_dicom_series_load_as_the_uncompressed_one(tmp_path, syntax):
+    hu = np.random.default_rng(3).integers(-1000, 2500, (12, 10, 4)).astype(np.float32)
+    _write_dicom_series(tmp_path, hu, (0.8, 0.7), 1.5, (10.0, 20.0, 30.0))
+    for f in tmp_path.iterdir():
+        _transcode(f, syntax)
+        assert pydicom.dcmread(f).file_meta.TransferSyntaxUID == CODECS[syntax]
+    np.testing.assert_array_equal(load_ct(tmp_path).hu, hu)  # lossless: every HU
+
+
+def test_jpeg_baseline_series_load_within_its_loss(tmp_path):
+    """Lossy JPEG (baseline, 8 bits; what a PACS may hand out for a low-dose preview): the HU
+    within the codec's error."""
+    hu = np.repeat(np.linspace(-1000.0, -1000.0 + 255.0, 12), 40).reshape(12, 10, 4)
+    _write_dicom_series(tmp_path, hu.astype(np.float32), (0.8, 0.7), 1.5, (0.0, 0.0, 0.0),
+                        bits=8)
+    for f in tmp_path.iterdir():
+        _transcode(f, "JPEGBaselineProcess1")
+    assert np.max(np.abs(load_ct(tmp_path).hu - hu)) <= 4.0
+
+
+def test_an_undecodable_compressed_slice_is_one_line_naming_it_and_its_syntax(tmp_path):
+    hu = np.random.default_rng(4).integers(-1000, 2500, (12, 10, 4)).astype(np.float32)
+    _write_dicom_series(tmp_path, hu, (0.8, 0.7), 1.5, (10.0, 20.0, 30.0))
+    for f in tmp_path.iterdir():
+        _transcode(f, "JPEGLSLossless")
+    broken = tmp_path / "slice1.dcm"
+    ds = pydicom.dcmread(broken)
+    ds.PixelData = ds.PixelData[:len(ds.PixelData) // 3] + bytes(16)  # a frame cut short
+    ds.save_as(broken)
+    with pytest.raises(CtError, match=r"DICOM '.*slice1.dcm': its pixels cannot be decoded "
+                                      r"\(transfer syntax JPEG-LS Lossless Image Compression") \
+            as error:
+        load_ct(tmp_path)
+    assert "\n" not in str(error.value)
