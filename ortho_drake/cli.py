@@ -548,7 +548,7 @@ def _patient(args: argparse.Namespace) -> int:
     _writable_dir(args.out, "--out")
     p, depth = scenario.patient, scenario.protocol.target_depth
     if p.fiducials_V:
-        r = register_fiducials(p.fiducials_V, p.fiducials_W)
+        r = register_fiducials(p.to_V(p.fiducials_V), p.fiducials_W)
         print(f"registration: {len(p.fiducials_V)} fiducials, FRE {r.fre * 1e3:.3f} mm "
               f"(largest residual {r.residuals.max() * 1e3:.3f} mm)")
     ct = patient_ct(p)
@@ -556,7 +556,8 @@ def _patient(args: argparse.Namespace) -> int:
         print("no CT (patient.ct is empty): the bone is patient.layers, the AR vertebra a "
               "stylised one")
         return 0
-    report = check_plan(ct, p.p_VE, p.d_V, depth, p.drill_radius, p.bone_threshold)
+    report = check_plan(ct, p.to_V(p.p_VE), p.to_V(p.d_V), depth, p.drill_radius,
+                        p.bone_threshold)
     print(f"CT {p.ct}: {' x '.join(map(str, ct.hu.shape))} voxels of "
           f"{' x '.join(f'{v * 1e3:.3g}' for v in ct.spacing)} mm")
     print(f"plan: {depth * 1e3:.1f} mm with a {p.drill_radius * 2e3:.3g} mm drill; smallest "

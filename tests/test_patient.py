@@ -50,6 +50,40 @@ def test_a_users_nifti_goes_in_through_the_scenario_like_the_phantom(tmp_path):
                                atol=2e-3)
 
 
+def test_a_scenario_files_ct_is_the_one_beside_it(tmp_path, monkeypatch):
+    """A relative patient.ct in a scenario file names the file in the scenario's folder, from
+    whatever folder the command runs in."""
+    folder = tmp_path / "case"
+    folder.mkdir()
+    write_nifti(phantom.lumbar_phantom(), folder / "l3.nii.gz")
+    (folder / "scenarios.yaml").write_text("mine: {patient: {ct: l3.nii.gz}}\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    s = preflight(load_scenario(folder / "scenarios.yaml", "mine"))
+    assert s.patient.ct == str(folder / "l3.nii.gz")
+    assert len(bone_layers(s.patient, 0.03)) == len(bone_layers(_phantom().patient, 0.03))
+
+
+def test_a_plan_copied_from_a_dicom_viewer_in_lps_is_the_same_plan():
+    ras = _phantom()
+    p = ras.patient
+    lps = _phantom(f"{{patient: {{frame: LPS, p_VE: {[-p.p_VE[0], -p.p_VE[1], p.p_VE[2]]}, "
+                   f"d_V: {[-p.d_V[0], -p.d_V[1], p.d_V[2]]}}}}}")
+    assert np.allclose(task_geometry(lps).X_WT.GetAsMatrix4(),
+                       task_geometry(ras).X_WT.GetAsMatrix4(), atol=1e-12)
+    assert bone_layers(lps.patient, 0.03) == bone_layers(p, 0.03)
+    with pytest.raises(ScenarioError, match=r"patient.frame = 'XYZ': must be RAS .* or LPS"):
+        load_scenario(scenario_text="{patient: {frame: XYZ}}")
+
+
+def test_a_plan_in_millimetres_is_refused_saying_so():
+    with pytest.raises(ScenarioError, match=r"patient.p_VE = \[-18.9, -41.7, 0.0\] m: a "
+                                            r"coordinate of 41.7 m is more than 3 m from the "
+                                            r"origin; these are metres \(millimetres"):
+        load_scenario(scenario_text="{patient: {p_VE: [-18.9, -41.7, 0.0]}}")
+
+
 def test_fiducials_give_the_vertebra_pose():
     X = RigidTransform(RollPitchYaw(-1.5707963, 0.0, 0.35), [0.43776, 0.12648, 0.00831])
     fid_V = [[0.0, 0.0, 0.0], [0.03, 0.0, 0.0], [0.0, 0.04, 0.0], [0.0, 0.0, 0.02]]
@@ -70,13 +104,15 @@ def test_bad_ct_and_plans_fail_at_preflight_with_what_and_where():
                                             "file or folder"):
         _phantom("{patient: {ct: no.nii}}")
     with pytest.raises(ScenarioError, match=r"patient.ct = 'phantom': the drill breaches the "
-                                            r"cortex .* mm along the plan, at \("):
+                                            r"cortex: its edge leaves the bone .* mm along the "
+                                            r"plan, its axis .* mm; the wall comes .* at \("):
         _phantom("{patient: {d_V: [0.38, 0.92, 0.0]}}")  # 10 deg lateral of the pedicle axis
     with pytest.raises(ScenarioError, match=r"patient.layers given with patient.ct = "
                                             r"'phantom': the CT's density .* set patient.ct"):
         _phantom("{patient: {layers: [{name: cortical, thickness: 0.04, density: 0.5}]}}")
     with pytest.raises(ScenarioError, match=r"patient.ct = 'phantom': the plan's entry point "
-                                            r"\(100.0, 0.0, 0.0\) mm is outside the CT volume"):
+                                            r"\(100.0, 0.0, 0.0\) mm in V is outside the CT "
+                                            "volume"):
         _phantom("{patient: {p_VE: [0.1, 0.0, 0.0]}}")
 
 

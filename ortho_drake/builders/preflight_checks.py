@@ -24,7 +24,7 @@ def preflight(s: Scenario) -> Scenario:
     p = s.patient
     if p.fiducials_V or p.fiducials_W:
         try:
-            register_fiducials(p.fiducials_V, p.fiducials_W)
+            register_fiducials(p.to_V(p.fiducials_V), p.fiducials_W)
         except RegistrationError as e:
             raise ScenarioError(f"patient: {e}") from None
     layers = p.layers

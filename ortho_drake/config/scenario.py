@@ -255,9 +255,10 @@ class PatientConfig:
     engage_depth: float = _num(0.005, "m", lo=0.0, lo_open=True)
     # The patient's CT: "phantom" (the built-in lumbar vertebra, ortho_drake/patient/phantom.py), a
     # NIfTI file (.nii, .nii.gz) or a folder of one DICOM series, or "" for none (the layers
-    # above and a stylised vertebra). With a CT, p_VE and d_V are in the CT's frame (RAS, m),
-    # the drill-bone force follows its density along the plan, and the AR scene and Meshcat
-    # show its bone surface.
+    # above and a stylised vertebra). With a CT, p_VE and d_V are in the CT's frame (m, axes
+    # ``frame``), the drill-bone force follows its density along the plan, and the AR scene
+    # and Meshcat show its bone surface. A relative path in a scenario file is the file's
+    # beside it, if there is one.
     ct: str = "phantom"
     # Voxels at or above this are bone (the mask, the surface, the plan check), HU.
     bone_threshold: float = 150.0
@@ -270,6 +271,17 @@ class PatientConfig:
     # line), X_WV is their least-squares rigid fit and p_WV, rpy_WV are not used.
     fiducials_V: list[list[float]] = dc.field(default_factory=list)
     fiducials_W: list[list[float]] = dc.field(default_factory=list)
+    # The axes p_VE, d_V and fiducials_V are written in: "RAS" (V itself: +x the patient's
+    # right, +y anterior, +z superior; NIfTI's) or "LPS" (DICOM's patient axes, which most
+    # DICOM viewers show: x and y the other way).
+    frame: str = "RAS"
+
+    def to_V(self, points) -> list:
+        """Points or directions (3, or N x 3) written in ``frame``, in V (RAS)."""
+        flip = (-1.0, -1.0, 1.0) if self.frame == "LPS" else (1.0, 1.0, 1.0)
+        if points and isinstance(points[0], (list, tuple)):
+            return [[f * float(v) for f, v in zip(flip, p, strict=True)] for p in points]
+        return [f * float(v) for f, v in zip(flip, points, strict=True)]
 
 
 @dc.dataclass
@@ -823,6 +835,9 @@ def _validate_fields(obj: Any, prefix: str) -> None:
                 _check_bound(path, float(value), f.metadata)
 
 
+MM_LIKE = 3.0  # m: farther from a scanner's or the robot's origin than any patient lies
+
+
 def validate(s: Scenario) -> Scenario:
     """Checks every range and cross-field rule; raises ScenarioError naming field and value.
     What needs the world the scenario names (its CT, its gaze recording, the fiducials'
@@ -935,6 +950,17 @@ def validate(s: Scenario) -> Scenario:
         _validate_fields(layer, f"patient.layers[{i}].")
     if math.hypot(*p.d_V) == 0.0:
         raise ScenarioError(f"patient.d_V = {p.d_V!r}: the planned direction has zero length")
+    if p.frame not in ("RAS", "LPS"):
+        raise ScenarioError(f"patient.frame = {p.frame!r}: must be RAS (the CT's V, as NIfTI) "
+                            "or LPS (DICOM's patient axes, as most DICOM viewers show)")
+    for name, points in (("p_VE", [p.p_VE]), ("fiducials_V", p.fiducials_V),
+                         ("fiducials_W", p.fiducials_W)):
+        far = max((abs(float(v)) for point in points for v in point), default=0.0)
+        if far > MM_LIKE:
+            raise ScenarioError(
+                f"patient.{name} = {getattr(p, name)!r} m: a coordinate of {far:g} m is more "
+                f"than {MM_LIKE:g} m from the origin; these are metres (millimetres from a "
+                "viewer divide by 1000)")
     if not p.ct:  # with a CT, the bone along the plan is the preflight's to check
         check_depth_in_bone(s, p.layers)
     sf = s.safety
@@ -1227,11 +1253,23 @@ def load_scenario(filename: str | Path | None = None, scenario_name: str | None 
         _check_yaml_against_schema(raw[scenario_name] or {}, check_schema, "")
         scenario = yaml_load_typed(schema=Scenario, filename=str(path),
                                    child_name=scenario_name, defaults=scenario)
+        _paths_from_folder(scenario, path.parent)
     raw_text = _parse_yaml(scenario_text, "scenario text") or {}
     _check_yaml_against_schema(raw_text, check_schema, "")
     _check_kept_devices(raw_text, scenario, "scenario text")
     scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
     return validate(scenario)
+
+
+def _paths_from_folder(scenario: Scenario, folder: Path) -> None:
+    """A scenario file's relative ``patient.ct`` and ``gaze_replay`` are the files beside it
+    (where the user keeps them together), when they are there; otherwise they stay as written
+    (the working folder's, or a shipped file's name)."""
+    for config, field in ((scenario.patient, "ct"), (scenario, "gaze_replay")):
+        value = getattr(config, field)
+        if value and value != "phantom" and not Path(value).is_absolute() \
+                and (folder / value).exists():
+            setattr(config, field, str(folder / value))
 
 
 def dump_scenario(scenario: Scenario) -> str:

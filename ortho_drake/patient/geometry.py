@@ -34,13 +34,14 @@ from ortho_drake.robot.ur5_ik import solve_initial_configuration, tip_rotation
 def vertebra_pose(patient: PatientConfig) -> RigidTransform:
     """X_WV from the scenario: the fiducials' registration if given, else p_WV and rpy_WV."""
     if patient.fiducials_V:
-        return register_fiducials(patient.fiducials_V, patient.fiducials_W).X_WV
+        return register_fiducials(patient.to_V(patient.fiducials_V), patient.fiducials_W).X_WV
     return RigidTransform(RollPitchYaw(patient.rpy_WV), np.asarray(patient.p_WV, dtype=float))
 
 
 def plan_frame(patient: PatientConfig) -> RigidTransform:
     """X_VT: the task frame (entry point, +z along the plan) in the vertebra frame."""
-    return RigidTransform(plan_rotation(patient.d_V), np.asarray(patient.p_VE, dtype=float))
+    return RigidTransform(plan_rotation(patient.to_V(patient.d_V)),
+                          np.asarray(patient.to_V(patient.p_VE), dtype=float))
 
 
 def task_frame(patient: PatientConfig) -> RigidTransform:

@@ -9,11 +9,14 @@ scenario's calibration) over the drill's cross-section (the axis and two rings, 
 radius and at the radius), as one thin layer each, to the last bone on the axis; beyond it
 the drill has broken through. Fat and air (density 0 under the calibration) get
 ``MIN_DENSITY``, so that the drill passes them instead of meeting a wall that cannot be cut.
+A layer is named cortical when its HU is past the split between the CT's own two kinds of
+bone around the plan (``cortical_split``), whatever the scanner's calibration.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 import trimesh
@@ -26,7 +29,7 @@ from ortho_drake.patient.plan_check import PlanError, check_plan
 
 STEP = 0.25e-3  # m: thickness of one CT layer along the plan
 MIN_DENSITY = 1e-3  # g/cm^3: what fat and air offer the drill
-CORTICAL_NAME_DENSITY = 0.36  # g/cm^3: layers at least this dense are named "cortical"
+SPLIT_REACH = 0.012  # m: the bone around the plan whose HU histogram splits cortex from the rest
 
 
 class PatientError(ValueError):
@@ -55,7 +58,8 @@ def bone_layers(patient: PatientConfig, plan_length: float) -> list[BoneLayer]:
     ct = patient_ct(patient)
     if ct is None:
         return list(patient.layers)
-    return _ct_layers(patient.ct, tuple(patient.p_VE), tuple(patient.d_V), plan_length,
+    return _ct_layers(patient.ct, tuple(patient.to_V(patient.p_VE)),
+                      tuple(patient.to_V(patient.d_V)), plan_length,
                       patient.drill_radius, patient.bone_threshold, patient.density_slope,
                       patient.density_intercept)
 
@@ -81,14 +85,33 @@ def _ct_layers(source, p_VE, d_V, plan_length, radius, threshold, slope, interce
     points = axis[:, None, :] + np.array(offsets)[None, :, :]
     hu = ct.sample(points.reshape(-1, 3)).reshape(points.shape[:2])
     rho = density(hu, slope, intercept).mean(axis=1)
+    split = cortical_split(ct, entry, entry + plan_length * d, threshold)
+    cortical = hu.mean(axis=1) >= split
     bone = np.flatnonzero(hu[:, 0] >= threshold)  # on the axis (the first offset)
     last = bone[-1] + 1  # through the last bone on the axis; beyond it, broken through
     layers = []
     for i in range(last):
-        name = ("cortical" if rho[i] >= CORTICAL_NAME_DENSITY else
+        name = ("cortical" if cortical[i] else
                 "cancellous" if hu[i, 0] >= threshold else "soft tissue")
         layers.append(BoneLayer(name, STEP, float(max(rho[i], MIN_DENSITY))))
     return layers
+
+
+def cortical_split(ct: CtVolume, entry, target, threshold: float) -> float:
+    """The HU that parts cortical from cancellous bone around the plan, from the volume's own
+    histogram: the bone voxels (at or above ``threshold``) within ``SPLIT_REACH`` of the
+    plan's box fall into two classes by Otsu's rule (scikit-image), and the split is half-way
+    between the classes' medians (the half-maximum between the two bones, as the surface is
+    placed between bone and tissue)."""
+    from skimage.filters import threshold_otsu  # scikit-image: only when a CT is used
+
+    near = ct.crop(np.minimum(entry, target) - SPLIT_REACH,
+                   np.maximum(entry, target) + SPLIT_REACH)
+    bone = near.hu[near.hu >= threshold].astype(float)
+    if bone.size < 2 or bone.min() == bone.max():
+        return math.inf  # one kind of bone: none of it cortex
+    t = threshold_otsu(bone)
+    return 0.5 * (float(np.median(bone[bone < t])) + float(np.median(bone[bone >= t])))
 
 
 @functools.lru_cache(maxsize=4)
