@@ -172,6 +172,20 @@ def _parser() -> argparse.ArgumentParser:
                     "same scenario against it.")
     emulate.add_argument("--duration", type=float, default=None,
                          help="stop after this many seconds (default: until interrupted)")
+    headset = sub.add_parser(
+        "emulate-headset", parents=[_common("out")], formatter_class=formatter,
+        help="a stand-in HoloLens 2 serving hl2ss's eye-tracking stream from a recording",
+        description="Serves hl2ss's extended eye tracking (and its clock offset) where the "
+                    "scenario's hardware.gaze (!Hl2ssGazeDriver) connects, playing a gaze "
+                    "recording (the project's CSV) in a loop, so a trial with the headset's "
+                    "driver runs without a headset.")
+    headset.add_argument("--recording", type=Path, default=None,
+                         help="gaze CSV to play (default: the scenario's gaze_replay, else "
+                              "the shipped example_gaze.csv)")
+    headset.add_argument("--duration", type=float, default=None,
+                         help="stop after this many seconds (default: until interrupted)")
+    headset.add_argument("--uncalibrated", action="store_true",
+                         help="report the eye calibration as not valid")
     faults = sub.add_parser(
         "faults", parents=[_common("out/faults")], formatter_class=formatter,
         help="the fault campaign: every injected fault in every setting, against the limits",
@@ -493,6 +507,45 @@ def _faults(args: argparse.Namespace) -> int:
     return 0 if all(r["pass"] for r in rows) else 1
 
 
+def _emulate_headset(args: argparse.Namespace) -> int:
+    import threading
+    import time
+
+    from ortho_drake.config.resources import EXAMPLE_GAZE
+    from ortho_drake.config.scenario import Hl2ssGazeDriver
+    from ortho_drake.hardware.hl2ss_eet import room_from_world
+    from ortho_drake.hardware.hl2ss_emulator import Hl2ssHeadsetEmulator, recording_source
+    from ortho_drake.systems.station.gaze_replay import load_gaze_csv
+
+    scenario = _scenario(args)
+    gaze = scenario.hardware.gaze
+    if not isinstance(gaze, Hl2ssGazeDriver):
+        raise UsageError(f"emulate-headset: hardware.gaze is !{type(gaze).__name__}; the "
+                         "stand-in serves hl2ss, so set hardware: {gaze: !Hl2ssGazeDriver "
+                         "{host: 127.0.0.1}} (the trial uses the same)")
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f"--duration = {args.duration}: must be > 0")
+    samples = load_gaze_csv(args.recording or scenario.gaze_replay or EXAMPLE_GAZE)
+    try:
+        headset = Hl2ssHeadsetEmulator(recording_source(samples, time.time(), loop=True),
+                                       room_from_world(gaze), gaze.host, gaze.eet_port,
+                                       gaze.rc_port)
+    except OSError as e:
+        raise UsageError(f"emulate-headset: cannot serve on {gaze.host}:{gaze.eet_port} and "
+                         f"{gaze.rc_port}: {e}") from None
+    headset.uncalibrated = args.uncalibrated
+    print(f"emulating a HoloLens 2 (hl2ss): extended eye tracking on {gaze.host}:"
+          f"{gaze.eet_port}, clock on {gaze.rc_port}, {len(samples)} samples in a loop",
+          flush=True)
+    try:
+        threading.Event().wait(args.duration)  # None: until interrupted
+    except KeyboardInterrupt:
+        pass
+    finally:
+        headset.close()
+    return 0
+
+
 def _emulate(args: argparse.Namespace) -> int:
     import math
 
@@ -694,6 +747,12 @@ def _safety_report(logs: dict) -> list[str]:
         on = np.flatnonzero(logs["safety_reasons"][:, i] > 0.5)
         if name not in LIMITING and on.size:
             lines.append(f"{name} from {t[on[0]]:.3f} s")
+    for i, what in ((3, "the HoloLens 2's eye calibration was not valid (run its eye "
+                        "calibration for this wearer)"),
+                    (4, "the HoloLens 2 could not locate itself (tracking lost)")):
+        on = np.flatnonzero(logs["gaze_status"][:, i] > 0.5) if "gaze_status" in logs else []
+        if len(on):
+            lines.append(f"gaze: {what} from {t[on[0]]:.3f} s: its samples were invalid")
     words = logs["ft_status"][:, 1]
     for word in np.unique(words[np.isfinite(words) & (words != 0)]):
         first = t[np.argmax(words == word)]
@@ -703,7 +762,8 @@ def _safety_report(logs: dict) -> list[str]:
 
 
 COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
-            "sweep": _sweep, "faults": _faults, "emulate": _emulate, "reset": _reset,
+            "sweep": _sweep, "faults": _faults, "emulate": _emulate,
+            "emulate-headset": _emulate_headset, "reset": _reset,
             "patient": _patient, "home": _home, "ft-calibrate": _ft_calibrate}
 
 

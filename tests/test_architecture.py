@@ -189,7 +189,7 @@ def test_station_on_its_own_speaks_the_device_contract():
     assert {k: v for k, v in sizes.items() if not k.startswith("truth.")} == {
         "omega.x_Th": 3, "omega.xdot_Th": 3, "omega.theta": 3, "omega.force_saturated": 1,
         "ur5.q_measured": 6, "ur5.v_measured": 6, "ft.wrench_S": 6, "ft.saturated": 1,
-        "gaze.sample": 15, "ur5.status": 5, "ft.status": 6, "gaze.status": 3,
+        "gaze.sample": 15, "ur5.status": 5, "ft.status": 6, "gaze.status": 5,
         "operator.reset": 1}
     # At rest at the entry pose: the arm where the geometry put it, the handle at home, and
     # the sensor carrying the tool's weight.

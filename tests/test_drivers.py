@@ -439,7 +439,7 @@ def test_supervisor_latches_each_stale_stream_until_reset():
         watchdog.GetInputPort("ur5.status").FixValue(ctx, [ur5_age, mode, ur5_good, 0.0,
                                                             unacknowledged])
         watchdog.GetInputPort("ft.status").FixValue(ctx, [ft_age, 0.0, ft_records, 0, 0, 0])
-        watchdog.GetInputPort("gaze.status").FixValue(ctx, [gaze_age, gaze_good, 0.0])
+        watchdog.GetInputPort("gaze.status").FixValue(ctx, [gaze_age, gaze_good, 0.0, 0.0, 0.0])
         watchdog.GetInputPort("reset").FixValue(ctx, [reset])
         sim.AdvanceTo(ctx.get_time() + 0.002)
         flags = watchdog.GetOutputPort("reasons").Eval(ctx)

@@ -15,7 +15,7 @@ Device ports (a hardware driver provides exactly these):
   ``ft``     out ``ft.wrench_S`` (6: fx fy fz N, tx ty tz N*m, in the sensor frame S, as the
              Net F/T box streams it), ``ft.saturated`` (1, the box's range status bit)
   ``gaze``   out ``gaze.sample`` (15, the headset's sample, gaze/sample.py)
-  status     out ``ur5.status`` (5), ``ft.status`` (6), ``gaze.status`` (3): each driver's
+  status     out ``ur5.status`` (5), ``ft.status`` (6), ``gaze.status`` (5): each driver's
              report on its stream (below); a simulated device's says fresh and running
   operator   out ``operator.reset`` (1): the console's reset pulse (simulated: always 0)
 
@@ -25,7 +25,9 @@ real (drake-ur-driver's LCM messages, ``hardware/ur5_lcm.py``; a Net F/T box's R
 robot_mode, good and bad messages, s the commands have gone unexecuted) and ``ft.status`` (6:
 reading age s, the box's status word, records, bad, gaps, late); the world is then real, so
 there are no ``truth.*`` ports. With ``hardware.gaze: !LcmGazeDriver`` the gaze is the headset's
-over LCM (``hardware/gaze_lcm.py``), with ``gaze.status`` (3: sample age s, good, bad) and no
+over LCM (``hardware/gaze_lcm.py``), with ``gaze.status`` (5: sample age s, good, bad,
+uncalibrated, unlocated); with ``!Hl2ssGazeDriver`` the headset's own eye tracker through hl2ss
+(``hardware/hl2ss_eet.py``); and no
 ``participant.eye`` input. With ``hardware.omega: !OmegaSdkDriver`` the omega.3 is the real one
 (``hardware/omega_sdk.py``; its ``omega.theta`` is NaN) and there is no ``participant.f_hand_Th``
 input. With any real device there is also ``operator.reset`` (1, a pulse per reset request from
@@ -56,6 +58,7 @@ from pydrake.systems.lcm import LcmInterfaceSystem
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Saturation
 
 from ortho_drake.config.scenario import (
+    Hl2ssGazeDriver,
     LcmGazeDriver,
     LcmUr5Driver,
     NetFtDriver,
@@ -69,6 +72,7 @@ from ortho_drake.config.scenario import (
 from ortho_drake.config.tool import tool_parameters
 from ortho_drake.hardware.clock import Clock, WallClock
 from ortho_drake.hardware.gaze_lcm import GazeLcmReceiver
+from ortho_drake.hardware.hl2ss_eet import Hl2ssEetLink, Hl2ssGazeReceiver
 from ortho_drake.hardware.netft_rdt import NetFtReceiver
 from ortho_drake.hardware.omega_sdk import ForceDimensionDevice, HapticDevice, OmegaDriver
 from ortho_drake.hardware.operator_lcm import OperatorReceiver
@@ -289,6 +293,16 @@ def _add_lcm_gaze(builder: DiagramBuilder, config: LcmGazeDriver,
             "gaze.status": tracker.GetOutputPort("status")}
 
 
+def _add_hl2ss_gaze(builder: DiagramBuilder, config: Hl2ssGazeDriver,
+                    parts: StationParts) -> DevicePorts:
+    """The HoloLens 2's own eye tracker through hl2ss (hardware/hl2ss_eet.py): a client thread
+    connected from the build on, polled every step."""
+    tracker = builder.AddNamedSystem("gaze", Hl2ssGazeReceiver(
+        config, parts.scenario.robot.time_step, Hl2ssEetLink(config)))
+    return {"gaze.sample": tracker.GetOutputPort("sample"),
+            "gaze.status": tracker.GetOutputPort("status")}
+
+
 def _add_operator(builder: DiagramBuilder, parts: StationParts) -> DevicePorts:
     """The operator's console of a run with real devices (the safety supervisor's reset).
     Polled every safety.period, in phase with the supervisor, so its one-poll pulse spans a
@@ -311,7 +325,7 @@ DEVICE_BUILDERS = {
     SimOmega: _add_sim_omega, OmegaSdkDriver: _add_sdk_omega,
     SimUr5: _add_sim_ur5, LcmUr5Driver: _add_lcm_ur5,
     SimFt: _add_sim_ft, NetFtDriver: _add_netft,
-    SimGaze: _add_sim_gaze, LcmGazeDriver: _add_lcm_gaze,
+    SimGaze: _add_sim_gaze, LcmGazeDriver: _add_lcm_gaze, Hl2ssGazeDriver: _add_hl2ss_gaze,
 }
 
 

@@ -16,6 +16,7 @@ EXPORTS = {
         "HandConfig", "ProtocolConfig", "Spread", "PopulationConfig", "DemoConfig", "SafetyConfig",
         "FaultConfig", "Ur5Stream", "SimUr5", "LcmUr5Driver", "EmulatorConfig", "FtStream", "SimFt",
         "NetFtDriver", "SimOmega", "OmegaSdkDriver", "GazeStream", "SimGaze", "LcmGazeDriver",
+        "Hl2ssGazeDriver",
         "OperatorConfig", "HardwareConfig", "is_simulated", "Scenario", "validate",
         "check_depth_in_bone", "TaggedMapping", "UniqueKeyLoader", "scenario_names",
         "load_scenario", "dump_scenario", "with_overrides",

@@ -709,6 +709,30 @@ class LcmGazeDriver(GazeStream):
 
 
 @dc.dataclass
+class Hl2ssGazeDriver(GazeStream):
+    """The HoloLens 2's own eye tracker through hl2ss's extended eye tracking stream (the hl2ss
+    server app or Unity plugin on the headset; hardware/hl2ss_eet.py). Written
+    ``gaze: !Hl2ssGazeDriver {host: ...}``."""
+
+    # The headset's address, its EET and remote-configuration ports (hl2ss's defaults).
+    host: str = ""
+    eet_port: int = 3817
+    rc_port: int = 3809
+    # Frame rate asked of the tracker, Hz: 30, 60 or 90 (older OS builds cap 90 at 60).
+    rate: int = 30
+    # Connecting, and a stream with no packet for this long (it sends one at least every 9
+    # frame periods), is given up and connected again, s.
+    connect_timeout: float = _num(2.0, "s", lo=0.0, lo_open=True)
+    read_timeout: float = _num(1.0, "s", lo=0.0, lo_open=True)
+    # With the combined gaze invalid, use one eye's (the left, else the right) when valid.
+    eye_fallback: bool = True
+    # The hl2ss world (origin where the headset app started, +y up, forward -z) in the room
+    # R: position, m, and roll-pitch-yaw, rad (default: the same origin, +y up turned to +z).
+    p_RW: list[float] = _vec([0.0, 0.0, 0.0], "m", n=3)
+    rpy_RW: list[float] = _vec([1.5707963267948966, 0.0, 0.0], "rad", n=3)
+
+
+@dc.dataclass
 class OperatorConfig:
     """The operator's console of a run with real devices: ``lcmt_operator_command`` messages
     (``ortho-drake reset`` sends one) on ``channel`` over ``lcm_url``."""
@@ -727,7 +751,7 @@ class HardwareConfig:
 
     ur5: SimUr5 | LcmUr5Driver = dc.field(default_factory=SimUr5)
     ft: SimFt | NetFtDriver = dc.field(default_factory=SimFt)
-    gaze: SimGaze | LcmGazeDriver = dc.field(default_factory=SimGaze)
+    gaze: SimGaze | LcmGazeDriver | Hl2ssGazeDriver = dc.field(default_factory=SimGaze)
     omega: SimOmega | OmegaSdkDriver = dc.field(default_factory=SimOmega)
     operator: OperatorConfig = dc.field(default_factory=OperatorConfig)
 
@@ -744,6 +768,9 @@ def is_simulated(device: Any) -> bool:
     return isinstance(device, SIMULATED_DEVICES)
 
 
+# The frame rates the HoloLens 2's extended eye tracker supports (hl2ss:
+# extended_eye_tracking.cpp, SetTargetFrameRate accepts only SupportedTargetFrameRates).
+HL2SS_RATES = (30, 60, 90)
 # The URL schemes LCM has providers for (lcm's lcm.c: udpm, mpudpm, file, memq, tcpq).
 LCM_PROVIDERS = ("udpm", "mpudpm", "memq", "file", "tcpq")
 # The spelling before the drivers were tagged (``driver: lcm``), and each one's tag.
@@ -872,6 +899,18 @@ def validate(s: Scenario) -> Scenario:
             "simulated or neither (!LcmUr5Driver with !NetFtDriver)")
     if isinstance(h.ft, NetFtDriver) and not 0 < h.ft.port < 65536:
         raise ScenarioError(f"hardware.ft.port = {h.ft.port!r}: must be in 1..65535")
+    if isinstance(h.gaze, Hl2ssGazeDriver):
+        g = h.gaze
+        if not g.host:
+            raise ScenarioError("hardware.gaze.host is empty: give the HoloLens 2's address "
+                                "(hl2ss server app or Unity plugin running on it)")
+        if g.rate not in HL2SS_RATES:
+            raise ScenarioError(f"hardware.gaze.rate = {g.rate!r}: the HoloLens 2's eye "
+                                f"tracker runs at 30, 60 or 90 Hz")
+        for name in ("eet_port", "rc_port"):
+            if not 0 < getattr(g, name) < 65536:
+                raise ScenarioError(f"hardware.gaze.{name} = {getattr(g, name)!r}: must be in "
+                                    "1..65535")
     a = s.attention
     if a.alpha0 >= a.alpha1:
         raise ScenarioError(

@@ -47,7 +47,7 @@ DEVICE_PORTS = (
     Port("ft.saturated", 1, "0/1", STATION, CONTROLLER),
     Port("ur5.status", 5, "s, mode, counts, s", STATION, CONTROLLER),
     Port("ft.status", 6, "s, word, counts", STATION, CONTROLLER),
-    Port("gaze.status", 3, "s, counts", STATION, CONTROLLER),
+    Port("gaze.status", 5, "s, counts, 0/1", STATION, CONTROLLER),
     Port("operator.reset", 1, "pulse", STATION, CONTROLLER),
     Port("gaze.sample", 15, "s, m, quaternion w x y z", STATION, CONTROLLER),
 )

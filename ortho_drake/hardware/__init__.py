@@ -17,6 +17,15 @@ EXPORTS = {
     "gaze_lcm": (
         "gaze_message", "decode_gaze", "GazeLcmReceiver",
     ),
+    # The HoloLens 2's own eye tracker through hl2ss: its extended eye tracking stream
+    "hl2ss_eet": (
+        "unix_seconds", "eet_packet", "decode_packet", "room_from_world", "Hl2ssEetLink",
+        "Hl2ssGazeReceiver",
+    ),
+    # A stand-in for the HoloLens 2 running the hl2ss server
+    "hl2ss_emulator": (
+        "recording_source", "Hl2ssHeadsetEmulator",
+    ),
     # The Mini40 through an ATI Net F/T box, over its RDT (Raw Data Transfer) UDP protocol
     "netft_rdt": (
         "describe_status", "request", "counts_per_unit", "parse_record", "NetFtReceiver",

@@ -7,8 +7,10 @@ headset's own timestamp, so the segmenter follows the headset's clock as with th
 A message that does not decode, or whose sample is marked valid but has a non-finite or
 zero-length quaternion or direction, or non-finite positions, is counted as bad and dropped (the
 ray caster would otherwise stop the loop); so is one whose timestamp does not increase.
-``status`` = [age (s since the newest good sample arrived), good, bad]. Before the first sample
-the port holds the placeholder (invalid, stamped -1 s).
+``status`` = [age (s since the newest good sample arrived), good, bad, 0, 0] (the last two,
+uncalibrated and unlocated, are what hl2ss's stream says and an LCM message does not:
+``hardware/hl2ss_eet.py``). Before the first sample the port holds the placeholder (invalid,
+stamped -1 s).
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ def decode_gaze(data: bytes) -> np.ndarray | None:
 
 class GazeLcmReceiver(LeafSystem):
     """Input ``gaze_message`` (RawLcmMessage of ``lcmt_gaze_sample``). State outputs ``sample``
-    (15, ``gaze/sample.py``) and ``status`` (3: age s, good, bad), aged on ``clock``
+    (15, ``gaze/sample.py``) and ``status`` (5: age s, good, bad, 0, 0), aged on ``clock``
     (default the wall clock, ``hardware/clock.py``)."""
 
     def __init__(self, period: float, clock: Clock | None = None):
@@ -67,7 +69,7 @@ class GazeLcmReceiver(LeafSystem):
         self._message = self.DeclareAbstractInputPort("gaze_message",
                                                       AbstractValue.Make(RawLcmMessage()))
         self._sample = self.DeclareDiscreteState(placeholder_sample())
-        self._status = self.DeclareDiscreteState(np.array([math.inf, 0.0, 0.0]))
+        self._status = self.DeclareDiscreteState(np.array([math.inf, 0.0, 0.0, 0.0, 0.0]))
         self._seen = self.DeclareDiscreteState(np.array([0.0, -math.inf]))  # serial, arrived
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
         self.DeclareStateOutputPort("sample", self._sample)
@@ -76,7 +78,7 @@ class GazeLcmReceiver(LeafSystem):
     def _poll(self, context, discrete_state):
         message = self._message.Eval(context)
         serial, arrived = context.get_discrete_state(self._seen).value()
-        _, good, bad = context.get_discrete_state(self._status).value()
+        _, good, bad, _, _ = context.get_discrete_state(self._status).value()
         t = self.clock.now(context)
         if message.serial != serial:
             serial = message.serial
@@ -88,4 +90,4 @@ class GazeLcmReceiver(LeafSystem):
                 good, arrived = good + 1, self.clock.received(message, context)
                 discrete_state.set_value(self._sample, sample)
         discrete_state.set_value(self._seen, [serial, arrived])
-        discrete_state.set_value(self._status, [t - arrived, good, bad])
+        discrete_state.set_value(self._status, [t - arrived, good, bad, 0.0, 0.0])

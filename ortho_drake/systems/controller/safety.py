@@ -106,7 +106,7 @@ INPUTS = (("omega.x_Th", size("omega.x_Th")), ("omega.xdot_Th", size("omega.xdot
           ("gaze.sample", size("gaze.sample")), ("reset", 1), ("robot_limits", 2))
 # What a simulated device reports: fresh, running, one good message, commands taken.
 FRESH = {"ur5.status": [0.0, 7.0, 1.0, 0.0, 0.0], "ft.status": [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
-         "gaze.status": [0.0, 1.0, 0.0]}
+         "gaze.status": [0.0, 1.0, 0.0, 0.0, 0.0]}
 # The law's state, in order (name, size).
 STATE = (("mode", 1), ("flags", N_REASONS), ("z_target_Th", 1), ("z_wall_Th", 1),
          ("d_limit", 1), ("depth", 1), ("lateral", 1), ("thrust", 1), ("thrust_peak", 1),
