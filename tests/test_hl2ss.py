@@ -200,3 +200,34 @@ def test_the_headset_stand_in_refuses_a_scenario_without_the_hl2ss_driver(capsys
 
     assert main(["emulate-headset", "--duration", "1"]) == 2
     assert "hardware.gaze is !SimGaze; the stand-in serves hl2ss" in capsys.readouterr().err
+
+
+def test_a_shared_trial_takes_its_gaze_from_the_headset_over_tcp():
+    """The station's gaze from the hl2ss driver, the stand-in playing the shipped recording on
+    loopback, the rest simulated: the run is paced at real time, the controller's attention
+    sees the headset's samples and the supervisor finds them fresh."""
+    from ortho_drake.builders.trial import build_trial, simulate_trial
+    from ortho_drake.config.resources import EXAMPLE_GAZE
+    from ortho_drake.systems.controller.safety import REASONS
+    from ortho_drake.systems.station.gaze_replay import load_gaze_csv
+
+    samples = load_gaze_csv(EXAMPLE_GAZE)
+    with Hl2ssHeadsetEmulator(recording_source(samples, time.time(), loop=True),
+                              X_RW) as emulator:
+        s = load_scenario(scenario_text=(
+            "{setting: shared, hardware: {gaze: !Hl2ssGazeDriver "
+            f"{{host: 127.0.0.1, eet_port: {emulator.eet_port}, rc_port: {emulator.rc_port}}}}}}}"))
+        trial = build_trial(s)
+        try:
+            start = time.time()
+            logs = simulate_trial(trial, s, duration=2.0)
+            wall = time.time() - start
+        finally:
+            trial.station.diagram.GetSubsystemByName("gaze").link.close()
+    assert wall >= 1.9  # paced at real time: a device is real
+    late = logs["t"] > 0.5  # connected and streaming by then
+    assert np.all(logs["gaze_status"][late, 0] < s.hardware.gaze.timeout)
+    assert logs["gaze_status"][-1, 1] >= 30  # about 30 Hz for 2 s
+    assert not logs["safety_reasons"][:, REASONS.index("gaze_stale")][late].any()
+    cast = logs["gaze"][late]
+    assert np.mean(cast[:, 1]) > 0.9  # the headset's samples are valid and cast in the scene
