@@ -507,8 +507,9 @@ def test_gaze_over_lcm_reaches_the_port_and_bad_samples_are_dropped():
         lcm.Publish("GAZE_SAMPLE", data)
         sim.AdvanceTo(sim.get_context().get_time() + 0.002)
     np.testing.assert_array_equal(sample.Eval(ctx), samples[4])
-    age, good, bad = status.Eval(ctx)
-    assert (good, bad) == (5, 4) and age == pytest.approx(0.008, abs=1e-9)
+    age, good, bad, uncalibrated, unlocated = status.Eval(ctx)
+    assert (good, bad, uncalibrated, unlocated) == (5, 4, 0, 0)
+    assert age == pytest.approx(0.008, abs=1e-9)
 
 
 def test_shared_station_with_the_headset_over_lcm_has_its_ports():

@@ -107,7 +107,8 @@ def test_devices_are_chosen_by_tag_and_a_tagged_override_keeps_the_files_fields(
     ("{hardware: {ur5: {status_timeoot: 0.2}}}",
      "hardware.ur5.status_timeoot: unknown key (did you mean 'status_timeout'?"),
     ("{hardware: {gaze: !Hl2ss {}}}",
-     "hardware.gaze: !Hl2ss is not a kind of gaze (one of !SimGaze, !LcmGazeDriver)"),
+     "hardware.gaze: !Hl2ss is not a kind of gaze (one of !SimGaze, !LcmGazeDriver, "
+     "!Hl2ssGazeDriver)"),
     ("{hardware: {ft: !NetFtDriver {adress: 10.0.0.2}}}",
      "hardware.ft.adress: unknown key (did you mean 'address'"),
     ("{hardware: {ur5: !LcmUr5Driver {}}}",
