@@ -113,9 +113,14 @@ class SegmenterConfig:
     # its period is a whole number of milliseconds, at least 2 (events on the 1 ms grid).
     poll_rate: float = _num(250.0, "Hz", lo=0.0, lo_open=True, hi=500.0)
     # The speed of a sample is taken over the newest earlier valid sample at least this much
-    # older, s (0: the previous sample; 30 Hz samples are 33 ms apart either way; at 60-120 Hz
-    # one interval is mostly tracker noise: README, "Fixations on other eyes").
-    speed_window: float = _num(0.033, "s", lo=0.0, hi=0.2)
+    # older, s (0: the previous sample; at 60-120 Hz one interval is mostly tracker noise:
+    # README, "Fixations on other eyes"). 30 ms: one interval at 30 Hz, two at 60 and three at
+    # 90 Hz, also at a rate a little above them (33 ms took three intervals, 48 ms, at 62.5 Hz:
+    # kappa 0.55 against 0.61 on labelled recordings, docs/fixations.md).
+    speed_window: float = _num(0.030, "s", lo=0.0, hi=0.2)
+    # A speed above this is a saccade whatever the GMM says, deg/s: fitted on a noisy history
+    # its crossing can rise above real saccades' speeds (0.5 deg of noise at 30 Hz).
+    saccade_speed: float = _num(60.0, "deg/s", lo=0.0, lo_open=True)
     # Event filters around the classifier (fixation_filters.py, after Olsen 2012), each off
     # at 0 (median: 1); they delay the decision (README). Longest tracking loss filled in by
     # interpolation, s (Olsen: 75 ms).
@@ -124,9 +129,9 @@ class SegmenterConfig:
     # Tobii's defaults, on here: it is worth 0.1 in kappa at 0.3 deg noise).
     median_window: int = 3
     # Fixations at most merge_time apart, s, and merge_angle apart, deg, are merged (Olsen:
-    # 75 ms, 0.5 deg).
+    # 75 ms, 0.5 deg; 1 deg here, as the headset's noise is a few tenths of a degree).
     merge_time: float = _num(0.075, "s", lo=0.0)
-    merge_angle: float = _num(0.5, "deg", lo=0.0)
+    merge_angle: float = _num(1.0, "deg", lo=0.0)
     # Fixations shorter than this are discarded (become saccade), s (Olsen: 60 ms).
     min_fixation: float = _num(0.06, "s", lo=0.0)
 

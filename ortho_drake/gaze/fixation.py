@@ -28,7 +28,10 @@ larger mean are saccades, the others fixations. Decisions, documented:
   the model fitted so far (a refit at a sample happens before it is classified).
 - A sample is a saccade if the saccade component is the more probable one and its speed is
   above the fixation component's mean: the saccade component is much wider, and without the
-  second condition it would also claim the slowest fixation samples.
+  second condition it would also claim the slowest fixation samples. Above ``saccade_speed``
+  (60 deg/s) it is a saccade whatever the components say: fitted on a noisy history the
+  crossing can rise above real saccades (on hand-labelled recordings at 30 Hz and 0.5 deg of
+  noise, kappa 0.56 without this rule, 0.58 with it; docs/fixations.md).
 - Before ``min_samples`` speeds exist, and whenever the fitted components are one cluster
   (means closer than ``min_separation`` deg/s, or a weight below ``min_weight``), the sample
   is classified by the speed threshold ``fallback_threshold`` (I-VT).
@@ -182,6 +185,8 @@ class OnlineFixationSegmenter:
                 self._refit()
         if self.model is None or self.single_cluster:
             return SACCADE if speed > cfg.fallback_threshold else FIXATION
+        if speed > cfg.saccade_speed:
+            return SACCADE
         if x <= self.fixation_mean:
             return FIXATION
         return SACCADE if most_likely_component(self.model, x) == self.saccade_component \
