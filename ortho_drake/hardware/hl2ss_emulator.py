@@ -105,38 +105,38 @@ class Hl2ssHeadsetEmulator:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _serve_rc(self) -> None:
+    def _serve(self, server: socket.socket, session: Callable[[socket.socket], None]) -> None:
+        """One client at a time on ``server`` until closed; a client that goes (or
+        ``drop()``) ends its session."""
         while not self._stop.is_set():
             try:
-                client, _ = self._rc.accept()
+                client, _ = server.accept()
             except OSError:
-                return
-            with client:
-                try:
-                    if client.recv(1) == b"\x01":
-                        client.sendall(struct.pack("<Q", self.offset))
-                except OSError:
-                    pass
+                return  # closed
+            with client, contextlib.suppress(OSError):
+                session(client)
+
+    def _serve_rc(self) -> None:
+        def answer(client: socket.socket) -> None:
+            if client.recv(1) == b"\x01":
+                client.sendall(struct.pack("<Q", self.offset))
+
+        self._serve(self._rc, answer)
 
     def _serve_eet(self) -> None:
-        while not self._stop.is_set():
+        def session(client: socket.socket) -> None:
+            with self._lock:
+                self._client = client
             try:
-                client, _ = self._eet.accept()
-            except OSError:
-                return
-            with client:
+                rate = client.recv(1)
+                if len(rate) == 1 and rate[0] in RATES:
+                    self.sessions += 1
+                    self._stream(client, rate[0])
+            finally:
                 with self._lock:
-                    self._client = client
-                try:
-                    rate = client.recv(1)
-                    if len(rate) == 1 and rate[0] in RATES:
-                        self.sessions += 1
-                        self._stream(client, rate[0])
-                except OSError:
-                    pass  # the client went, or drop()
-                finally:
-                    with self._lock:
-                        self._client = None
+                    self._client = None
+
+        self._serve(self._eet, session)
 
     def _stream(self, client: socket.socket, rate: int) -> None:
         period = 1.0 / rate
