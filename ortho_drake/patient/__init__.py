@@ -7,7 +7,7 @@ from ortho_drake.framework.exports import lazy_exports
 EXPORTS = {
     # The bone surface of a CT, at the cortex's half-maximum
     "bone_mesh": (
-        "bone_surface", "outward_normals", "half_maximum",
+        "bone_surface", "smoothed_gradient", "outward_normals", "half_maximum",
     ),
     # CT volumes
     "ct": (

@@ -54,34 +54,47 @@ def bone_surface(ct: CtVolume, threshold: float, max_faces: int | None = 40000,
             mesh = max(pieces, key=lambda m: len(m.faces))
     if mesh.volume < 0.0:  # marching cubes' winding depends on the affine's handedness
         mesh.invert()
-    mesh.vertices = half_maximum(ct, mesh.vertices, threshold)
+    # One smoothed gradient serves the move and the normals the surface keeps (the plan check
+    # reads them: mesh.vertex_normals).
+    gradient = smoothed_gradient(ct)
+    mesh.vertices = half_maximum(ct, mesh.vertices, threshold, gradient)
+    mesh.vertex_normals = outward_normals(ct, mesh.vertices, gradient)
     return mesh
 
 
-def outward_normals(ct: CtVolume, points) -> np.ndarray:
+def smoothed_gradient(ct: CtVolume) -> np.ndarray:
+    """The HU's derivatives along i, j, k (3 x I x J x K, per voxel) of the volume smoothed by
+    a Gaussian of ``NORMAL_SIGMA`` (scipy's derivative of Gaussian: a face oblique to thick
+    slices is a staircase in the voxels, and its normals would be the steps')."""
+    hu, sigma = ct.hu.astype(float), NORMAL_SIGMA / ct.spacing
+    return np.stack([gaussian_filter(hu, sigma, order=tuple(np.eye(3, dtype=int)[axis]))
+                     for axis in range(3)])
+
+
+def outward_normals(ct: CtVolume, points, gradient: np.ndarray | None = None) -> np.ndarray:
     """Unit normals (N x 3) out of the bone at ``points`` (N x 3, m, in V): against the HU
-    gradient of the volume smoothed by a Gaussian of ``NORMAL_SIGMA`` (scipy's derivative of
-    Gaussian: a face oblique to thick slices is a staircase in the voxels, and its normals
-    would be the steps'); zero where the HU is flat."""
+    gradient of the smoothed volume (``smoothed_gradient``, computed if not given); zero where
+    the HU is flat."""
     p = np.asarray(points, dtype=float)
-    sigma = NORMAL_SIGMA / ct.spacing
+    gradient = smoothed_gradient(ct) if gradient is None else gradient
     ijk = ct.to_voxel(p).T
-    gradient_ijk = np.stack([map_coordinates(
-        gaussian_filter(ct.hu.astype(float), sigma, order=tuple(np.eye(3, dtype=int)[axis])),
-        ijk, order=1, mode="nearest") for axis in range(3)], axis=1)
+    gradient_ijk = np.stack([map_coordinates(g, ijk, order=1, mode="nearest")
+                             for g in gradient], axis=1)
     # d(HU)/d(ijk) to d(HU)/d(V): the chain rule through the voxel -> V affine.
     gradient = gradient_ijk @ np.linalg.inv(ct.affine[:3, :3])
     norm = np.linalg.norm(gradient, axis=1, keepdims=True)
     return np.divide(-gradient, norm, out=np.zeros_like(gradient), where=norm > 0.0)
 
 
-def half_maximum(ct: CtVolume, points, threshold: float) -> np.ndarray:
+def half_maximum(ct: CtVolume, points, threshold: float,
+                 gradient: np.ndarray | None = None) -> np.ndarray:
     """``points`` (N x 3, m, in V, on the ``threshold`` iso-surface) each moved along its
     outward normal to where the HU falls to half-way between the highest HU within ``SPAN``
     inside and the lowest within ``SPAN`` outside; a point without bone inside (its highest HU
-    below ``threshold``) or without such a crossing stays."""
+    below ``threshold``) or without such a crossing stays. ``gradient``: ``smoothed_gradient``'s,
+    if already computed."""
     p = np.asarray(points, dtype=float)
-    n = outward_normals(ct, p)
+    n = outward_normals(ct, p, gradient)
     t = np.arange(-SPAN, SPAN + 1e-9, 0.2 * float(ct.spacing.min()))
     profile = ct.sample((p[:, None, :] + t[None, :, None] * n[:, None, :]).reshape(-1, 3))
     profile = profile.reshape(len(p), len(t))

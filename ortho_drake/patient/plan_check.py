@@ -10,13 +10,15 @@ cylinder to the bone's wall, each surface point's distance measured in 3-D (so a
 the plan meets at an angle counts with its true distance, not along a ray across the axis).
 
 Not walls are the faces the drill crosses: a face is a part of the surface whose normal is
-within 45 deg of the plan's axis (it faces along the drill, not beside it), and the faces
-excluded are those the drill's footprint (the cylinder of radius r along the axis) meets,
-facing back where the drill comes in (the entry face, at any angle to the plan) or facing
-forward beyond the target (the far face the drill would cross next). The rest of the surface is
-wall; a wall inside the drill's cylinder is a breach, reported at the depth where the drill's
-edge first leaves the bone and at the depth where its axis does (which, for a wall the plan
-meets at an angle theta, is about r / tan(theta) deeper).
+within 50 deg of the plan's axis (``FACE_COS``: it faces along the drill, not beside it), and
+the faces excluded are the connected pieces the drill's footprint (the cylinder of radius r
+along the axis) meets, facing back where the drill comes in (the entry face, at entry angles
+up to about 45 deg) or facing forward only beyond the target (the far face the drill would
+cross next), with ``RIM`` around them (where such a face meets a wall the scan rounds the
+corner inwards). The rest of the surface is wall; a wall inside the drill's cylinder is a
+breach, reported at the depth where the drill's edge first leaves the bone and at the depth
+where its axis does (which, for a wall the plan meets at an angle theta, is about
+r / tan(theta) deeper).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from ortho_drake.patient.bone_mesh import NORMAL_SIGMA, bone_surface, outward_normals
+from ortho_drake.patient.bone_mesh import NORMAL_SIGMA, bone_surface
 from ortho_drake.patient.ct import CtError, CtVolume
 
 # A surface whose normal is within 50 deg of the plan's axis faces along the drill: a face it
@@ -74,13 +76,13 @@ def check_plan(ct: CtVolume, entry_V, direction_V, depth: float, radius: float,
         raise PlanError(f"the drill's axis is never inside the bone along the plan from "
                         f"{_mm(entry)} mm for {depth * 1e3:.1f} mm (is the entry point on the "
                         "bone and the direction into it?)")
-    near, mesh = _surface_near(ct, entry, target, reach, threshold)
+    mesh = _surface_near(ct, entry, target, reach, threshold)
     if mesh is None:  # no bone surface within reach of the drill
         return PlanReport(reach, 0.0, entry.copy())
     p = mesh.vertices - entry
     a = p @ d
     rho = np.linalg.norm(p - a[:, None] * d, axis=1)
-    n_d = outward_normals(near, mesh.vertices) @ d
+    n_d = mesh.vertex_normals @ d  # bone_surface's, out of the bone
     footprint = rho <= radius
     crossed = (_crossed(mesh, n_d <= -FACE_COS, footprint, footprint & (a <= depth))
                | _crossed(mesh, n_d >= FACE_COS, footprint, footprint & (a <= depth),
@@ -115,15 +117,15 @@ def check_plan(ct: CtVolume, entry_V, direction_V, depth: float, radius: float,
 
 
 def _surface_near(ct: CtVolume, entry, target, reach: float,
-                  threshold: float) -> tuple[CtVolume, trimesh.Trimesh | None]:
-    """The part of the CT within the plan's box grown by ``reach``, and its bone surface
-    (half-maximum, in V; None without bone)."""
+                  threshold: float) -> trimesh.Trimesh | None:
+    """The bone surface (half-maximum, in V, with its outward normals) within the plan's box
+    grown by ``reach``; None without bone there."""
     margin = reach + 2.0 * ct.spacing.max()
     near = ct.crop(np.minimum(entry, target) - margin, np.maximum(entry, target) + margin)
     try:
-        return near, bone_surface(near, threshold, max_faces=None, largest_only=False)
+        return bone_surface(near, threshold, max_faces=None, largest_only=False)
     except CtError:  # no bone in the box
-        return near, None
+        return None
 
 
 def _crossed(mesh: trimesh.Trimesh, face: np.ndarray, footprint: np.ndarray,
