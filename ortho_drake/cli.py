@@ -507,6 +507,12 @@ def _faults(args: argparse.Namespace) -> int:
     return 0 if all(r["pass"] for r in rows) else 1
 
 
+def _check_duration(args: argparse.Namespace) -> None:
+    """An emulator's ``--duration``: none (until interrupted) or more than 0 s."""
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f"--duration = {args.duration}: must be > 0")
+
+
 def _emulate_headset(args: argparse.Namespace) -> int:
     import threading
     import time
@@ -523,8 +529,7 @@ def _emulate_headset(args: argparse.Namespace) -> int:
         raise UsageError(f"emulate-headset: hardware.gaze is !{type(gaze).__name__}; the "
                          "stand-in serves hl2ss, so set hardware: {gaze: !Hl2ssGazeDriver "
                          "{host: 127.0.0.1}} (the trial uses the same)")
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError(f"--duration = {args.duration}: must be > 0")
+    _check_duration(args)
     samples = load_gaze_csv(args.recording or scenario.gaze_replay or EXAMPLE_GAZE)
     try:
         headset = Hl2ssHeadsetEmulator(recording_source(samples, time.time(), loop=True),
@@ -559,8 +564,7 @@ def _emulate(args: argparse.Namespace) -> int:
                          "emulator speaks the real devices' messages, so set hardware: {ur5: "
                          "!LcmUr5Driver {...}, ft: !NetFtDriver {...}} (the hardware process "
                          "uses the same)")
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError(f"--duration = {args.duration}: must be > 0")
+    _check_duration(args)
     from ortho_drake.hardware.raw_lcm import check_lcm
 
     check_lcm(hardware.ur5.lcm_url, "hardware.ur5.lcm_url")

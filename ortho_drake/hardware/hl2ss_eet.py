@@ -90,13 +90,14 @@ def decode_packet(data: bytes, offset: int, X_RW: RigidTransform,
     eyes = [(BIT_COMBINED, 0)] + ([(BIT_LEFT, 1), (BIT_RIGHT, 2)] if eye_fallback else [])
     ray = next((rays[i] for bit, i in eyes if valid & bit and np.linalg.norm(rays[i][1]) > 0.0),
                None)
-    if unlocated or uncalibrated or ray is None:
+    if unlocated:
         sample = placeholder_sample()
         sample[0] = t
-        if not unlocated:
-            sample[2:9] = _head_pose(P, X_RW)
         return sample, uncalibrated, unlocated
     head = X_RW @ _tracker_pose(P)
+    if uncalibrated or ray is None:  # the head is located, the gaze is not usable
+        return make_sample(t, False, head.translation(), head.rotation(), np.zeros(3),
+                           np.zeros(3)), uncalibrated, unlocated
     direction = ray[1] / np.linalg.norm(ray[1])
     return make_sample(t, True, head.translation(), head.rotation(), ray[0], direction), \
         uncalibrated, unlocated
@@ -108,12 +109,6 @@ def _tracker_pose(P: np.ndarray) -> RigidTransform:
     # The pose is a rigid transform up to f32 rounding: project onto the rotations.
     u, _, vt = np.linalg.svd(R)
     return RigidTransform(RotationMatrix(u @ vt), P[3, :3])
-
-
-def _head_pose(P: np.ndarray, X_RW: RigidTransform) -> np.ndarray:
-    X = X_RW @ _tracker_pose(P)
-    q = X.rotation().ToQuaternion()
-    return np.array([*X.translation(), q.w(), q.x(), q.y(), q.z()])
 
 
 def room_from_world(config: Hl2ssGazeDriver) -> RigidTransform:

@@ -38,7 +38,7 @@ from ortho_drake.hardware.hl2ss_eet import (
 )
 
 FILLER_PERIODS = 9  # frame periods without a reading before a filler packet
-MIN_SPACING = 1e7 / 2 / 90 / 1e7  # s: readings closer than this to the previous are dropped
+MIN_SPACING = 1.0 / 180.0  # s: readings closer than this to the previous are dropped
 HALF_IPD = 0.032  # m: each eye's origin beside the combined one
 
 
