@@ -519,7 +519,7 @@ def _emulate_headset(args: argparse.Namespace) -> int:
 
     from ortho_drake.config.resources import EXAMPLE_GAZE
     from ortho_drake.config.scenario import Hl2ssGazeDriver
-    from ortho_drake.hardware.hl2ss_eet import room_from_world
+    from ortho_drake.hardware.hl2ss_eet import room_from_headset_world
     from ortho_drake.hardware.hl2ss_emulator import Hl2ssHeadsetEmulator, recording_source
     from ortho_drake.systems.station.gaze_replay import load_gaze_csv
 
@@ -533,7 +533,7 @@ def _emulate_headset(args: argparse.Namespace) -> int:
     samples = load_gaze_csv(args.recording or scenario.gaze_replay or EXAMPLE_GAZE)
     try:
         headset = Hl2ssHeadsetEmulator(recording_source(samples, time.time(), loop=True),
-                                       room_from_world(gaze), gaze.host, gaze.eet_port,
+                                       room_from_headset_world(gaze), gaze.host, gaze.eet_port,
                                        gaze.rc_port)
     except OSError as e:
         raise UsageError(f"emulate-headset: cannot serve on {gaze.host}:{gaze.eet_port} and "

@@ -22,12 +22,12 @@ from ortho_drake.hardware.hl2ss_eet import (
     Hl2ssGazeReceiver,
     decode_packet,
     eet_packet,
-    room_from_world,
+    room_from_headset_world,
     unix_seconds,
 )
 from ortho_drake.hardware.hl2ss_emulator import Hl2ssHeadsetEmulator, recording_source
 
-X_RW = room_from_world(Hl2ssGazeDriver())
+X_RA = room_from_headset_world(Hl2ssGazeDriver())
 
 
 def _samples(n=600, rate=30.0):
@@ -98,7 +98,7 @@ def _run(receiver, seconds):
 @pytest.fixture
 def headset():
     samples = _samples()
-    with Hl2ssHeadsetEmulator(recording_source(samples, time.time()), X_RW) as emulator:
+    with Hl2ssHeadsetEmulator(recording_source(samples, time.time()), X_RA) as emulator:
         yield emulator, samples
 
 
@@ -213,7 +213,7 @@ def test_a_shared_trial_takes_its_gaze_from_the_headset_over_tcp():
 
     samples = load_gaze_csv(EXAMPLE_GAZE)
     with Hl2ssHeadsetEmulator(recording_source(samples, time.time(), loop=True),
-                              X_RW) as emulator:
+                              X_RA) as emulator:
         s = load_scenario(scenario_text=(
             "{setting: shared, hardware: {gaze: !Hl2ssGazeDriver "
             f"{{host: 127.0.0.1, eet_port: {emulator.eet_port}, rc_port: {emulator.rc_port}}}}}}}"))

@@ -731,10 +731,10 @@ class Hl2ssGazeDriver(GazeStream):
     read_timeout: float = _num(1.0, "s", lo=0.0, lo_open=True)
     # With the combined gaze invalid, use one eye's (the left, else the right) when valid.
     eye_fallback: bool = True
-    # The hl2ss world (origin where the headset app started, +y up, forward -z) in the room
+    # The hl2ss world A (origin where the headset app started, +y up, forward -z) in the room
     # R: position, m, and roll-pitch-yaw, rad (default: the same origin, +y up turned to +z).
-    p_RW: list[float] = _vec([0.0, 0.0, 0.0], "m", n=3)
-    rpy_RW: list[float] = _vec([1.5707963267948966, 0.0, 0.0], "rad", n=3)
+    p_RA: list[float] = _vec([0.0, 0.0, 0.0], "m", n=3)
+    rpy_RA: list[float] = _vec([1.5707963267948966, 0.0, 0.0], "rad", n=3)
 
 
 @dc.dataclass

@@ -19,7 +19,7 @@ EXPORTS = {
     ),
     # The HoloLens 2's own eye tracker through hl2ss: its extended eye tracking stream
     "hl2ss_eet": (
-        "unix_seconds", "eet_packet", "decode_packet", "room_from_world", "Hl2ssEetLink",
+        "unix_seconds", "eet_packet", "decode_packet", "room_from_headset_world", "Hl2ssEetLink",
         "Hl2ssGazeReceiver",
     ),
     # A stand-in for the HoloLens 2 running the hl2ss server

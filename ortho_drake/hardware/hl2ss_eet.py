@@ -26,7 +26,7 @@ doubles from ``RECONNECT_MIN`` to ``RECONNECT_MAX``. ``Hl2ssGazeReceiver`` polls
 blocking the loop) and turns each new packet into a ``gaze.sample`` (``gaze/sample.py``): the
 combined gaze (or, with ``eye_fallback``, the left eye's, else the right eye's, when only
 that eye's is valid), the head pose = the tracker's pose mapped into the room R by
-``X_RW`` (the scenario's placement of the hl2ss world), valid only with the eye calibration
+``X_RA`` (the scenario's placement of the hl2ss world), valid only with the eye calibration
 valid, the headset located and a gaze ray; ``gaze.status`` = [age s (wall clock, from
 arrival), good, bad, uncalibrated (the newest reading says the eye calibration is not valid),
 unlocated (the newest pose is all zeros)].
@@ -73,7 +73,7 @@ def eet_packet(timestamp: int, gaze: dict, valid: int, pose: np.ndarray) -> byte
                        *np.asarray(pose, dtype=float).ravel())
 
 
-def decode_packet(data: bytes, offset: int, X_RW: RigidTransform,
+def decode_packet(data: bytes, offset: int, X_RA: RigidTransform,
                   eye_fallback: bool) -> tuple[np.ndarray, bool, bool] | None:
     """(gaze.sample, uncalibrated, unlocated) of a packet, or None if it is not one (its size
     field is not 92, or a number is not finite)."""
@@ -94,7 +94,7 @@ def decode_packet(data: bytes, offset: int, X_RW: RigidTransform,
         sample = placeholder_sample()
         sample[0] = t
         return sample, uncalibrated, unlocated
-    head = X_RW @ _tracker_pose(P)
+    head = X_RA @ _tracker_pose(P)
     if uncalibrated or ray is None:  # the head is located, the gaze is not usable
         return make_sample(t, False, head.translation(), head.rotation(), np.zeros(3),
                            np.zeros(3)), uncalibrated, unlocated
@@ -111,9 +111,9 @@ def _tracker_pose(P: np.ndarray) -> RigidTransform:
     return RigidTransform(RotationMatrix(u @ vt), P[3, :3])
 
 
-def room_from_world(config: Hl2ssGazeDriver) -> RigidTransform:
-    """X_RW: the hl2ss world (origin where the app started, +y up, forward -z) in the room R."""
-    return RigidTransform(RollPitchYaw(config.rpy_RW), np.asarray(config.p_RW, dtype=float))
+def room_from_headset_world(config: Hl2ssGazeDriver) -> RigidTransform:
+    """X_RA: the hl2ss world A (origin where the app started, +y up, forward -z) in the room R."""
+    return RigidTransform(RollPitchYaw(config.rpy_RA), np.asarray(config.p_RA, dtype=float))
 
 
 class Hl2ssEetLink:
@@ -200,7 +200,7 @@ class Hl2ssGazeReceiver(LeafSystem):
     def __init__(self, config: Hl2ssGazeDriver, period: float, link: Hl2ssEetLink):
         super().__init__()
         self.config, self.link = config, link
-        self.X_RW = room_from_world(config)
+        self.X_RA = room_from_headset_world(config)
         self._sample = self.DeclareDiscreteState(placeholder_sample())
         self._status = self.DeclareDiscreteState(np.array([math.inf, 0.0, 0.0, 0.0, 0.0]))
         # serial seen, when it arrived, packets this system found bad
@@ -214,7 +214,7 @@ class Hl2ssGazeReceiver(LeafSystem):
         seen, arrived, bad = context.get_discrete_state(self._seen).value()
         _, good, _, uncalibrated, unlocated = context.get_discrete_state(self._status).value()
         if serial != seen:
-            decoded = decode_packet(packet, offset, self.X_RW, self.config.eye_fallback)
+            decoded = decode_packet(packet, offset, self.X_RA, self.config.eye_fallback)
             last = context.get_discrete_state(self._sample).value()[0]
             if decoded is None or not decoded[0][0] > last:
                 bad += 1

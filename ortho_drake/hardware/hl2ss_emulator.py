@@ -6,7 +6,7 @@ them with the hl2ss source files they come from), not from this project's client
 ``eet_port`` (one client at a time: reads the frame-rate byte and closes the session unless it
 is 30, 60 or 90, then sends one 168-byte packet per frame period). Each packet carries the
 reading ``source(t)`` gives for the Unix time ``t`` — a ``gaze.sample`` vector (15), turned
-back into the tracker's frame and pose through ``X_RW`` — or none: after 9 frame periods
+back into the tracker's frame and pose through ``X_RA`` — or none: after 9 frame periods
 without a reading it sends a filler (reading zeroed, validity 0, the pose kept), as the
 server does. Readings less than 5.6 ms after the previous are not sent. Switches a test (or
 ``ortho-drake emulate-headset``) flips while it runs: ``uncalibrated`` (validity bit 0
@@ -66,10 +66,10 @@ class Hl2ssHeadsetEmulator:
     """The stand-in on ``host`` (module docstring); ports 0 take free ones (``eet_port``,
     ``rc_port`` then say which)."""
 
-    def __init__(self, source: Callable[[float], np.ndarray | None], X_RW: RigidTransform,
+    def __init__(self, source: Callable[[float], np.ndarray | None], X_RA: RigidTransform,
                  host: str = "127.0.0.1", eet_port: int = 0, rc_port: int = 0,
                  offset: int = 132_000_000_000_000_000):
-        self.source, self.X_WR, self.offset = source, X_RW.inverse(), offset
+        self.source, self.X_AR, self.offset = source, X_RA.inverse(), offset
         self.uncalibrated = self.unlocated = self.silent = False
         self.sessions = 0  # EET sessions started
         self._stop = threading.Event()
@@ -164,9 +164,9 @@ class Hl2ssHeadsetEmulator:
     def _reading(self, sample: np.ndarray, now: float) -> bytes:
         """The packet of one ``gaze.sample``: its head pose back in the hl2ss world."""
         q = sample[5:9] / np.linalg.norm(sample[5:9])
-        X_WHead = self.X_WR @ RigidTransform(RotationMatrix(Quaternion(q)), sample[2:5])
+        X_AHead = self.X_AR @ RigidTransform(RotationMatrix(Quaternion(q)), sample[2:5])
         P = np.zeros((4, 4))
-        P[:3, :3], P[3, :3], P[3, 3] = X_WHead.rotation().matrix().T, X_WHead.translation(), 1
+        P[:3, :3], P[3, :3], P[3, 3] = X_AHead.rotation().matrix().T, X_AHead.translation(), 1
         self._pose = np.zeros((4, 4)) if self.unlocated else P
         origin, direction = sample[9:12], sample[12:15]
         side = np.array([HALF_IPD, 0.0, 0.0])
