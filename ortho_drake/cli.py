@@ -731,7 +731,10 @@ def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> d
     trial = build_trial(scenario)
     if not is_simulated(scenario.hardware.ur5):
         startup_check(_hardware_arm(scenario, "simulate"), trial.station.geometry.q0)
-    logs = simulate_trial(trial, scenario, progress=progress)
+    try:
+        logs = simulate_trial(trial, scenario, progress=progress)
+    finally:
+        trial.close()  # the headset's links end; its AR overlay is removed
     write_npz(args.out / "trial.npz", logs)
     for line in _safety_report(logs):
         print(f"safety: {line}")

@@ -205,9 +205,11 @@ def test_the_headset_stand_in_refuses_a_scenario_without_the_hl2ss_driver(capsys
 def test_a_shared_trial_takes_its_gaze_from_the_headset_over_tcp():
     """The station's gaze from the hl2ss driver, the stand-in playing the shipped recording on
     loopback, the rest simulated: the run is paced at real time, the controller's attention
-    sees the headset's samples and the supervisor finds them fresh."""
+    sees the headset's samples and the supervisor finds them fresh; the headset draws the AR
+    overlay the whole run (the drill at the handle's last position) and it is gone after."""
     from ortho_drake.builders.trial import build_trial, simulate_trial
     from ortho_drake.config.resources import EXAMPLE_GAZE
+    from ortho_drake.hardware.hl2ss_rus import overlay_scene
     from ortho_drake.systems.controller.safety import REASONS
     from ortho_drake.systems.station.gaze_replay import load_gaze_csv
 
@@ -216,18 +218,33 @@ def test_a_shared_trial_takes_its_gaze_from_the_headset_over_tcp():
                               X_RA) as emulator:
         s = load_scenario(scenario_text=(
             "{setting: shared, hardware: {gaze: !Hl2ssGazeDriver "
-            f"{{host: 127.0.0.1, eet_port: {emulator.eet_port}, rc_port: {emulator.rc_port}}}}}}}"))
+            f"{{host: 127.0.0.1, eet_port: {emulator.eet_port}, rc_port: {emulator.rc_port}, "
+            f"ar_overlay: true, rus_port: {emulator.rus_port}}}}}}}"))
         trial = build_trial(s)
         try:
             start = time.time()
             logs = simulate_trial(trial, s, duration=2.0)
             wall = time.time() - start
+            drawn = {key: dict(o) for key, o in emulator.objects.items()}
         finally:
-            trial.station.diagram.GetSubsystemByName("gaze").link.close()
+            trial.close()
+        left = dict(emulator.objects)
+        updates = emulator.display_lists[2:-1]
     assert wall >= 1.9  # paced at real time: a device is real
     late = logs["t"] > 0.5  # connected and streaming by then
     assert np.all(logs["gaze_status"][late, 0] < s.hardware.gaze.timeout)
     assert logs["gaze_status"][-1, 1] >= 30  # about 30 Hz for 2 s
     assert not logs["safety_reasons"][:, REASONS.index("gaze_stale")][late].any()
-    cast = logs["gaze"][late]
-    assert np.mean(cast[:, 1]) > 0.9  # the headset's samples are valid and cast in the scene
+    # The overlay: updated through the run, the drill where the scene has it, then removed.
+    assert 30 <= len(updates) <= 2.0 / 0.034 + 1 and left == {}
+    overlay = overlay_scene(s.hardware.gaze, trial.station.geometry)
+    drawn_at = sorted(o["position"].tolist() for o in drawn.values())
+
+    def off(x_Th) -> float:  # how far the drawn objects are from the overlay at x_Th, m
+        expected = [position for _, _, position, _, _ in overlay.static]
+        expected += [position for position, _, _ in overlay.drill(x_Th)]
+        expected.append(overlay.text_position)
+        return max(min(np.linalg.norm(np.subtract(d, e)) for d in drawn_at) for e in expected)
+
+    recent = min(off(x) for x in logs["x_Th"][-15:])  # the last 0.15 s of the handle
+    assert recent < 2e-5 < off(logs["x_Th"][0])

@@ -47,7 +47,7 @@ Simulation only:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import SceneGraph
@@ -102,6 +102,12 @@ class Station:
     scene_graph: SceneGraph | None
     geometry: TaskGeometry
     lcms: tuple[DrakeLcm, ...] = ()  # the LCMs the drivers read, one per URL
+    links: tuple = ()  # the drivers' client threads (the headset's), each with close()
+
+    def close(self) -> None:
+        """Ends the drivers' client threads (a trial calls it when its run ends)."""
+        for link in self.links:
+            link.close()
 
     def drain(self, seconds: float = 0.02) -> None:
         """Hands the drivers' subscribers the newest messages before a run starts: LCM keeps
@@ -180,6 +186,7 @@ class StationParts:
     omega_device: HapticDevice | None = None
     plant: MultibodyPlant | None = None
     scene_graph: SceneGraph | None = None
+    links: list = field(default_factory=list)  # client threads to close at the end
 
 
 # A device builder adds one device (config: one kind of a hardware union) and returns its
@@ -212,7 +219,7 @@ def make_station(scenario: Scenario, geometry: TaskGeometry | None = None,
     diagram = builder.Build()
     diagram.set_name("station")
     return Station(diagram, parts.plant, parts.scene_graph, parts.geometry,
-                   tuple(parts.lcms.by_url.values()))
+                   tuple(parts.lcms.by_url.values()), tuple(parts.links))
 
 
 def _add_sim_omega(builder: DiagramBuilder, config: SimOmega,
@@ -297,8 +304,10 @@ def _add_hl2ss_gaze(builder: DiagramBuilder, config: Hl2ssGazeDriver,
                     parts: StationParts) -> DevicePorts:
     """The HoloLens 2's own eye tracker through hl2ss (hardware/hl2ss_eet.py): a client thread
     connected from the build on, polled every step."""
+    link = Hl2ssEetLink(config)
+    parts.links.append(link)
     tracker = builder.AddNamedSystem("gaze", Hl2ssGazeReceiver(
-        config, parts.scenario.robot.time_step, Hl2ssEetLink(config)))
+        config, parts.scenario.robot.time_step, link))
     return {"gaze.sample": tracker.GetOutputPort("sample"),
             "gaze.status": tracker.GetOutputPort("status")}
 

@@ -3,7 +3,9 @@
 ``build_trial(scenario)`` builds the three Diagrams (ortho_drake/builders/participant.py,
 station.py, controller.py) on one ``TaskGeometry`` and one gaze scene, connects every input to the
 output of the same name (controller <-> station device ports, participant <-> station
-simulation-only ports), logs the signals in ``LOGGED`` and, with a Meshcat, draws the scene.
+simulation-only ports), logs the signals in ``LOGGED`` and, with a Meshcat, draws the scene;
+with the HoloLens 2's ``ar_overlay`` on, the headset draws it too (hardware/hl2ss_rus.py).
+A built trial's ``close()`` ends its drivers' client threads and removes the overlay.
 ``simulate_trial`` runs it until the hole is finished (plus ``SETTLE`` s) or
 ``protocol.duration``; ``run_trial`` does both and returns the logs and their summary
 (``metrics.trial_summary``).
@@ -28,8 +30,15 @@ from ortho_drake.builders.participant import make_participant
 from ortho_drake.builders.simulation import simulate
 from ortho_drake.builders.station import Station, make_station
 from ortho_drake.builders.w_source import piecewise_constant
-from ortho_drake.config.scenario import HardwareConfig, Scenario, ScenarioError, is_simulated
+from ortho_drake.config.scenario import (
+    HardwareConfig,
+    Hl2ssGazeDriver,
+    Scenario,
+    ScenarioError,
+    is_simulated,
+)
 from ortho_drake.gaze.scene import GazeScene
+from ortho_drake.hardware.hl2ss_rus import ArOverlay, RusLink, overlay_scene
 from ortho_drake.patient.geometry import task_geometry
 from ortho_drake.visual.meshcat_controls import PERIOD, MeshcatPush, MeshcatReset
 from ortho_drake.visual.visualization import add_meshcat
@@ -75,10 +84,17 @@ class Trial:
     controller: Controller
     participant: Diagram
     loggers: Loggers | None = None
+    overlay: RusLink | None = None  # the headset's AR overlay, when the scenario draws one
 
     def subsystem(self, name: str) -> Diagram:
         """The ``station``, ``controller`` or ``participant`` Diagram inside the trial."""
         return self.diagram.GetSubsystemByName(name)
+
+    def close(self) -> None:
+        """Ends the drivers' client threads; the AR overlay removes what it drew."""
+        if self.overlay is not None:
+            self.overlay.close()
+        self.station.close()
 
 
 def connect_by_name(builder: DiagramBuilder, source: Diagram, sink: Diagram,
@@ -184,9 +200,20 @@ def build_trial(scenario: Scenario, push: tuple[list[float], list] | None = None
         overlay.update({k: ports[k] for k in ("w", "alpha", "gaze", "classified") if k in ports})
         add_meshcat(builder, overlay, meshcat, scenario, geometry,
                     station.diagram.GetOutputPort("truth.query_object"), scene)
+    overlay_link = None
+    gaze = scenario.hardware.gaze
+    if isinstance(gaze, Hl2ssGazeDriver) and gaze.ar_overlay:
+        # A display, like Meshcat: the handle from the station, the depth the controller
+        # measures (what the surgeon sees on a real world).
+        overlay_link = RusLink(gaze, overlay_scene(gaze, geometry))
+        overlay = builder.AddNamedSystem("ar_overlay", ArOverlay(gaze, overlay_link))
+        builder.Connect(station.diagram.GetOutputPort("omega.x_Th"),
+                        overlay.GetInputPort("x_Th"))
+        builder.Connect(controller.diagram.GetOutputPort("estimate.depth_measured"),
+                        overlay.GetInputPort("depth"))
     diagram = builder.Build()
     diagram.set_name("trial")
-    return Trial(diagram, station, controller, participant, loggers)
+    return Trial(diagram, station, controller, participant, loggers, overlay_link)
 
 
 def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = None,
@@ -247,8 +274,11 @@ def run_trial(scenario: Scenario, out_dir: Path | None = None, duration: float |
               push=None, progress=None, resets: list[float] | None = None,
               ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Builds and simulates a trial; writes ``trial.npz`` into ``out_dir`` if given."""
-    logs = simulate_trial(build_trial(scenario, push, resets=resets), scenario, duration,
-                          progress=progress)
+    trial = build_trial(scenario, push, resets=resets)
+    try:
+        logs = simulate_trial(trial, scenario, duration, progress=progress)
+    finally:
+        trial.close()
     if out_dir is not None:
         write_npz(Path(out_dir) / "trial.npz", logs)
     return logs, trial_summary(logs)

@@ -733,8 +733,17 @@ class Hl2ssGazeDriver(GazeStream):
     eye_fallback: bool = True
     # The hl2ss world A (origin where the headset app started, +y up, forward -z) in the room
     # R: position, m, and roll-pitch-yaw, rad (default: the same origin, +y up turned to +z).
+    # (``ortho-drake register-headset`` measures it.)
     p_RA: list[float] = _vec([0.0, 0.0, 0.0], "m", n=3)
     rpy_RA: list[float] = _vec([1.5707963267948966, 0.0, 0.0], "rad", n=3)
+    # The AR overlay (drill, planned path, target, depth read-out) drawn by the headset's Unity
+    # app through hl2ss's Remote Unity Scene on rus_port (needs the hl2ss Unity plugin and its
+    # RemoteUnityScene script), updated overlay_rate times a second (at most 30).
+    ar_overlay: bool = False
+    rus_port: int = 3816
+    overlay_rate: float = _num(30.0, "Hz", lo=0.0, hi=30.0, lo_open=True)
+    # hl2ss's spatial input stream (the hands), which ``ortho-drake register-headset`` reads.
+    si_port: int = 3812
 
 
 @dc.dataclass
@@ -912,7 +921,7 @@ def validate(s: Scenario) -> Scenario:
         if g.rate not in HL2SS_RATES:
             raise ScenarioError(f"hardware.gaze.rate = {g.rate!r}: the HoloLens 2's eye "
                                 f"tracker runs at 30, 60 or 90 Hz")
-        for name in ("eet_port", "rc_port"):
+        for name in ("eet_port", "rc_port", "rus_port", "si_port"):
             if not 0 < getattr(g, name) < 65536:
                 raise ScenarioError(f"hardware.gaze.{name} = {getattr(g, name)!r}: must be in "
                                     "1..65535")

@@ -39,8 +39,8 @@ EXPORTS = {
     ),
     # The AR-haptic scene and the room
     "scene": (
-        "label_id", "is_surgery", "vertebra_mesh", "path_mesh", "drill_mesh", "SceneObject",
-        "GazeScene", "LabelledRayCaster",
+        "label_id", "is_surgery", "vertebra_mesh", "path_mesh", "drill_parts", "drill_mesh",
+        "SceneObject", "GazeScene", "LabelledRayCaster",
     ),
 }
 __all__ = sorted(name for names in EXPORTS.values() for name in names)

@@ -94,13 +94,19 @@ def path_mesh(length: float, radius: float, k_scale: float) -> trimesh.Trimesh:
     return _cylinder_between([0, 0, 0], [0, 0, length * k_scale], radius * k_scale)
 
 
+def drill_parts(k_scale: float) -> list[tuple[float, float, float]]:
+    """The AR drill's cylinders in its own frame, tip at the origin, up the axis (-z), as
+    (z from, z to, radius), m: the 60 mm bit at the AR scale (so it matches the enlarged hole),
+    drawn 8 mm thick so it can be looked at (a 1.5 deg gaze error is 16 mm at arm's length),
+    and a short stub of the drill body."""
+    bit = 0.060 * k_scale
+    return [(0.0, -bit, 0.004 * k_scale / 1.5), (-bit, -bit - 0.03, 0.008)]
+
+
 def drill_mesh(k_scale: float) -> trimesh.Trimesh:
-    """The AR drill in its own frame: tip at the origin, up the axis (-z): the 60 mm bit at the
-    AR scale (so it matches the enlarged hole), drawn 8 mm thick so it can be looked at (a
-    1.5 deg gaze error is 16 mm at arm's length), and a short stub of the drill body."""
-    bit = _cylinder_between([0, 0, 0], [0, 0, -0.060 * k_scale], 0.004 * k_scale / 1.5)
-    body = _cylinder_between([0, 0, -0.060 * k_scale], [0, 0, -0.060 * k_scale - 0.03], 0.008)
-    return trimesh.util.concatenate([bit, body])
+    """The AR drill in its own frame (``drill_parts``)."""
+    return trimesh.util.concatenate([_cylinder_between([0, 0, z0], [0, 0, z1], r)
+                                     for z0, z1, r in drill_parts(k_scale)])
 
 
 def _fine_box(extents, center, subdivisions: int) -> trimesh.Trimesh:

@@ -22,9 +22,24 @@ EXPORTS = {
         "unix_seconds", "eet_packet", "decode_packet", "room_from_headset_world", "Hl2ssEetLink",
         "Hl2ssGazeReceiver",
     ),
-    # A stand-in for the HoloLens 2 running the hl2ss server
+    # The AR overlay on the HoloLens 2 through hl2ss's Remote Unity Scene
+    "hl2ss_rus": (
+        "RusError", "command", "create_primitive", "set_active", "set_world_transform",
+        "set_color", "set_text", "remove", "display_list", "unity_pose", "cylinder_pose",
+        "text_rotation", "read_out", "OverlayScene", "RusLink", "overlay_period", "ArOverlay",
+        "overlay_scene",
+    ),
+    # The HoloLens 2's hands through hl2ss's spatial input stream
+    "hl2ss_si": (
+        "HandNotTrackedError", "SiFrame", "si_packet", "decode_si", "read_fingertip",
+    ),
+    # A stand-in for the HoloLens 2 running hl2ss
     "hl2ss_emulator": (
         "recording_source", "Hl2ssHeadsetEmulator",
+    ),
+    # A TCP client thread that keeps a session with a device going
+    "reconnecting_client": (
+        "ReconnectingClient", "receive",
     ),
     # The Mini40 through an ATI Net F/T box, over its RDT (Raw Data Transfer) UDP protocol
     "netft_rdt": (

@@ -21,8 +21,8 @@ little-endian, time in 100 ns ticks:
 
 ``Hl2ssEetLink`` is the client: a thread that connects, asks for the offset, starts the
 stream and keeps the newest packet, and on any failure (refused, reset, a packet whose size
-field is not 92, no packet for ``read_timeout``) closes and connects again after a backoff that
-doubles from ``RECONNECT_MIN`` to ``RECONNECT_MAX``. ``Hl2ssGazeReceiver`` polls it (never
+field is not 92, no packet for ``read_timeout``) closes and connects again after a backoff
+(``hardware/reconnecting_client.py``). ``Hl2ssGazeReceiver`` polls it (never
 blocking the loop) and turns each new packet into a ``gaze.sample`` (``gaze/sample.py``): the
 combined gaze (or, with ``eye_fallback``, the left eye's, else the right eye's, when only
 that eye's is valid), the head pose = the tracker's pose mapped into the room R by
@@ -35,9 +35,7 @@ unlocated (the newest pose is all zeros)].
 from __future__ import annotations
 
 import math
-import socket
 import struct
-import threading
 import time
 
 import numpy as np
@@ -46,6 +44,7 @@ from pydrake.systems.framework import LeafSystem
 
 from ortho_drake.config.scenario import Hl2ssGazeDriver
 from ortho_drake.gaze.sample import make_sample, placeholder_sample
+from ortho_drake.hardware.reconnecting_client import ReconnectingClient, receive
 
 EET_PORT, RC_PORT = 3817, 3809
 RATES = (30, 60, 90)  # the frame rates the HoloLens 2's tracker supports
@@ -54,7 +53,6 @@ PAYLOAD_SIZE = 92  # the size field: reserved, the reading (gaze, openness, verg
 BIT_CALIBRATION, BIT_COMBINED, BIT_LEFT, BIT_RIGHT = 1, 2, 4, 8
 GET_UTC_OFFSET = b"\x01"
 FILETIME_UNIX = 116444736000000000  # 100 ns ticks from 1601-01-01 to 1970-01-01
-RECONNECT_MIN, RECONNECT_MAX = 0.25, 4.0  # s, the backoff between connection attempts
 
 
 def unix_seconds(timestamp: int, offset: int) -> float:
@@ -116,79 +114,38 @@ def room_from_headset_world(config: Hl2ssGazeDriver) -> RigidTransform:
     return RigidTransform(RollPitchYaw(config.rpy_RA), np.asarray(config.p_RA, dtype=float))
 
 
-class Hl2ssEetLink:
+class Hl2ssEetLink(ReconnectingClient):
     """The EET client thread (module docstring); ``newest()`` is (serial, packet, arrived on
     the wall clock, offset) of the newest packet, serial 0 before the first."""
 
     def __init__(self, config: Hl2ssGazeDriver):
+        super().__init__("hl2ss-eet")
         self.config = config
-        self._lock = threading.Lock()
         self._newest: tuple[int, bytes, float, int] = (0, b"", -math.inf, 0)
-        self.connections = 0  # sessions started (a reconnection counts one more)
         self.bad = 0  # packets whose size field is not 92
-        self._stop = threading.Event()
-        self._socket: socket.socket | None = None
-        self._thread = threading.Thread(target=self._run, name="hl2ss-eet", daemon=True)
-        self._thread.start()
+        self.start()
 
     def newest(self) -> tuple[int, bytes, float, int]:
         with self._lock:
             return self._newest
 
-    def close(self) -> None:
-        self._stop.set()
-        with self._lock:
-            if self._socket is not None:
-                self._socket.close()
-        self._thread.join(timeout=2.0)
-
-    def _run(self) -> None:
-        backoff = RECONNECT_MIN
-        while not self._stop.is_set():
-            try:
-                self._session()
-                backoff = RECONNECT_MIN  # it streamed: the next failure starts over
-            except (OSError, ConnectionError):
-                pass
-            self._stop.wait(backoff)
-            backoff = min(2.0 * backoff, RECONNECT_MAX)
-
     def _session(self) -> None:
         c = self.config
-        with socket.create_connection((c.host, c.rc_port), timeout=c.connect_timeout) as rc:
+        with self.connect(c.host, c.rc_port, c.connect_timeout) as rc:
             rc.sendall(GET_UTC_OFFSET)
-            (offset,) = struct.unpack("<Q", _receive(rc, 8))
-        eet = socket.create_connection((c.host, c.eet_port), timeout=c.connect_timeout)
-        with self._lock:
-            self._socket = eet
-        try:
-            eet.settimeout(c.read_timeout)
-            eet.sendall(bytes([c.rate]))
-            self.connections += 1
-            while not self._stop.is_set():
-                packet = _receive(eet, PACKET.size)
-                if PACKET.unpack_from(packet)[1] != PAYLOAD_SIZE:
-                    self.bad += 1  # out of step with the stream: start a new session
-                    return
-                arrived = time.time()
-                with self._lock:
-                    self._newest = (self._newest[0] + 1, packet, arrived, offset)
-        finally:
+            (offset,) = struct.unpack("<Q", receive(rc, 8))
+        eet = self.connect(c.host, c.eet_port, c.connect_timeout)
+        eet.settimeout(c.read_timeout)
+        eet.sendall(bytes([c.rate]))
+        self.connections += 1
+        while not self.stopping:
+            packet = receive(eet, PACKET.size)
+            if PACKET.unpack_from(packet)[1] != PAYLOAD_SIZE:
+                self.bad += 1  # out of step with the stream: start a new session
+                return
+            arrived = time.time()
             with self._lock:
-                self._socket = None
-            eet.close()
-
-
-def _receive(sock: socket.socket, n: int) -> bytes:
-    """Exactly ``n`` bytes from ``sock`` (ConnectionError if it closes first)."""
-    chunks, left = [], n
-    while left:
-        chunk = sock.recv(left)
-        if not chunk:
-            raise ConnectionError("the headset closed the connection")
-        chunks.append(chunk)
-        left -= len(chunk)
-    return b"".join(chunks)
+                self._newest = (self._newest[0] + 1, packet, arrived, offset)
 
 
 class Hl2ssGazeReceiver(LeafSystem):
