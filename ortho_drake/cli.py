@@ -63,9 +63,11 @@ class UsageError(ValueError):
 def _user_errors() -> tuple[type[BaseException], ...]:
     """The exceptions that are the user's mistakes, not the program's."""
     from ortho_drake.config.resources import MissingFileError
+    from ortho_drake.hardware.hl2ss_si import HandNotTrackedError
     from ortho_drake.hardware.omega_sdk import HardwareUnavailableError
     from ortho_drake.hardware.raw_lcm import LcmUnavailableError
     from ortho_drake.hardware.ur5_link import HardwareError
+    from ortho_drake.patient.registration import RegistrationError
     from ortho_drake.robot.ur5_ik import UnreachablePlanError
     from ortho_drake.study.results import ResultsError
     from ortho_drake.study.study import StudyError
@@ -74,7 +76,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
     return (ScenarioError, GazeCsvError, StudyError, UnreachablePlanError, MissingFileError,
             UsageError, HardwareUnavailableError, ResultsError, SchedulerError, HardwareError,
-            LcmUnavailableError)
+            LcmUnavailableError, RegistrationError, HandNotTrackedError)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -234,6 +236,27 @@ def _parser() -> argparse.ArgumentParser:
     calibrate.add_argument("--poses", type=Path, default=None,
                            help="YAML list of joint configurations (6 angles, rad) to read at "
                                 "instead of the default poses")
+    register = sub.add_parser(
+        "register-headset", parents=[_common("out")], formatter_class=formatter,
+        help="register the HoloLens 2's world to the room by touching the haptic handle",
+        description="At each of several handle positions, the wearer touches the handle with "
+                    "the index fingertip and holds still; the fingertip's position in the "
+                    "headset's world (hl2ss spatial input) is paired with the handle's in the "
+                    "room, and the rigid transform between the two (least squares) is printed "
+                    "as the hardware.gaze fields p_RA and rpy_RA, with its FRE, and written to "
+                    "OUT/headset_registration.yaml.")
+    register.add_argument("--handle-positions", type=Path, default=None,
+                          help="CSV of handle positions x, y, z (m, haptic task frame T_h) to "
+                               "bring the handle to, one per point (default: read the omega.3 "
+                               "through its SDK at each point; needs hardware.omega: "
+                               "!OmegaSdkDriver)")
+    register.add_argument("--points", type=int, default=6,
+                          help="points to take when the handle is read from the device "
+                               "(default 6, at least 4)")
+    register.add_argument("--hand", choices=("right", "left"), default="right",
+                          help="the hand whose index fingertip touches the handle (right)")
+    register.add_argument("--hold", type=float, default=1.0,
+                          help="s the fingertip is held still and averaged at each point (1)")
     return parser
 
 
@@ -708,6 +731,77 @@ def _ft_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _register_headset(args: argparse.Namespace) -> int:
+    import numpy as np
+    from pydrake.math import RollPitchYaw
+
+    from ortho_drake.config.scenario import Hl2ssGazeDriver, OmegaSdkDriver
+    from ortho_drake.hardware.headset_registration import (
+        MIN_POINTS,
+        load_handle_positions,
+        register_headset,
+        scenario_lines,
+    )
+    from ortho_drake.hardware.hl2ss_si import read_fingertip
+    from ortho_drake.hardware.omega_sdk import ForceDimensionDevice, read_handle
+    from ortho_drake.patient.geometry import haptic_task_frame
+
+    scenario = _scenario(args)
+    gaze, omega = scenario.hardware.gaze, scenario.hardware.omega
+    if not isinstance(gaze, Hl2ssGazeDriver):
+        raise UsageError(f"register-headset: hardware.gaze is !{type(gaze).__name__}; the "
+                         "fingertips come from the HoloLens 2 through hl2ss, so set hardware: "
+                         "{gaze: !Hl2ssGazeDriver {host: ...}}")
+    if not args.hold > 0:
+        raise UsageError(f"register-headset: --hold {args.hold:g}: must be > 0 s")
+    device = None
+    if args.handle_positions is not None:
+        targets = load_handle_positions(args.handle_positions)
+        count = len(targets)
+    elif isinstance(omega, OmegaSdkDriver):
+        if args.points < MIN_POINTS:
+            raise UsageError(f"register-headset: --points {args.points}: at least {MIN_POINTS}")
+        targets, count = None, args.points
+    else:
+        raise UsageError("register-headset: give --handle-positions FILE (where to bring the "
+                         "handle), or set hardware.omega: !OmegaSdkDriver to read it from the "
+                         "omega.3")
+    _writable_dir(args.out, "--out")
+    _, X_RTh = haptic_task_frame(scenario)
+    handle_R, fingertips = [], []
+    try:
+        if targets is None:
+            device = ForceDimensionDevice()
+            device.open()
+            R_HD = RollPitchYaw(omega.rpy_HD).ToRotationMatrix().matrix()
+            p_HTo = np.asarray(scenario.device.p_HTo, float)
+        for i in range(count):
+            where = ("somewhere new (spread the points over the workspace)" if targets is None
+                     else f"to ({', '.join(f'{1e3 * v:.0f}' for v in targets[i])}) mm in T_h")
+            input(f"point {i + 1} of {count}: move the handle {where}, touch its top with your "
+                  f"{args.hand} index fingertip, hold still and press Enter ")
+            tip_A, spread, readings = read_fingertip(gaze.host, gaze.si_port, args.hand,
+                                                     args.hold, gaze.connect_timeout)
+            x_Th = targets[i] if targets is not None else read_handle(device, R_HD, p_HTo)[0]
+            handle_R.append(X_RTh @ x_Th)
+            fingertips.append(tip_A)
+            print(f"  fingertip at {np.round(1e3 * tip_A, 1).tolist()} mm in the headset's "
+                  f"world, {readings} readings, spread {1e3 * spread:.1f} mm", flush=True)
+    finally:
+        if device is not None:
+            device.close()
+    registration = register_headset(handle_R, fingertips)
+    lines = scenario_lines(registration.X_WV)
+    print(f"FRE {1e3 * registration.fre:.1f} mm over {count} points (each: "
+          f"{', '.join(f'{1e3 * r:.1f}' for r in registration.residuals)} mm)")
+    print("hardware.gaze fields (the headset's world in the room):")
+    print(lines, end="")
+    path = args.out / "headset_registration.yaml"
+    path.write_text(lines)
+    print(f"written: {path}")
+    return 0
+
+
 def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> dict:
     """A trial with real devices, in the order that keeps its commands at 125 Hz from the
     first: every compiled step warmed up on a simulated copy, the Diagram built, the arm's
@@ -771,7 +865,8 @@ def _safety_report(logs: dict) -> list[str]:
 COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
             "sweep": _sweep, "faults": _faults, "emulate": _emulate,
             "emulate-headset": _emulate_headset, "reset": _reset,
-            "patient": _patient, "home": _home, "ft-calibrate": _ft_calibrate}
+            "patient": _patient, "home": _home, "ft-calibrate": _ft_calibrate,
+            "register-headset": _register_headset}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,6 +29,10 @@ EXPORTS = {
         "text_rotation", "read_out", "OverlayScene", "RusLink", "overlay_period", "ArOverlay",
         "overlay_scene",
     ),
+    # Registering the headset's world A to the room R through the haptic handle
+    "headset_registration": (
+        "register_headset", "scenario_lines", "load_handle_positions",
+    ),
     # The HoloLens 2's hands through hl2ss's spatial input stream
     "hl2ss_si": (
         "HandNotTrackedError", "SiFrame", "si_packet", "decode_si", "read_fingertip",
@@ -49,7 +53,7 @@ EXPORTS = {
     # The omega.3 in process through the Force Dimension SDK, behind a small device interface
     "omega_sdk": (
         "HardwareUnavailableError", "HapticDevice", "load_sdk", "ForceDimensionDevice",
-        "SimulatedDeltaDevice", "OmegaDriver",
+        "SimulatedDeltaDevice", "read_handle", "OmegaDriver",
     ),
     # The operator's console over LCM
     "operator_lcm": (

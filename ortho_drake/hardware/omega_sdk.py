@@ -117,6 +117,14 @@ class SimulatedDeltaDevice:
         pass
 
 
+def read_handle(device: HapticDevice, R_HD: np.ndarray,
+                p_HTo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The handle's position and velocity in the task frame T_h (m, m/s):
+    x_Th = R_HD p_D - p_HTo, xdot_Th = R_HD v_D."""
+    p_D, v_D = device.read()
+    return R_HD @ p_D - p_HTo, R_HD @ v_D
+
+
 class OmegaDriver(LeafSystem):
     """Input ``f_cmd_Th`` (3, N). State outputs ``x_Th`` (3, m), ``xdot_Th`` (3, m/s),
     ``theta`` (3, NaN: not read from the device) and ``force_saturated`` (1)."""
@@ -139,9 +147,9 @@ class OmegaDriver(LeafSystem):
             self.DeclareStateOutputPort(name, group)
 
     def _read(self, discrete_state) -> None:
-        p_D, v_D = self.device.read()
-        discrete_state.set_value(self._groups["x_Th"], self.R_HD @ p_D - self.p_HTo)
-        discrete_state.set_value(self._groups["xdot_Th"], self.R_HD @ v_D)
+        x_Th, xdot_Th = read_handle(self.device, self.R_HD, self.p_HTo)
+        discrete_state.set_value(self._groups["x_Th"], x_Th)
+        discrete_state.set_value(self._groups["xdot_Th"], xdot_Th)
 
     def _open(self, context, discrete_state):
         self.device.open()

@@ -15,7 +15,8 @@ EXPORTS = {
     ),
     # The task geometry
     "geometry": (
-        "vertebra_pose", "plan_frame", "task_frame", "TaskGeometry", "task_geometry",
+        "vertebra_pose", "plan_frame", "task_frame", "haptic_task_frame", "TaskGeometry",
+        "task_geometry",
     ),
     # The patient a scenario describes
     "patient": (

@@ -49,6 +49,14 @@ def task_frame(patient: PatientConfig) -> RigidTransform:
     return vertebra_pose(patient) @ plan_frame(patient)
 
 
+def haptic_task_frame(scenario: Scenario) -> tuple[RigidTransform, RigidTransform]:
+    """X_RH and X_RTh: the haptic device base and its task frame (H's axes, origin at the
+    handle's home ``device.p_HTo``) in the room."""
+    X_RH = RigidTransform(RollPitchYaw(scenario.scene.rpy_RH),
+                          np.asarray(scenario.scene.p_RH, dtype=float))
+    return X_RH, X_RH @ RigidTransform(np.asarray(scenario.device.p_HTo, dtype=float))
+
+
 @dc.dataclass(frozen=True, eq=False)
 class TaskGeometry:
     """Frames and lengths of one trial (see the module docstring)."""
@@ -79,9 +87,8 @@ def task_geometry(scenario: Scenario) -> TaskGeometry:
     p = scenario.patient
     X_WT, X_VT = task_frame(p), plan_frame(p)
     q0 = solve_initial_configuration(X_WT, scenario.robot.q_nominal)
-    X_RH = RigidTransform(RollPitchYaw(scenario.scene.rpy_RH),
-                          np.asarray(scenario.scene.p_RH, dtype=float))
+    X_RH, X_RTh = haptic_task_frame(scenario)
     return TaskGeometry(
         X_WT=X_WT, k_scale=scenario.map.k_scale, plan_length=scenario.protocol.target_depth,
-        X_RH=X_RH, X_RTh=X_RH @ RigidTransform(np.asarray(scenario.device.p_HTo, dtype=float)),
+        X_RH=X_RH, X_RTh=X_RTh,
         q0=q0, R_WD0=tip_rotation(q0), X_VT=X_VT, surface_V=surface_V(p))

@@ -31,20 +31,22 @@ class Registration:
     residuals: np.ndarray
 
 
-def register_fiducials(p_V, p_W, collinear_tolerance: float = 1e-3) -> Registration:
+def register_fiducials(p_V, p_W, collinear_tolerance: float = 1e-3,
+                       names: tuple[str, str] = ("fiducials_V", "fiducials_W")) -> Registration:
     """The least-squares rigid X_WV with p_W ~ X_WV p_V for paired fiducials (N x 3 each, m,
     N >= 3, not collinear: the smallest spread across the points' best line must exceed
-    ``collinear_tolerance`` m)."""
+    ``collinear_tolerance`` m). ``names``: what the errors call the two sets."""
     a = np.asarray(p_V, dtype=float)
     b = np.asarray(p_W, dtype=float)
-    for name, p in (("fiducials_V", a), ("fiducials_W", b)):
+    name_a, name_b = names
+    for name, p in ((name_a, a), (name_b, b)):
         if p.ndim != 2 or p.shape[1] != 3:
             raise RegistrationError(f"{name}: expected N x 3 points, got shape {p.shape}")
         if not np.all(np.isfinite(p)):
             raise RegistrationError(f"{name}: point {int(np.argwhere(~np.isfinite(p))[0, 0])} "
                                     "is not finite")
     if len(a) != len(b):
-        raise RegistrationError(f"fiducials_V has {len(a)} points, fiducials_W {len(b)}: "
+        raise RegistrationError(f"{name_a} has {len(a)} points, {name_b} {len(b)}: "
                                 "they must be paired")
     if len(a) < 3:
         raise RegistrationError(f"{len(a)} fiducials: a rigid registration needs at least 3 "
@@ -53,7 +55,7 @@ def register_fiducials(p_V, p_W, collinear_tolerance: float = 1e-3) -> Registrat
     spread = np.linalg.svd(centred, compute_uv=False)[1] / np.sqrt(len(a))
     if spread < collinear_tolerance:
         raise RegistrationError(
-            f"fiducials_V are collinear: they spread {spread * 1e3:.2f} mm off their best line "
+            f"{name_a} are collinear: they spread {spread * 1e3:.2f} mm off their best line "
             f"(at least {collinear_tolerance * 1e3:.2f} mm needed; the rotation about that "
             "line would be undetermined)")
     rotation, _ = Rotation.align_vectors(b - b.mean(axis=0), centred)
