@@ -186,8 +186,19 @@ def _parser() -> argparse.ArgumentParser:
                               "the shipped example_gaze.csv)")
     headset.add_argument("--duration", type=float, default=None,
                          help="stop after this many seconds (default: until interrupted)")
+    headset.add_argument("--simulated-eyes", type=float, default=None, metavar="SECONDS",
+                         help="serve the scenario's simulated participant's eyes instead of a "
+                              "recording: this many seconds of them, simulated first, in a "
+                              "loop")
     headset.add_argument("--uncalibrated", action="store_true",
                          help="report the eye calibration as not valid")
+    headset.add_argument("--unlocated", action="store_true",
+                         help="report the headset as unable to locate itself (pose all zeros)")
+    headset.add_argument("--silent", action="store_true",
+                         help="send no readings: only the filler packets of a tracker that "
+                              "sees no eyes")
+    headset.add_argument("--drop-every", type=float, default=None, metavar="SECONDS",
+                         help="close the client's connection this often, as a Wi-Fi loss does")
     faults = sub.add_parser(
         "faults", parents=[_common("out/faults")], formatter_class=formatter,
         help="the fault campaign: every injected fault in every setting, against the limits",
@@ -236,6 +247,15 @@ def _parser() -> argparse.ArgumentParser:
     calibrate.add_argument("--poses", type=Path, default=None,
                            help="YAML list of joint configurations (6 angles, rad) to read at "
                                 "instead of the default poses")
+    sub.add_parser(
+        "export-ar-scene", parents=[_common("out/ar_scene")], formatter_class=formatter,
+        help="write the AR vertebra for the HoloLens 2's Unity app (glTF and OBJ)",
+        description="Writes the trial's AR vertebra (the CT's bone surface or the stylised "
+                    "one, at the AR scale, registered to the handle) in the headset's world "
+                    "(hardware.gaze: !Hl2ssGazeDriver's p_RA, rpy_RA), for a Unity glTF "
+                    "importer: OUT/vertebra.glb, OUT/vertebra.obj and OUT/ar_scene.json (the "
+                    "entry point and target in Unity's world). hl2ss's remote scene, which "
+                    "draws the drill, path and target, cannot send a mesh.")
     register = sub.add_parser(
         "register-headset", parents=[_common("out")], formatter_class=formatter,
         help="register the HoloLens 2's world to the room by touching the haptic handle",
@@ -537,11 +557,13 @@ def _check_duration(args: argparse.Namespace) -> None:
 
 
 def _emulate_headset(args: argparse.Namespace) -> int:
+    import dataclasses
     import threading
     import time
 
+    from ortho_drake.builders.attention_pipeline import run_gaze_only
     from ortho_drake.config.resources import EXAMPLE_GAZE
-    from ortho_drake.config.scenario import Hl2ssGazeDriver
+    from ortho_drake.config.scenario import Hl2ssGazeDriver, SimGaze
     from ortho_drake.hardware.hl2ss_eet import room_from_headset_world
     from ortho_drake.hardware.hl2ss_emulator import Hl2ssHeadsetEmulator, recording_source
     from ortho_drake.systems.station.gaze_replay import load_gaze_csv
@@ -553,23 +575,50 @@ def _emulate_headset(args: argparse.Namespace) -> int:
                          "stand-in serves hl2ss, so set hardware: {gaze: !Hl2ssGazeDriver "
                          "{host: 127.0.0.1}} (the trial uses the same)")
     _check_duration(args)
-    samples = load_gaze_csv(args.recording or scenario.gaze_replay or EXAMPLE_GAZE)
+    for name in ("simulated_eyes", "drop_every"):
+        value = getattr(args, name)
+        if value is not None and not value > 0:
+            raise UsageError(f"emulate-headset: --{name.replace('_', '-')} {value:g}: must be "
+                             "> 0 s")
+    if args.simulated_eyes is not None:
+        if args.recording is not None:
+            raise UsageError("emulate-headset: --recording and --simulated-eyes: give one")
+        # The participant's eyes as the simulated headset sees them, ahead of serving them.
+        eyes = dataclasses.replace(scenario, hardware=dataclasses.replace(
+            scenario.hardware, gaze=SimGaze()), gaze_replay=None)
+        samples = run_gaze_only(eyes, args.simulated_eyes)["sample"]
+        what = f"{args.simulated_eyes:g} s of the simulated participant's eyes"
+    else:
+        samples = load_gaze_csv(args.recording or scenario.gaze_replay or EXAMPLE_GAZE)
+        what = f"{len(samples)} samples"
     try:
         headset = Hl2ssHeadsetEmulator(recording_source(samples, time.time(), loop=True),
                                        room_from_headset_world(gaze), gaze.host, gaze.eet_port,
-                                       gaze.rc_port)
+                                       gaze.rc_port, si_port=gaze.si_port,
+                                       rus_port=gaze.rus_port)
     except OSError as e:
-        raise UsageError(f"emulate-headset: cannot serve on {gaze.host}:{gaze.eet_port} and "
-                         f"{gaze.rc_port}: {e}") from None
-    headset.uncalibrated = args.uncalibrated
+        raise UsageError(f"emulate-headset: cannot serve on {gaze.host}:{gaze.eet_port}, "
+                         f"{gaze.rc_port}, {gaze.si_port} and {gaze.rus_port}: {e}") from None
+    headset.uncalibrated, headset.unlocated = args.uncalibrated, args.unlocated
+    headset.silent = args.silent
     print(f"emulating a HoloLens 2 (hl2ss): extended eye tracking on {gaze.host}:"
-          f"{gaze.eet_port}, clock on {gaze.rc_port}, {len(samples)} samples in a loop",
-          flush=True)
+          f"{gaze.eet_port}, clock on {gaze.rc_port}, spatial input on {gaze.si_port}, remote "
+          f"Unity scene on {gaze.rus_port}; {what} in a loop", flush=True)
+    if args.drop_every is not None:
+        stop = threading.Event()
+
+        def drops() -> None:
+            while not stop.wait(args.drop_every):
+                headset.drop()
+
+        threading.Thread(target=drops, daemon=True).start()
     try:
         threading.Event().wait(args.duration)  # None: until interrupted
     except KeyboardInterrupt:
         pass
     finally:
+        if args.drop_every is not None:
+            stop.set()
         headset.close()
     return 0
 
@@ -731,6 +780,16 @@ def _ft_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_ar_scene(args: argparse.Namespace) -> int:
+    from ortho_drake.visual.ar_scene_export import export_ar_scene
+
+    scenario = _scenario(args)
+    _writable_dir(args.out, "--out")
+    for path in export_ar_scene(scenario, args.out):
+        print(f"written: {path}")
+    return 0
+
+
 def _register_headset(args: argparse.Namespace) -> int:
     import numpy as np
     from pydrake.math import RollPitchYaw
@@ -866,7 +925,7 @@ COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
             "sweep": _sweep, "faults": _faults, "emulate": _emulate,
             "emulate-headset": _emulate_headset, "reset": _reset,
             "patient": _patient, "home": _home, "ft-calibrate": _ft_calibrate,
-            "register-headset": _register_headset}
+            "register-headset": _register_headset, "export-ar-scene": _export_ar_scene}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -248,3 +248,45 @@ def test_a_shared_trial_takes_its_gaze_from_the_headset_over_tcp():
 
     recent = min(off(x) for x in logs["x_Th"][-15:])  # the last 0.15 s of the handle
     assert recent < 2e-5 < off(logs["x_Th"][0])
+
+
+def _free_ports(n):
+    import socket
+
+    sockets = [socket.create_server(("127.0.0.1", 0)) for _ in range(n)]
+    ports = [s.getsockname()[1] for s in sockets]
+    for s in sockets:
+        s.close()
+    return ports
+
+
+def test_the_stand_in_serves_the_simulated_participants_eyes_and_drops_the_connection():
+    """``ortho-drake emulate-headset --simulated-eyes``: the scenario's simulated participant
+    looking at the surgical site, served over hl2ss; ``--drop-every`` closes the connection,
+    and the driver comes back each time."""
+    import subprocess
+    import sys
+
+    eet, rc, si, rus = _free_ports(4)
+    text = ("{hardware: {gaze: !Hl2ssGazeDriver {host: 127.0.0.1, "
+            f"eet_port: {eet}, rc_port: {rc}, si_port: {si}, rus_port: {rus}}}}}}}")
+    stand_in = subprocess.Popen(
+        [sys.executable, "-m", "ortho_drake.cli", "emulate-headset", "--scenario_text", text,
+         "--simulated-eyes", "3", "--drop-every", "0.7", "--duration", "60"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "simulated participant's eyes in a loop" in stand_in.stdout.readline()
+        config = load_scenario(scenario_text=text).hardware.gaze
+        link = Hl2ssEetLink(config)
+        try:
+            out = _run(Hl2ssGazeReceiver(config, 0.001, link), 2.5)
+        finally:
+            link.close()
+    finally:
+        stand_in.terminate()
+        stand_in.wait(timeout=30)
+    valid = np.array([sample[1] for sample, _ in out])
+    assert valid[-500:].mean() > 0.8  # the participant attends: the eyes are seen
+    assert link.connections >= 3  # dropped twice or more in 2.5 s, back each time
+    heads = np.array([sample[2:5] for sample, _ in out if sample[1] == 1.0])
+    assert 1.0 < np.median(heads[:, 2]) < 2.0  # a seated head, in the room
