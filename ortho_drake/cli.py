@@ -558,6 +558,7 @@ def _check_duration(args: argparse.Namespace) -> None:
 
 def _emulate_headset(args: argparse.Namespace) -> int:
     import dataclasses
+    import signal
     import threading
     import time
 
@@ -612,14 +613,19 @@ def _emulate_headset(args: argparse.Namespace) -> int:
                 headset.drop()
 
         threading.Thread(target=drops, daemon=True).start()
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())  # a kill ends it as Ctrl-C does
     try:
-        threading.Event().wait(args.duration)  # None: until interrupted
+        done.wait(args.duration)  # None: until interrupted
     except KeyboardInterrupt:
         pass
     finally:
         if args.drop_every is not None:
             stop.set()
         headset.close()
+    print(f"served {headset.sessions} eye-tracking sessions; the remote scene got "
+          f"{len(headset.display_lists)} display lists, {len(headset.objects)} objects left",
+          flush=True)
     return 0
 
 

@@ -190,3 +190,51 @@ def test_emulate_runs_for_its_duration_in_real_time():
     assert first.startswith("emulating: UR5 on udpm://")
     # Paced: 2 s simulated take 2 s (unpaced this world runs several times faster).
     assert 2.0 <= running < 4.0
+
+
+@needs_namespace
+def test_a_shared_hardware_trial_takes_its_gaze_from_the_headset_stand_in(tmp_path):
+    """The whole kit emulated, in its own processes: the arm and the F/T box (``emulate``),
+    the HoloLens 2 serving the simulated participant's eyes over hl2ss and drawing the AR
+    overlay (``emulate-headset``), and the shared-setting trial against them: the gaze arrives
+    fresh and valid, attention moves w, the arm drills, and the run ends cleanly."""
+    gaze = ("gaze: !Hl2ssGazeDriver {host: 127.0.0.1, ar_overlay: true}")
+    text = (f"{{setting: shared, protocol: {{duration: 6.0, distraction_duration: 2.0}}, "
+            f"{HARDWARE[:-1]}, {gaze}}}}}")
+    python = sys.executable
+    script = textwrap.dedent(f"""
+        trap 'kill $EMULATOR $HEADSET 2> /dev/null' EXIT
+        ip link set lo up
+        ip route add 224.0.0.0/4 dev lo
+        {python} -m ortho_drake.cli emulate --scenario_text "{text}" \
+            > {tmp_path}/emulator.log 2>&1 &
+        EMULATOR=$!
+        {python} -m ortho_drake.cli emulate-headset --simulated-eyes 8 \
+            --scenario_text "{text}" > {tmp_path}/headset.log 2>&1 &
+        HEADSET=$!
+        {python} -c "{_wait_for('UR_ROBOT_STATUS')}" || exit 11
+        for i in $(seq 300); do grep -q "in a loop" {tmp_path}/headset.log && break; sleep 0.2; done
+        grep -q "in a loop" {tmp_path}/headset.log || exit 12
+        {python} -m ortho_drake.cli simulate --quiet --scenario_text "{text}" \
+            --out {tmp_path}/hw > {tmp_path}/hardware.log 2>&1 || exit 13
+        kill $HEADSET
+        wait $HEADSET
+    """)
+    result = subprocess.run(["unshare", "-n", "sh", "-c", script], capture_output=True,
+                            text=True, timeout=300)
+    logs = {p.name: p.read_text() for p in tmp_path.glob("*.log")}
+    assert result.returncode == 0, (result.returncode, result.stderr, logs)
+    with np.load(tmp_path / "hw" / "trial.npz") as npz:
+        t, status, gaze_cast = npz["t"], npz["gaze_status"], npz["gaze"]
+        reasons, v_cmd, w = npz["safety_reasons"], npz["v_cmd"], npz["w"][:, 0]
+    late = t > 0.5
+    assert np.all(status[late, 0] < 0.2)  # fresh: within the supervisor's gaze timeout
+    assert status[-1, 1] >= 150  # about 30 Hz for 6 s, every reading decoded
+    assert status[-1, 2] == 0 and not status[late, 3:].any()  # none bad, calibrated, located
+    assert not reasons[:, REASONS.index("gaze_stale")].any()
+    assert np.mean(gaze_cast[late, 1]) > 0.9
+    assert w.max() > 0.5 and np.abs(v_cmd).max() > 0.0  # attention gave the robot control
+    # The headset drew the overlay through the run (30 Hz at most) and nothing is left.
+    served = logs["headset.log"].splitlines()[-1]
+    lists = int(served.split("got ")[1].split(" display")[0])
+    assert 100 <= lists <= 6.0 * 30 + 10 and served.endswith("0 objects left"), served

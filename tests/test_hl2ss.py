@@ -246,8 +246,11 @@ def test_a_shared_trial_takes_its_gaze_from_the_headset_over_tcp():
         expected.append(overlay.text_position)
         return max(min(np.linalg.norm(np.subtract(d, e)) for d in drawn_at) for e in expected)
 
-    recent = min(off(x) for x in logs["x_Th"][-15:])  # the last 0.15 s of the handle
-    assert recent < 2e-5 < off(logs["x_Th"][0])
+    # The last 0.15 s of the handle: logged every 10 ms, drawn every 34 ms, so the drawn drill
+    # is within one logged step of a logged position.
+    last = logs["x_Th"][-15:]
+    step = np.linalg.norm(np.diff(last, axis=0), axis=1).max()
+    assert min(off(x) for x in last) < step + 2e-5 < off(logs["x_Th"][0])
 
 
 def _free_ports(n):
