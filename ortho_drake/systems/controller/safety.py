@@ -132,7 +132,11 @@ def _offsets(layout) -> tuple[list[int], int]:
  P_GAZE_TIMEOUT, P_WATCH_GAZE, P_LEAD, P_RELEASE, P_FT_FAULTS) = range(20)
 
 
-@njit(cache=True)
+# Not cached: with one cache entry of it on disk, its first call from Python in a process that
+# had run a trial failed to box the result (numba 0.68.1, "NRT_adapt_ndarray_to_python:
+# 'descr' is NULL"; not reproduced from a fresh cache). The servo's cached step has it
+# compiled in, so trials load no less from the cache.
+@njit(cache=False)
 def limit_joint_command(q, u, J, lower, upper, stop_time, tool_speed):
     """The joint-velocity command u made safe at q: each joint slowed so it reaches its
     position limit no sooner than ``stop_time`` (u_i <= (upper_i - q_i) / stop_time and
