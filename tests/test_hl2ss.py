@@ -207,7 +207,7 @@ def test_a_shared_trial_takes_its_gaze_from_the_headset_over_tcp():
     loopback, the rest simulated: the run is paced at real time, the controller's attention
     sees the headset's samples and the supervisor finds them fresh; the headset draws the AR
     overlay the whole run (the drill at the handle's last position) and it is gone after."""
-    from ortho_drake.builders.trial import build_trial, simulate_trial
+    from ortho_drake.builders.trial import build_trial, simulate_trial, warm_up
     from ortho_drake.config.resources import EXAMPLE_GAZE
     from ortho_drake.hardware.hl2ss_rus import overlay_scene
     from ortho_drake.systems.controller.safety import REASONS
@@ -220,6 +220,7 @@ def test_a_shared_trial_takes_its_gaze_from_the_headset_over_tcp():
             "{setting: shared, hardware: {gaze: !Hl2ssGazeDriver "
             f"{{host: 127.0.0.1, eet_port: {emulator.eet_port}, rc_port: {emulator.rc_port}, "
             f"ar_overlay: true, rus_port: {emulator.rus_port}}}}}}}"))
+        warm_up(s)  # as a hardware run does: nothing compiles once the run is paced
         trial = build_trial(s)
         try:
             start = time.time()
