@@ -3,6 +3,7 @@ pipeline that chains them, its decision delay, and the GMM pipeline against I-VT
 from published statistics (ortho_drake/gaze/eye_movements.py)."""
 
 import dataclasses as dc
+import math
 
 import numpy as np
 import pytest
@@ -186,3 +187,37 @@ def test_w_answers_a_distraction_late_by_at_most_the_stated_delay(seed):
     unfiltered = _fall(dc.replace(s, segmenter=without_filters(s.segmenter)), 5.0)
     assert filtered - unfiltered <= stated, (filtered, unfiltered, stated)
     assert filtered < 2.5  # and it does answer: w falls within about the window T
+
+
+@pytest.mark.parametrize("rate", [30.0, 60.0, 90.0])
+def test_the_centred_speed_waits_one_sample_above_30_hz_and_uses_both_speeds(rate):
+    """The speed window and the centred speed on (the filters off): at 30 Hz each sample is
+    classified as it comes, on its own trailing speed; at 60 and 90 Hz it comes out with the
+    next sample, classified on the geometric mean of its speed and the next one's."""
+    r = record(20.0, rate, 0.3, seed=2)
+    config = dc.replace(without_filters(SegmenterConfig()), centred_speed=True,
+                        speed_window=SegmenterConfig().speed_window)
+    pipeline = FixationPipeline(config)
+    speeds = OnlineFixationSegmenter(config)  # the same speeds, computed alongside
+    reference = OnlineFixationSegmenter(config)  # classifies on the centred speeds itself
+    trailing, classes, late = [], {}, []
+    for t, d, v in zip(r.t, r.directions, r.valid, strict=True):
+        trailing.append((t, speeds.speed(t, d, v), speeds.span))
+        for s in pipeline.push(t, d, v):
+            classes[s.t] = s.cls
+            late.append(t - s.t)
+    for s in pipeline.flush():
+        classes[s.t] = s.cls
+    assert list(classes) == list(r.t)
+    period = 1.0 / rate
+    assert max(late) == (0.0 if rate == 30.0 else pytest.approx(period, abs=1e-3))
+    for (t, speed, span), (_, after, _) in zip(trailing, trailing[1:] + [(None, None, 0)],
+                                                strict=True):
+        if speed is None:
+            assert classes[t] == INVALID
+            continue
+        centred = math.sqrt(speed * after) if span > 1 and after is not None else speed
+        assert classes[t] == reference.classify(t, centred), t
+    assert pipeline.delays(period)["saccade"] - FixationPipeline(
+        dc.replace(config, centred_speed=False)).delays(period)["saccade"] == pytest.approx(
+        0.0 if rate == 30.0 else period)

@@ -118,6 +118,11 @@ class SegmenterConfig:
     # 90 Hz, also at a rate a little above them (33 ms took three intervals, 48 ms, at 62.5 Hz:
     # kappa 0.55 against 0.61 on labelled recordings, docs/fixations.md).
     speed_window: float = _num(0.030, "s", lo=0.0, hi=0.2)
+    # A sample whose speed window holds more than one sample interval (60 Hz and up) waits for
+    # the next sample and is classified on the geometric mean of the two speeds (one sample
+    # later; on labelled recordings at 60 and 90 Hz worth 0.02-0.05 in kappa; not at 30 Hz,
+    # where the speed into the sample after a saccade is what marks it: docs/fixations.md).
+    centred_speed: bool = True
     # A speed above this is a saccade whatever the GMM says, deg/s: fitted on a noisy history
     # its crossing can rise above real saccades' speeds (0.5 deg of noise at 30 Hz).
     saccade_speed: float = _num(60.0, "deg/s", lo=0.0, lo_open=True)

@@ -16,6 +16,13 @@ larger mean are saccades, the others fixations. Decisions, documented:
   speed of the gaze point as seen from the eye. The 3-D point speed is not used: it jumps when
   the hit object changes depth (an edge of the vertebra against the wall behind it) and grows
   with distance, while the angular speed does neither.
+- Centred speed (``centred_speed``): where that window holds more than one sample interval
+  (60 Hz and up), the pipeline holds a sample for the next one and classifies it on the
+  geometric mean of its speed and the next sample's, a speed centred on it rather than
+  trailing it (one sample period later). At 30 Hz each sample keeps its own, trailing speed:
+  there the sample after a saccade is usually in the post-saccadic oscillation, which the
+  coders of real recordings do not call fixation, and only the speed into it shows that
+  (kappa 0.60 trailing, 0.51 centred at 30 Hz and 0.3 deg; 0.61 against 0.65 at 60 Hz).
 - The GMM is fitted on the speed itself (deg/s), as the paper describes. (Fitted on log speed
   it separated 30 Hz data slightly better but at 90 Hz split the skewed fixation bulk in two
   and missed the saccades; on speed, the narrow fixation component and the wide saccade
@@ -149,28 +156,39 @@ class OnlineFixationSegmenter:
         # The valid samples (time, unit direction) since tracking last resumed, the newest
         # last, trimmed to what the speed window needs.
         self.recent: collections.deque[tuple[float, np.ndarray]] = collections.deque()
+        self.span = 0
         self.refits = 0
 
     def push(self, t: float, direction, valid: bool) -> int:
         """The class of the sample at time t with gaze direction (3, any length > 0)."""
+        speed = self.speed(t, direction, valid)
+        return INVALID if speed is None else self._classify(t, speed)
+
+    def speed(self, t: float, direction, valid: bool) -> float | None:
+        """The sample's gaze speed, deg/s (None: it has none, and is ``INVALID``); ``span``
+        is then how many sample intervals it was taken over."""
         d = checked_sample(t, self.last_t, direction, valid)
         self.last_t = t
         if d is None:
-            return INVALID
+            return None
         recent = self.recent
         if not recent or t - recent[-1][0] > self.config.max_gap:
             recent.clear()
             recent.append((t, d))
-            return INVALID
+            return None
         # The speed over the newest earlier valid sample at least speed_window older (or the
         # oldest since tracking resumed): at 90-120 Hz one sample interval is mostly noise.
         # (1 us of slack: 33 ms apart must count as 33 ms in floating point.)
         while len(recent) >= 2 and t - recent[1][0] >= self.config.speed_window - 1e-6:
             recent.popleft()
         ref_t, ref_dir = recent[0]
+        self.span = len(recent)
         recent.append((t, d))
         angle = math.degrees(math.acos(max(-1.0, min(1.0, float(d @ ref_dir)))))
-        speed = angle / (t - ref_t)
+        return angle / (t - ref_t)
+
+    def classify(self, t: float, speed: float) -> int:
+        """The class of a valid sample at time t of gaze speed ``speed`` (deg/s)."""
         return self._classify(t, speed)
 
     def _classify(self, t: float, speed: float) -> int:
@@ -240,7 +258,8 @@ class IvtSegmenter(OnlineFixationSegmenter):
 
 
 # Each event filter's off switch, by step (the SegmenterConfig values that turn it off).
-FILTERS_OFF = {"speed window": dict(speed_window=0.0), "gap fill-in": dict(gap_fill=0.0),
+FILTERS_OFF = {"speed window": dict(speed_window=0.0),
+               "centred speed": dict(centred_speed=False), "gap fill-in": dict(gap_fill=0.0),
                "median": dict(median_window=1), "merge": dict(merge_time=0.0),
                "discard": dict(min_fixation=0.0)}
 
@@ -267,6 +286,7 @@ class FixationPipeline:
         self.after = MergeAndDiscard(config.merge_time, config.merge_angle, config.min_fixation)
         self.config = config
         self.last_t: float | None = None
+        self.pending: tuple[Sample, float] | None = None  # held for the next one's speed
 
     def delays(self, period: float) -> dict[str, float]:
         """Upper bounds of how long after a sample comes in its class is final, s, for samples
@@ -275,7 +295,10 @@ class FixationPipeline:
         the first sample of a fixation (it must last min_fixation), ``any`` for every sample
         (a fixation too short to keep, a gap filled in). The median adds half its window."""
         c = self.config
+        # The median waits for half its window; a centred speed for the next sample.
         median = (c.median_window // 2) * period
+        if c.centred_speed and c.speed_window - 1e-6 > period:
+            median += period
         gap = c.gap_fill + period if c.gap_fill > 0.0 else 0.0
         return dict(saccade=median + c.merge_time,
                     fixation=median + max(c.min_fixation - period, 0.0),
@@ -295,10 +318,38 @@ class FixationPipeline:
             samples = [o for s in samples for o in stage.push(s)]
             if flush:
                 samples += stage.flush()
-        for s in samples:
-            s.cls = self.classifier.push(s.t, s.direction, s.valid)
+        samples = [o for s in samples for o in self._classify(s)]
+        if flush and self.pending is not None:
+            held, speed = self.pending
+            self.pending = None
+            held.cls = self.classifier.classify(held.t, speed)
+            samples.append(held)
         out = [o for s in samples for o in self.after.push(s)]
         return out + self.after.flush() if flush else out
+
+    def _classify(self, sample: Sample) -> list[Sample]:
+        """The samples classified now: with ``centred_speed``, a sample whose speed spans more
+        than one sample interval waits for the next one, and is classified on the geometric
+        mean of the two speeds (module docstring)."""
+        classifier = self.classifier
+        speed = classifier.speed(sample.t, sample.direction, sample.valid)
+        done = []
+        if self.pending is not None:
+            held, held_speed = self.pending
+            self.pending = None
+            if speed is not None:
+                held_speed = math.sqrt(held_speed * speed)
+            held.cls = classifier.classify(held.t, held_speed)
+            done.append(held)
+        if speed is None:
+            sample.cls = INVALID
+            done.append(sample)
+        elif self.config.centred_speed and classifier.span > 1:
+            self.pending = (sample, speed)
+        else:
+            sample.cls = classifier.classify(sample.t, speed)
+            done.append(sample)
+        return done
 
 
 def segment_fixations(timestamps, directions, valid=None, config: SegmenterConfig | None = None,
