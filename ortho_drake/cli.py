@@ -888,9 +888,9 @@ def _hardware_trial(args: argparse.Namespace, scenario: Scenario, progress) -> d
         load_sdk()  # before the warm-up: a missing SDK is said before anything runs
     warm_up(scenario)
     trial = build_trial(scenario)
-    if not is_simulated(scenario.hardware.ur5):
-        startup_check(_hardware_arm(scenario, "simulate"), trial.station.geometry.q0)
-    try:
+    try:  # the headset's overlay is drawn from the build on: removed however the run ends
+        if not is_simulated(scenario.hardware.ur5):
+            startup_check(_hardware_arm(scenario, "simulate"), trial.station.geometry.q0)
         logs = simulate_trial(trial, scenario, progress=progress)
     finally:
         trial.close()  # the headset's links end; its AR overlay is removed
