@@ -133,6 +133,24 @@ def test_the_overlay_is_drawn_again_when_unity_loses_its_objects():
         assert headset.objects == {}
 
 
+def test_a_redraw_after_unity_lost_one_object_leaves_no_stale_copy():
+    """Unity lost the read-out only: the new session removes the four survivors before it
+    draws the five objects again."""
+    with Hl2ssHeadsetEmulator(lambda t: None, X_RA) as headset:
+        link = RusLink(_config(headset), overlay_scene(_config(headset), GEOMETRY))
+        try:
+            first = _drawn(headset, link, np.zeros(3), 0.0)
+            del headset.objects[next(k for k, o in headset.objects.items() if o["kind"] == "text")]
+            link.show(np.zeros(3), 0.001)
+            assert _wait(lambda: link.connections == 2 and len(headset.objects) == 5)
+            again = _drawn(headset, link, np.zeros(3), 0.002)
+            assert len(headset.objects) == 5 and not set(first) & set(headset.objects)
+            assert again["text"]["text"].startswith("depth 2.0")
+        finally:
+            link.close()
+        assert headset.objects == {}
+
+
 def test_the_overlay_updates_in_display_lists_at_most_30_times_a_second():
     """An ``ArOverlay`` in a Diagram paced at real time: one display list per publish, each
     the drill's two moves and the read-out, and no more lists than the period allows."""

@@ -24,7 +24,8 @@ quaternion (x, y, z, w) is (-x, -y, z, w) (``unity_pose``).
 objects in one display list, colours and places them, then sends each new frame
 (``show``: the handle position and the depth) as one display list moving the drill and
 rewriting the read-out; a 0 result (Unity lost an object) or a dropped connection starts over
-with a new session; ``close()`` removes what it created. ``ArOverlay`` is the LeafSystem that
+with a new session, which first removes what the last one created; ``close()`` removes what
+it created. ``ArOverlay`` is the LeafSystem that
 hands it the handle and the depth every ``period`` (at most 30 Hz, the rate the headset's
 display is fed at here) without waiting for the headset.
 """
@@ -134,7 +135,7 @@ class OverlayScene:
     static ones (path, target) and the drill's parts as a function of the handle."""
 
     def __init__(self, geometry: TaskGeometry, X_RA: RigidTransform):
-        self.geometry, self.target = geometry, geometry.plan_length
+        self.target = geometry.plan_length
         self.X_AR = X_RA.inverse()
         self.X_ATh = self.X_AR @ geometry.X_RTh
         k, z_stop = geometry.k_scale, geometry.z_stop
@@ -171,6 +172,7 @@ class RusLink(ReconnectingClient):
         self._frame: tuple[np.ndarray, float] | None = None
         self._new = threading.Event()
         self.frames = 0
+        self._drawn: list[int] = []  # the keys of the objects the last session created
         self.start()
 
     def show(self, x_Th, depth: float) -> None:
@@ -189,8 +191,12 @@ class RusLink(ReconnectingClient):
         self.connections += 1
         scene = self.scene
         kinds = [kind for kind, *_ in scene.static] + [CYLINDER] * len(scene.parts)
-        keys = _send(sock, display_list([create_primitive(k) for k in kinds]
-                                        + [command(CREATE_TEXT)]))[1:-1]
+        # What a failed session drew is removed first (a key Unity no longer has answers 0),
+        # so a redraw never leaves a stale copy beside the new one.
+        stale = [remove(key) for key in self._drawn]
+        keys = _send(sock, display_list(stale + [create_primitive(k) for k in kinds]
+                                        + [command(CREATE_TEXT)]))[1 + len(stale):-1]
+        self._drawn = keys
         statics, drill, text = keys[:len(scene.static)], keys[len(scene.static):-1], keys[-1]
         setup = [set_color(key, DRILL_RGBA) for key in drill]
         for key, (_, rgba, position, quaternion, scale) in zip(statics, scene.static,
@@ -218,6 +224,7 @@ class RusLink(ReconnectingClient):
         finally:
             if self.stopping:  # the end of the run: leave the Unity scene as it was
                 _send(sock, display_list([remove(key) for key in keys]))
+                self._drawn = []
 
 
 def _send(sock, commands: list[bytes]) -> list[int]:
