@@ -802,7 +802,7 @@ def _register_headset(args: argparse.Namespace) -> int:
 
     from ortho_drake.config.scenario import Hl2ssGazeDriver, OmegaSdkDriver
     from ortho_drake.hardware.headset_registration import (
-        MIN_POINTS,
+        check_point_count,
         load_handle_positions,
         register_headset,
         scenario_lines,
@@ -824,13 +824,12 @@ def _register_headset(args: argparse.Namespace) -> int:
         targets = load_handle_positions(args.handle_positions)
         count = len(targets)
     elif isinstance(omega, OmegaSdkDriver):
-        if args.points < MIN_POINTS:
-            raise UsageError(f"register-headset: --points {args.points}: at least {MIN_POINTS}")
         targets, count = None, args.points
     else:
         raise UsageError("register-headset: give --handle-positions FILE (where to bring the "
                          "handle), or set hardware.omega: !OmegaSdkDriver to read it from the "
                          "omega.3")
+    check_point_count(count)  # before the wearer touches anything
     _writable_dir(args.out, "--out")
     _, X_RTh = haptic_task_frame(scenario)
     handle_R, fingertips = [], []

@@ -86,9 +86,10 @@ def test_registering_the_headset_recovers_its_world_in_the_room(tmp_path, monkey
 
 
 def test_a_hand_out_of_view_and_too_few_points_are_refused(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr("builtins.input", lambda prompt: None)
+    prompts = []
+    monkeypatch.setattr("builtins.input", prompts.append)
     csv = tmp_path / "handle.csv"
-    np.savetxt(csv, HANDLE_Th[:3], delimiter=",")
+    np.savetxt(csv, HANDLE_Th[:4], delimiter=",")
     with Hl2ssHeadsetEmulator(lambda t: None, TRUE_X_RA) as headset:  # no hand tracked
         args = ["register-headset", "--scenario_text", _scenario_text(headset),
                 "--handle-positions", str(csv), "--hold", "0.2", "--out", str(tmp_path)]
@@ -98,9 +99,12 @@ def test_a_hand_out_of_view_and_too_few_points_are_refused(tmp_path, monkeypatch
     with Hl2ssHeadsetEmulator(lambda t: None, TRUE_X_RA,
                               hand=lambda t: np.array([0.1, 1.0, -0.4])) as headset:
         args[2] = _scenario_text(headset)
+        np.savetxt(csv, HANDLE_Th[:3], delimiter=",")
+        prompts.clear()
         assert main(args) == 2
         assert "3 handle positions: registering the headset needs at least 4" in (
             capsys.readouterr().err)
+        assert prompts == []  # refused before the wearer touches anything
         np.savetxt(csv, [[0.0, 0.0, 0.0], [0.01, 0, 0], [0.02, 0, 0], [0.03, 0, 0]],
                    delimiter=",")
         assert main(args) == 2  # the same fingertip at each: collinear handle points

@@ -31,7 +31,7 @@ EXPORTS = {
     ),
     # Registering the headset's world A to the room R through the haptic handle
     "headset_registration": (
-        "register_headset", "scenario_lines", "load_handle_positions",
+        "check_point_count", "register_headset", "scenario_lines", "load_handle_positions",
     ),
     # The HoloLens 2's hands through hl2ss's spatial input stream
     "hl2ss_si": (

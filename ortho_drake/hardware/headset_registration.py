@@ -27,13 +27,18 @@ from ortho_drake.patient.registration import Registration, RegistrationError, re
 MIN_POINTS = 4
 
 
+def check_point_count(count: int) -> None:
+    """RegistrationError unless ``count`` handle positions are enough (``MIN_POINTS``)."""
+    if count < MIN_POINTS:
+        raise RegistrationError(f"{count} handle positions: registering the headset needs at "
+                                f"least {MIN_POINTS}, spread out and not on one line")
+
+
 def register_headset(handle_R, fingertip_A) -> Registration:
     """X_RA (as ``Registration.X_WV``: the fingertips in A onto the handle in R), its FRE and
     each point's residual, from paired points (N x 3 each, m, N >= ``MIN_POINTS``)."""
     handle_R, fingertip_A = np.asarray(handle_R, float), np.asarray(fingertip_A, float)
-    if len(handle_R) < MIN_POINTS:
-        raise RegistrationError(f"{len(handle_R)} handle positions: registering the headset "
-                                f"needs at least {MIN_POINTS}, spread out and not on one line")
+    check_point_count(len(handle_R))
     return register_fiducials(fingertip_A, handle_R, collinear_tolerance=0.01,
                               names=("the fingertip positions", "the handle positions"))
 
