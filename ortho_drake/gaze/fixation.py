@@ -319,13 +319,22 @@ class FixationPipeline:
             if flush:
                 samples += stage.flush()
         samples = [o for s in samples for o in self._classify(s)]
-        if flush and self.pending is not None:
-            held, speed = self.pending
-            self.pending = None
-            held.cls = self.classifier.classify(held.t, speed)
-            samples.append(held)
+        if flush:
+            samples += self._release(None)
         out = [o for s in samples for o in self.after.push(s)]
         return out + self.after.flush() if flush else out
+
+    def _release(self, next_speed: float | None) -> list[Sample]:
+        """The held sample, classified on the geometric mean of its speed and the next
+        sample's (on its own when the next has none, or at the end); none if none is held."""
+        if self.pending is None:
+            return []
+        held, speed = self.pending
+        self.pending = None
+        if next_speed is not None:
+            speed = math.sqrt(speed * next_speed)
+        held.cls = self.classifier.classify(held.t, speed)
+        return [held]
 
     def _classify(self, sample: Sample) -> list[Sample]:
         """The samples classified now: with ``centred_speed``, a sample whose speed spans more
@@ -333,14 +342,7 @@ class FixationPipeline:
         mean of the two speeds (module docstring)."""
         classifier = self.classifier
         speed = classifier.speed(sample.t, sample.direction, sample.valid)
-        done = []
-        if self.pending is not None:
-            held, held_speed = self.pending
-            self.pending = None
-            if speed is not None:
-                held_speed = math.sqrt(held_speed * speed)
-            held.cls = classifier.classify(held.t, held_speed)
-            done.append(held)
+        done = self._release(speed)
         if speed is None:
             sample.cls = INVALID
             done.append(sample)
