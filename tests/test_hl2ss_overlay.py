@@ -167,7 +167,6 @@ def test_the_overlay_updates_in_display_lists_at_most_30_times_a_second():
         assert _wait(lambda: len(headset.objects) == 5 and all(
             o["active"] for o in headset.objects.values()))
         simulator.AdvanceTo(1.0)
-        _wait(lambda: False, 0.1)
         link.close()
     assert overlay_period(30.0) == pytest.approx(0.034)  # on the 1 ms grid, <= 30 Hz
     updates = headset.display_lists[2:]  # after the creation and the set-up
