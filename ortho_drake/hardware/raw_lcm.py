@@ -54,7 +54,11 @@ class RawLcmMessage:
     """The bytes of one LCM message, a serial number (new for every message received, so a
     reader can tell a new message from the one it has already seen; 0 before any) and when it
     was received (``time.time()`` as LCM handed it over: its age on the wall clock,
-    ``hardware/clock.py``, does not depend on when the Simulator gets round to reading it)."""
+    ``hardware/clock.py``, does not depend on when the Simulator gets round to reading it).
+
+    A message is never changed once made, so a copy is the message itself: Drake copies the
+    subscriber's abstract value at every evaluation of its output (``Value<object>``'s Clone
+    is a ``copy.deepcopy``), which for the bytes of a status cost 22 us a time at 1 kHz."""
 
     __slots__ = ("data", "serial", "received")
 
@@ -62,6 +66,12 @@ class RawLcmMessage:
         self.data = data
         self.serial = serial
         self.received = received
+
+    def __copy__(self) -> RawLcmMessage:
+        return self
+
+    def __deepcopy__(self, memo: dict) -> RawLcmMessage:
+        return self
 
     @staticmethod
     def decode(data: bytes) -> RawLcmMessage:
