@@ -180,13 +180,18 @@ class NetFtReceiver(LeafSystem):
         if record is not None:
             word = float(record[0])
             discrete_state.set_value(self._wrench, record[1] * self._scale)
-            discrete_state.set_value(self._saturated,
-                                     [float(record[0] >> SATURATION_BIT & 1)])
+            saturated = float(record[0] >> SATURATION_BIT & 1)
+            if saturated != context.get_discrete_state(self._saturated).value()[0]:
+                discrete_state.set_value(self._saturated, [saturated])
         if t - max(arrived, requested) >= RETRY:
             self.socket.sendto(request(START_STREAMING), self.address)
             requested = t
-        discrete_state.set_value(self._newest, [newest, arrived, requested])
-        discrete_state.set_value(self._status, [t - arrived, word, records, bad, gaps, late])
+        # Written in place: a list converted to a new vector costs more, 1000 times a second.
+        newest_state = discrete_state.get_mutable_value(self._newest)
+        newest_state[0], newest_state[1], newest_state[2] = newest, arrived, requested
+        status = discrete_state.get_mutable_value(self._status)
+        status[0], status[1], status[2], status[3], status[4], status[5] = \
+            t - arrived, word, records, bad, gaps, late
 
 
 class NetFtServer(LeafSystem):

@@ -37,14 +37,19 @@ class OperatorReceiver(LeafSystem):
     def _poll(self, context, discrete_state):
         message = self._message.Eval(context)
         seen = context.get_discrete_state(self._seen).value()[0]
+        if message.serial == seen:
+            # No new request: the pulse, if one was on, ends; nothing else changes (most polls:
+            # nothing written, as the 500 Hz loop would feel it).
+            if context.get_discrete_state(self._reset).value()[0] != 0.0:
+                discrete_state.set_value(self._reset, [0.0])
+            return
         good, bad = context.get_discrete_state(self._counts).value()
         reset = 0.0
-        if message.serial != seen:
-            try:
-                reset = 1.0 if lcmt_operator_command.decode(message.data).reset else 0.0
-                good += 1
-            except DECODE_ERRORS:
-                bad += 1
+        try:
+            reset = 1.0 if lcmt_operator_command.decode(message.data).reset else 0.0
+            good += 1
+        except DECODE_ERRORS:
+            bad += 1
         discrete_state.set_value(self._reset, [reset])
         discrete_state.set_value(self._seen, [message.serial])
         discrete_state.set_value(self._counts, [good, bad])

@@ -112,10 +112,11 @@ class Ur5StatusReceiver(LeafSystem):
         self._v = self.DeclareDiscreteState(np.full(6, np.nan))
         self._status = self.DeclareDiscreteState(np.array([math.inf, -1.0, 0.0, 0.0, 0.0]))
         # [serial of the last message seen, when the newest good status arrived, its stamp
-        # (s), when the arm was last seen following (NaN: not yet), its target_qd (6) and the
-        # one before (6)]
+        # (s), when the arm was last seen following (NaN: not yet), when the newest non-zero
+        # command among the recent ones was replaced (inf: it is the newest; -inf: none), its
+        # target_qd (6) and the one before (6)]
         self._seen = self.DeclareDiscreteState(
-            np.concatenate(([0.0, -math.inf, -math.inf, math.nan], np.zeros(12))))
+            np.concatenate(([0.0, -math.inf, -math.inf, math.nan, -math.inf], np.zeros(12))))
         # The recent commands, newest first (RECENT x 6), and when each was replaced (RECENT).
         self._recent = self.DeclareDiscreteState(np.r_[np.zeros(6 * RECENT), math.inf,
                                                        np.full(RECENT - 1, -math.inf)])
@@ -131,14 +132,14 @@ class Ur5StatusReceiver(LeafSystem):
         recent = context.get_discrete_state(self._recent).value()
         v_cmd = self._v_cmd.Eval(context)
         message = self._message.Eval(context)
-        if message.serial == seen[0] and np.array_equal(v_cmd, recent[:6]):
+        if message.serial == seen[0] and v_cmd.tolist() == recent[:6].tolist():
             # Seven polls in eight: no new status, the same command. Only the clock moves, so
-            # only the age and the "nothing to follow" restart can change; done with the
-            # state as it is (a poll costs a fifth of the full one, which a 1 kHz loop feels).
-            self._keep_time(context, discrete_state, now, seen, recent)
+            # only the age and the "nothing to follow" restart can change; done from the state
+            # as it is, in plain Python (the 1 kHz loop's largest callback otherwise).
+            self._keep_time(context, discrete_state, now, seen)
             return
         serial, arrived, stamp, followed = seen[:4]
-        target_qd, previous_qd = seen[4:10], seen[10:16]
+        target_qd, previous_qd = seen[5:11], seen[11:17]
         commands = recent[:6 * RECENT].reshape(RECENT, 6).copy()
         replaced = recent[6 * RECENT:].copy()
         v_cmd = np.asarray(v_cmd, float)
@@ -167,31 +168,35 @@ class Ur5StatusReceiver(LeafSystem):
         if _nothing_to_follow(followed, in_effect) or (
                 fresh and follows(target_qd, previous_qd, in_effect)):
             followed = now  # nothing to follow, or the arm follows
+        moving = np.max(np.abs(commands), axis=1) > ACK_FLOOR
+        last_moving = float(np.max(replaced[moving])) if moving.any() else -math.inf
         discrete_state.set_value(self._seen, np.concatenate(
-            ([serial, arrived, stamp, followed], target_qd, previous_qd)))
+            ([serial, arrived, stamp, followed, last_moving], target_qd, previous_qd)))
         discrete_state.set_value(self._recent, np.concatenate((commands.ravel(), replaced)))
-        self._set_status(discrete_state, now, arrived, stamp, followed, mode, good, bad)
+        self._set_status(discrete_state, now, arrived, stamp, followed, (mode, good, bad))
 
-    def _keep_time(self, context, discrete_state, now, seen, recent) -> None:
-        """The poll when neither the status nor the command changed (the full poll's rule,
-        without a new status: the gap after the one before is zero)."""
-        arrived, stamp, followed = seen[1], seen[2], seen[3]
-        in_effect = recent[:6 * RECENT].reshape(RECENT, 6)[
-            recent[6 * RECENT:] >= now - self.window]
-        if _nothing_to_follow(followed, in_effect):
+    def _keep_time(self, context, discrete_state, now, seen) -> None:
+        """The poll when neither the status nor the command changed: the full poll's rule
+        without a new status (the gap after the one before is zero). A non-zero command is
+        in effect while it was replaced at most ``window`` ago, so there is nothing to follow
+        once the newest non-zero one was replaced longer ago than that."""
+        arrived, stamp, followed, last_moving = seen[1], seen[2], seen[3], seen[4]
+        if math.isnan(followed) or last_moving < now - self.window:
             followed = now
-            kept = seen.copy()
-            kept[3] = now
-            discrete_state.set_value(self._seen, kept)
-        _, mode, good, bad, _ = context.get_discrete_state(self._status).value()
-        self._set_status(discrete_state, now, arrived, stamp, followed, mode, good, bad)
+            discrete_state.get_mutable_value(self._seen)[3] = now
+        self._set_status(discrete_state, now, arrived, stamp, followed)
 
-    def _set_status(self, discrete_state, now, arrived, stamp, followed, mode, good,
-                    bad) -> None:
+    def _set_status(self, discrete_state, now, arrived, stamp, followed,
+                    counts: tuple[float, float, float] | None = None) -> None:
+        """Writes the status's age and unexecuted time and, if given, its (robot_mode, good,
+        bad); the rest stays as it was."""
         age = max(now - arrived, now - stamp)
         # As of the newest status: a stream that stops is the stale rule's, not this one's.
         unexecuted = max(arrived - followed, 0.0) if math.isfinite(arrived) else 0.0
-        discrete_state.set_value(self._status, [age, mode, good, bad, unexecuted])
+        status = discrete_state.get_mutable_value(self._status)  # in place: every poll
+        status[0], status[4] = age, unexecuted
+        if counts is not None:
+            status[1], status[2], status[3] = counts
 
 
 def _decode_status(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, float,
