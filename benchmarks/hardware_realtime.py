@@ -11,7 +11,8 @@ after the other, each against a freshly started emulator, until ``--duration`` s
 drilled, and records every
 ``lcmt_ur_command`` as it arrives. Prints, as JSON: each trial's own report of its lag behind
 the wall clock at each 10 ms chunk (p50, p99, max; over the trials: the median p50, the worst
-p99 and max) and its overruns (chunks that took more than 1.5 times their simulated time), and
+p99 and max), its overruns (chunks that took more than 1.5 times their simulated time) and its
+CPU load (the share of a core its process took while it ran), and
 the commands' intervals on the wire within the trials (p50, p99, max, how many exceed 12 ms,
 each trial's first ten after its start-up check). With ``--beside-study`` a one-worker study
 runs in the same namespace the whole time, as a loaded PC would be. Nothing leaves the
@@ -118,7 +119,8 @@ def _inside(args: argparse.Namespace) -> dict:
         # Each trial's own figures: one disturbed trial shows as one, not as the run's worst.
         "per_trial": [{"lag_p99_ms": round(1e3 * s["lag_p99_s"], 2),
                        "max_lag_ms": round(1e3 * s["max_lag_s"], 2),
-                       "overruns": s["overruns"]} for s in summaries],
+                       "overruns": s["overruns"], "cpu_load": round(s["cpu_load"], 3)}
+                      for s in summaries],
         "commands": int(gaps.size + len(trials)),
         "command_interval_ms": {"p50": float(np.percentile(gaps, 50)),
                                 "p99": float(np.percentile(gaps, 99)),

@@ -96,6 +96,7 @@ def test_emulated_hardware_drills_the_hole_like_the_simulation(tmp_path):
     # It kept real time (the Simulator paced at rate 1), and says how well.
     assert hardware["realtime_rate"] == pytest.approx(1.0, abs=0.05)
     assert hardware["max_lag_s"] < 1.0
+    assert 0.0 < hardware["cpu_load"] < 2.0  # the share of a core the loop took
     # The hardware run saw no ground truth: its tip metrics are unknown, not made up.
     assert np.isnan(hardware["peak_thrust_N"]) and np.isnan(hardware["max_lateral_m"])
 

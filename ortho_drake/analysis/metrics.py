@@ -15,7 +15,8 @@ Per trial, from the logs of ``trial.simulate_trial`` (``trial_metrics``):
 ``depth_reached_m`` (the deepest cut), ``simulated_s`` and ``peak_handle_force_command_N``.
 With a real world (hardware) there is no ground truth: the tip's metrics are NaN and the depth
 reached is the measured one (``depth_measured``), and the summary adds how the run kept real
-time (``realtime_rate``, ``overruns``, ``lag_p50_s``, ``lag_p99_s``, ``max_lag_s``).
+time (``realtime_rate``, ``overruns``, ``lag_p50_s``, ``lag_p99_s``, ``max_lag_s``,
+``cpu_load``: ``builders/simulation.py``).
 
 Plots smooth force and velocity with a Savitzky-Golay filter of 1 s window (scipy), as the
 paper did.
@@ -72,7 +73,7 @@ def trial_summary(logs: dict[str, np.ndarray]) -> dict[str, float]:
                "simulated_s": float(logs["t"][-1]),
                "peak_handle_force_command_N": float(np.max(np.linalg.norm(logs["f_cmd_Th"],
                                                                            axis=1)))}
-    for name in ("realtime_rate", "overruns", "lag_p50_s", "lag_p99_s", "max_lag_s"):
+    for name in ("realtime_rate", "overruns", "lag_p50_s", "lag_p99_s", "max_lag_s", "cpu_load"):
         if name in logs:
             summary[name] = float(logs[name][0])
     return summary

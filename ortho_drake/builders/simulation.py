@@ -7,8 +7,11 @@ project's own noise is drawn from the seed when the Diagram is built, ``framewor
 then ``AdvanceTo``. With real devices (``hardware``) the run is paced at real time, and a
 ``realtime`` dict, if given, receives how well it kept up: ``realtime_rate`` (simulated over
 wall time), ``overruns`` (chunks that took more than 1.5 times their simulated time of wall
-time), and the run's lag behind the wall clock at the end of each chunk (10 ms):
-``lag_p50_s``, ``lag_p99_s`` and ``max_lag_s``.
+time), the run's lag behind the wall clock at the end of each chunk (10 ms):
+``lag_p50_s``, ``lag_p99_s`` and ``max_lag_s``, and ``cpu_load``, the CPU time of the run's
+process (all its threads) over the run's wall time: the share of a core the loop takes, the
+figure the lags depend on (a chunk late by half is a chunk whose work grew by half) and far
+steadier than they are from one run to the next on a shared machine.
 
 A run that must watch itself (a trial ends when its hole is finished; a browser's Stop button)
 gives a ``check``: the run advances in chunks of ``check_every`` s and calls it after each, in
@@ -66,6 +69,7 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
     end = math.inf if math.isinf(duration) else round(duration / GRID)
     k, overruns, lags = 0, 0, []
     wall0 = last = time.perf_counter()
+    cpu0 = time.process_time()
     while k < end:
         k = min(k + ticks, end)
         t_before = context.get_time()
@@ -80,7 +84,9 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
             break
     if realtime is not None:
         lags = np.array(lags or [0.0])
-        realtime.update(realtime_rate=context.get_time() / max(time.perf_counter() - wall0, 1e-9),
+        wall = max(time.perf_counter() - wall0, 1e-9)
+        realtime.update(realtime_rate=context.get_time() / wall,
                         overruns=float(overruns), lag_p50_s=float(np.percentile(lags, 50)),
-                        lag_p99_s=float(np.percentile(lags, 99)), max_lag_s=float(lags.max()))
+                        lag_p99_s=float(np.percentile(lags, 99)), max_lag_s=float(lags.max()),
+                        cpu_load=(time.process_time() - cpu0) / wall)
     return simulator
