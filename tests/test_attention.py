@@ -1,5 +1,8 @@
 """Fixation segmentation, attention level, allocation weight, simulated gaze (paper Sec. III.B)."""
 
+import os
+import time
+
 import numpy as np
 import pytest
 from sklearn.metrics import cohen_kappa_score
@@ -237,3 +240,97 @@ def test_a_fresh_fit_starts_from_the_two_means_partition_without_a_kmeans_fit(mo
     assert segmenter.refits >= 19 and not segmenter.single_cluster
     means = np.sort(segmenter.model.means_[:, 0])
     assert means[0] < 15.0 and 120.0 < means[1] < 240.0
+
+
+
+def _segmenter_classes(rows, background: bool, after_row=None,
+                       extra_polls: int = 50) -> list[tuple]:
+    """The FixationSegmenter alone, fed the logged ``gaze`` rows (30 Hz) each for 8 of its
+    polls (250 Hz): the distinct samples it puts out, in order; ``after_row(k, output)`` is
+    called after row k's polls. A background segmenter's worker is drained before the last
+    polls."""
+    from pydrake.systems.analysis import Simulator
+
+    from ortho_drake.systems.controller.attention import FixationSegmenter
+
+    s = load_scenario()
+    segmenter = FixationSegmenter(s.segmenter, s.seed, background=background)
+    sim = Simulator(segmenter)
+    context = sim.get_mutable_context()
+    period = 1.0 / s.segmenter.poll_rate
+    out = []
+
+    def poll(k, row):
+        segmenter.get_input_port().FixValue(context, row)
+        sim.AdvanceTo(k * period + 1e-9)  # the poll at k * period done
+        value = tuple(segmenter.get_output_port().Eval(context))
+        if not out or value != out[-1]:
+            out.append(value)
+        return value
+
+    for k, row in enumerate(rows):
+        for j in range(8 * k, 8 * k + 8):
+            value = poll(j, row)
+        if after_row is not None:
+            after_row(k, segmenter, value)
+    j = 8 * len(rows)
+    while background and segmenter.process.outstanding:  # the process's last pushes
+        time.sleep(0.001)
+        poll(j, rows[-1])
+        j += 1
+    # One sample out per poll: a background pipeline's backlog (its process starts while the
+    # unpaced simulation runs on) needs a poll for each.
+    drained = j
+    for j in range(drained, drained + extra_polls + (len(rows) if background else 0)):
+        poll(j, rows[-1])
+    if background:
+        segmenter.close()
+    return out[1:]  # (the initial placeholder left out)
+
+
+@pytest.fixture(scope="module")
+def gaze_rows():
+    """8 s of the simulated surgeon's gaze through the ray caster, a row per headset sample
+    (refits at every second from the first)."""
+    s = load_scenario(scenario_text="{protocol: {distraction_onset: time, "
+                                    "distraction_start: 3.0, distraction_duration: 3.0}}")
+    return run_gaze_only(s, 8.0)["gaze"]
+
+
+def test_a_background_segmenter_puts_out_the_same_classes_in_the_same_order(gaze_rows):
+    """A run paced at real time pushes each sample on the segmenter's worker thread (the
+    refit off the 1 kHz loop): the samples and classes that come out are those of the
+    segmenter that runs inside its poll, in the same order."""
+    inside = _segmenter_classes(gaze_rows, background=False)
+    assert len(inside) > 150 and {c[1] for c in inside} >= {FIXATION, SACCADE}
+    assert _segmenter_classes(gaze_rows, background=True) == inside
+
+
+def test_a_slow_push_does_not_hold_the_loop(gaze_rows):
+    """The pipeline's process stopped (SIGSTOP) for 0.4 s of polls, as a slow refit would hold
+    it: the polls go on, nothing sent after the stop comes out (the order is kept), and once it
+    goes on (SIGCONT) everything comes out as it would have. Run inside the poll, a slow push
+    holds the poll itself."""
+    import signal
+
+    inside = _segmenter_classes(gaze_rows, background=False)
+    k_stop = 60
+    held = float(gaze_rows[k_stop, 0])
+
+    seen = []
+
+    def stop_and_go(k, segmenter, output):
+        pid = segmenter.process.process.pid
+        if k == 0:
+            assert segmenter.process.connection.poll(30.0)  # the process is up: it answered
+        elif k == k_stop - 1:
+            time.sleep(0.2)  # it answers everything sent so far (0.1 ms a sample)
+            os.kill(pid, signal.SIGSTOP)
+        elif k == k_stop + 12:
+            seen.append(output)
+            os.kill(pid, signal.SIGCONT)  # (before any check: a stopped child never ends)
+
+    assert _segmenter_classes(gaze_rows, background=True, after_row=stop_and_go) == inside
+    # Nothing from the stop on was out after 0.4 s of polls: still a sample before it.
+    assert seen[0][0] < held and seen[0] in inside
+

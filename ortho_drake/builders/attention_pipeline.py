@@ -35,8 +35,9 @@ class AttentionPipeline(Diagram):
         builder = DiagramBuilder()
         caster = builder.AddNamedSystem("gaze_ray_caster", GazeRayCaster(
             scene, scenario.segmenter.poll_rate))
+        # A run paced at real time keeps the GMM's refit off the loop (attention.py).
         segmenter = builder.AddNamedSystem("fixation_segmenter", FixationSegmenter(
-            scenario.segmenter, scenario.seed))
+            scenario.segmenter, scenario.seed, background=scenario.hardware.any_real()))
         estimator = builder.AddNamedSystem("attention_estimator", AttentionEstimator(
             scenario.attention, scenario.segmenter))
         weight = builder.AddNamedSystem("allocation_weight", AllocationWeight(scenario.attention))

@@ -11,6 +11,15 @@ The segmenter's event filters (``fixation_filters.py``) give a sample's class on
 final, so ``classified`` carries samples a little after they came (at most
 ``FixationPipeline.delays``), sometimes several at once: the segmenter queues them and puts
 out one per poll, and since it polls faster than any headset samples the queue stays short.
+
+In a run paced at real time (``background``: real devices) the pipeline runs in a process of
+its own (``gaze/pipeline_process.py``): scikit-learn's refit takes 2-3 ms once a second (up to
+10 ms on a busy 2-core PC), a stall the 1 kHz loop would otherwise feel in full. A sample is
+waited for up to ``PUSH_WAIT`` at the poll that takes it in (a push without a refit is done by
+then, so its classes come out at the same poll as in simulation); a push that refits is
+collected at the first poll after it is done. The classes are the same, in the same order;
+only when they come out differs, by the refit's time. In simulation the pipeline runs inside
+the poll, deterministically.
 """
 
 from __future__ import annotations
@@ -26,13 +35,19 @@ from ortho_drake.framework.grid_event import declare_grid_update
 from ortho_drake.framework.ports import size
 from ortho_drake.framework.shared_state import SharedHandle
 from ortho_drake.gaze.fixation import INVALID, AttentionLevel, FixationPipeline
+from ortho_drake.gaze.pipeline_process import PipelineProcess
 from ortho_drake.gaze.scene import is_surgery
+
+# How long (s) a background push is waited for at the poll that takes its sample in: a push
+# without a refit takes 0.05-0.1 ms, a refit 2-10 ms.
+PUSH_WAIT = 0.0005
 
 
 class _Queued:
-    """The pipeline and the samples it has finished that are not out yet."""
+    """The pipeline (a ``FixationPipeline``, or a ``PipelineProcess`` for a background one) and
+    the samples finished that are not out yet."""
 
-    def __init__(self, pipeline: FixationPipeline):
+    def __init__(self, pipeline: FixationPipeline | PipelineProcess):
         self.pipeline = pipeline
         self.queue: collections.deque = collections.deque()
         self.last_in = -np.inf  # timestamp of the last gaze sample taken in
@@ -41,12 +56,15 @@ class _Queued:
 class FixationSegmenter(LeafSystem):
     """Input ``gaze`` (9, from GazeRayCaster). Output ``classified`` (4): [timestamp, class
     (0 fixation, 1 saccade, -1 invalid), label, valid] of the last sample whose class is final
-    (valid is 1 for samples gap fill-in filled)."""
+    (valid is 1 for samples gap fill-in filled). With ``background`` the pipeline runs in a
+    process of its own (the module docstring), started when the run initializes."""
 
-    def __init__(self, config: SegmenterConfig, seed: int = 0):
+    def __init__(self, config: SegmenterConfig, seed: int = 0, background: bool = False):
         super().__init__()
         self.config = config
         self.seed = seed
+        self.background = background
+        self.process: PipelineProcess | None = None  # the background pipeline's, once started
         self._gaze = self.DeclareVectorInputPort("gaze", size("attention.gaze"))
         self._algo = self.DeclareAbstractState(AbstractValue.Make(SharedHandle()))
         self._out = self.DeclareDiscreteState(np.array([-np.inf, INVALID, -1.0, 0.0]))
@@ -55,16 +73,31 @@ class FixationSegmenter(LeafSystem):
         self.DeclareStateOutputPort("classified", self._out)
 
     def _reset(self, context, state):
-        state.get_mutable_abstract_state(self._algo).set_value(
-            SharedHandle(_Queued(FixationPipeline(self.config, self.seed))))
+        if self.background:
+            self.close()  # a run initialized again starts a fresh pipeline
+            self.process = PipelineProcess(self.config, self.seed)
+        pipeline = self.process or FixationPipeline(self.config, self.seed)
+        state.get_mutable_abstract_state(self._algo).set_value(SharedHandle(_Queued(pipeline)))
+
+    def close(self) -> None:
+        """Ends the background pipeline's process, if there is one."""
+        if self.process is not None:
+            self.process.close()
+            self.process = None
 
     def _poll(self, context, discrete_state):
         gaze = self._gaze.Eval(context)
         algo = context.get_abstract_state(self._algo).get_value().obj
         if gaze[0] > algo.last_in:
             algo.last_in = float(gaze[0])
-            algo.queue.extend(algo.pipeline.push(float(gaze[0]), gaze[6:9], gaze[1] > 0.5,
-                                                 int(gaze[2])))
+            sample = (float(gaze[0]), gaze[6:9].copy(), bool(gaze[1] > 0.5), int(gaze[2]))
+            if self.process is None:
+                algo.queue.extend(algo.pipeline.push(*sample))
+            else:
+                algo.pipeline.push(*sample)
+                algo.queue.extend(algo.pipeline.finished(PUSH_WAIT))
+        elif self.process is not None:
+            algo.queue.extend(algo.pipeline.finished())
         if algo.queue:
             s = algo.queue.popleft()
             discrete_state.set_value(self._out, np.array([s.t, s.cls, s.label, float(s.valid)]))
