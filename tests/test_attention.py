@@ -278,8 +278,8 @@ def _segmenter_classes(rows, background: bool, after_row=None,
         time.sleep(0.001)
         poll(j, rows[-1])
         j += 1
-    # One sample out per poll: a background pipeline's backlog (its process starts while the
-    # unpaced simulation runs on) needs a poll for each.
+    # One sample out per poll: a background pipeline's backlog (pushes not done within
+    # PUSH_WAIT come out later, in a burst) needs a poll for each.
     drained = j
     for j in range(drained, drained + extra_polls + (len(rows) if background else 0)):
         poll(j, rows[-1])
@@ -321,9 +321,7 @@ def test_a_slow_push_does_not_hold_the_loop(gaze_rows):
 
     def stop_and_go(k, segmenter, output):
         pid = segmenter.process.process.pid
-        if k == 0:
-            assert segmenter.process.connection.poll(30.0)  # the process is up: it answered
-        elif k == k_stop - 1:
+        if k == k_stop - 1:
             time.sleep(0.2)  # it answers everything sent so far (0.1 ms a sample)
             os.kill(pid, signal.SIGSTOP)
         elif k == k_stop + 12:

@@ -11,8 +11,8 @@ system's to schedule beside the loop.
 ``PipelineProcess.push`` sends a sample and returns at once; ``finished`` hands back, in order,
 the classified samples of the pushes that are done (each push's list, as
 ``FixationPipeline.push`` returns it). The process is started with ``spawn`` (a fork of a
-process with Drake's and LCM's threads is not safe) and ends when it is closed or its parent
-goes.
+process with Drake's and LCM's threads is not safe) and waited for until its pipeline is made;
+it ends when it is closed or its parent goes.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from ortho_drake.gaze.fixation import FixationPipeline
 # The pipeline process's niceness above its parent's: when both want a core, the loop gets
 # about nine tenths of it (Linux's CFS weights, nice 0 against nice 10).
 NICENESS = 10
+STARTUP_TIMEOUT = 60.0  # s
 
 
 def _serve(connection, config: SegmenterConfig, seed: int) -> None:
@@ -33,6 +34,7 @@ def _serve(connection, config: SegmenterConfig, seed: int) -> None:
     sends back each push's list; ends on ``None`` or when the parent's end closes."""
     os.nice(NICENESS)
     pipeline = FixationPipeline(config, seed)
+    connection.send("ready")
     while True:
         try:
             sample = connection.recv()
@@ -54,6 +56,16 @@ class PipelineProcess:
         self.process.start()
         theirs.close()
         self.outstanding = 0  # pushes sent whose list has not come back
+        # Its start (an interpreter importing numpy and scikit-learn, a second of CPU) is
+        # waited for here, before the run: beside a starting run it jolted the first commands.
+        try:
+            ready = self.connection.poll(STARTUP_TIMEOUT) and self.connection.recv() == "ready"
+        except EOFError:  # it ended while starting (it printed why)
+            ready = False
+        if not ready:
+            self.close()
+            raise RuntimeError(f"the fixation pipeline's process did not start within "
+                               f"{STARTUP_TIMEOUT} s")
 
     def push(self, t: float, direction, valid: bool, label: int = -1) -> None:
         """Sends a sample (``FixationPipeline.push``'s arguments); returns at once."""
