@@ -119,7 +119,10 @@ def _inside(args: argparse.Namespace) -> dict:
         # Each trial's own figures: one disturbed trial shows as one, not as the run's worst.
         "per_trial": [{"lag_p99_ms": round(1e3 * s["lag_p99_s"], 2),
                        "max_lag_ms": round(1e3 * s["max_lag_s"], 2),
-                       "overruns": s["overruns"], "cpu_load": round(s["cpu_load"], 3)}
+                       "overruns": s["overruns"], "cpu_load": round(s["cpu_load"], 3),
+                       # NaN: the hole was not finished (a latched safe state stops the arm,
+                       # and a loop with the arm stopped is not the one to measure).
+                       "completion_time_s": s["completion_time_s"]}
                       for s in summaries],
         "commands": int(gaps.size + len(trials)),
         "command_interval_ms": {"p50": float(np.percentile(gaps, 50)),

@@ -23,6 +23,10 @@ EXPORTS = {
     "fixation_filters": (
         "Sample", "GapFill", "MovingMedian", "MergeAndDiscard",
     ),
+    # A fixation pipeline in a process of its own, for a run paced at real time
+    "pipeline_process": (
+        "PipelineProcess",
+    ),
     # How a simulated participant looks
     "gaze_behavior": (
         "perturb", "GazeBehavior",

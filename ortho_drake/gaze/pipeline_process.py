@@ -12,7 +12,7 @@ system's to schedule beside the loop.
 the classified samples of the pushes that are done (each push's list, as
 ``FixationPipeline.push`` returns it). The process is started with ``spawn`` (a fork of a
 process with Drake's and LCM's threads is not safe) and waited for until its pipeline is made;
-it ends when it is closed or its parent goes.
+``reset`` starts a fresh pipeline in it; it ends when it is closed or its parent goes.
 """
 
 from __future__ import annotations
@@ -27,14 +27,16 @@ from ortho_drake.gaze.fixation import FixationPipeline
 # about nine tenths of it (Linux's CFS weights, nice 0 against nice 10).
 NICENESS = 10
 STARTUP_TIMEOUT = 60.0  # s
+READY, RESET = "ready", "reset"
 
 
 def _serve(connection, config: SegmenterConfig, seed: int) -> None:
     """The process: pushes every sample it receives through its pipeline, in order, and
-    sends back each push's list; ends on ``None`` or when the parent's end closes."""
+    sends back each push's list; on ``RESET`` starts a fresh pipeline and says ``READY``; ends
+    on ``None`` or when the parent's end closes."""
     os.nice(NICENESS)
     pipeline = FixationPipeline(config, seed)
-    connection.send("ready")
+    connection.send(READY)
     while True:
         try:
             sample = connection.recv()
@@ -42,6 +44,10 @@ def _serve(connection, config: SegmenterConfig, seed: int) -> None:
             return
         if sample is None:
             return
+        if sample == RESET:
+            pipeline = FixationPipeline(config, seed)
+            connection.send(READY)
+            continue
         connection.send(pipeline.push(*sample))
 
 
@@ -56,16 +62,30 @@ class PipelineProcess:
         self.process.start()
         theirs.close()
         self.outstanding = 0  # pushes sent whose list has not come back
-        # Its start (an interpreter importing numpy and scikit-learn, a second of CPU) is
-        # waited for here, before the run: beside a starting run it jolted the first commands.
+        # Its start (an interpreter importing numpy and scikit-learn, a second or two of CPU)
+        # is waited for here, when the Diagram is built: beside a starting run it jolted the
+        # first commands, and inside the run's initialization it aged the first statuses past
+        # the safety supervisor's limits.
+        self._wait_ready("did not start")
+
+    def _wait_ready(self, what: str) -> None:
+        """Waits for ``READY``; results of pushes sent before are dropped."""
         try:
-            ready = self.connection.poll(STARTUP_TIMEOUT) and self.connection.recv() == "ready"
-        except EOFError:  # it ended while starting (it printed why)
-            ready = False
-        if not ready:
-            self.close()
-            raise RuntimeError(f"the fixation pipeline's process did not start within "
-                               f"{STARTUP_TIMEOUT} s")
+            while self.connection.poll(STARTUP_TIMEOUT):
+                if self.connection.recv() == READY:
+                    self.outstanding = 0
+                    return
+        except EOFError:  # it ended (it printed why)
+            pass
+        self.close()
+        raise RuntimeError(f"the fixation pipeline's process {what} within {STARTUP_TIMEOUT} s "
+                           f"(exit code {self.process.exitcode})")
+
+    def reset(self) -> None:
+        """A fresh pipeline in the same process (a run initialized again); what was sent
+        before is dropped."""
+        self.connection.send(RESET)
+        self._wait_ready("did not start a fresh pipeline")
 
     def push(self, t: float, direction, valid: bool, label: int = -1) -> None:
         """Sends a sample (``FixationPipeline.push``'s arguments); returns at once."""

@@ -57,14 +57,14 @@ class FixationSegmenter(LeafSystem):
     """Input ``gaze`` (9, from GazeRayCaster). Output ``classified`` (4): [timestamp, class
     (0 fixation, 1 saccade, -1 invalid), label, valid] of the last sample whose class is final
     (valid is 1 for samples gap fill-in filled). With ``background`` the pipeline runs in a
-    process of its own (the module docstring), started when the run initializes."""
+    process of its own (the module docstring), started here (the Diagram's build) and given
+    a fresh pipeline when a run initializes."""
 
     def __init__(self, config: SegmenterConfig, seed: int = 0, background: bool = False):
         super().__init__()
         self.config = config
         self.seed = seed
-        self.background = background
-        self.process: PipelineProcess | None = None  # the background pipeline's, once started
+        self.process = PipelineProcess(config, seed) if background else None
         self._gaze = self.DeclareVectorInputPort("gaze", size("attention.gaze"))
         self._algo = self.DeclareAbstractState(AbstractValue.Make(SharedHandle()))
         self._out = self.DeclareDiscreteState(np.array([-np.inf, INVALID, -1.0, 0.0]))
@@ -73,9 +73,8 @@ class FixationSegmenter(LeafSystem):
         self.DeclareStateOutputPort("classified", self._out)
 
     def _reset(self, context, state):
-        if self.background:
-            self.close()  # a run initialized again starts a fresh pipeline
-            self.process = PipelineProcess(self.config, self.seed)
+        if self.process is not None:
+            self.process.reset()
         pipeline = self.process or FixationPipeline(self.config, self.seed)
         state.get_mutable_abstract_state(self._algo).set_value(SharedHandle(_Queued(pipeline)))
 
@@ -83,7 +82,6 @@ class FixationSegmenter(LeafSystem):
         """Ends the background pipeline's process, if there is one."""
         if self.process is not None:
             self.process.close()
-            self.process = None
 
     def _poll(self, context, discrete_state):
         gaze = self._gaze.Eval(context)
