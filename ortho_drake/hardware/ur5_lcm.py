@@ -86,10 +86,11 @@ def follows(target_qd: np.ndarray, previous_qd: np.ndarray, commands: np.ndarray
     return after < before - ACK_FLOOR
 
 
-def _nothing_to_follow(followed: float, in_effect: np.ndarray) -> bool:
+def _nothing_to_follow(followed: float, last_moving: float, in_effect_since: float) -> bool:
     """Whether the "not following" clock restarts whatever the arm does: it never started, or
-    every command in effect is within ``ACK_FLOOR`` of standing still."""
-    return math.isnan(followed) or np.max(np.abs(in_effect)) <= ACK_FLOOR
+    every command in effect (replaced at ``in_effect_since`` or later) is within ``ACK_FLOOR``
+    of standing still, i.e. the newest moving one was replaced (``last_moving``) before."""
+    return math.isnan(followed) or last_moving < in_effect_since
 
 
 class Ur5StatusReceiver(LeafSystem):
@@ -164,12 +165,12 @@ class Ur5StatusReceiver(LeafSystem):
                 previous_qd, target_qd = target_qd, executing
                 discrete_state.set_value(self._q, q)
                 discrete_state.set_value(self._v, v)
-        in_effect = commands[replaced >= now - self.window - gap]
-        if _nothing_to_follow(followed, in_effect) or (
-                fresh and follows(target_qd, previous_qd, in_effect)):
-            followed = now  # nothing to follow, or the arm follows
         moving = np.max(np.abs(commands), axis=1) > ACK_FLOOR
         last_moving = float(np.max(replaced[moving])) if moving.any() else -math.inf
+        since = now - self.window - gap
+        if _nothing_to_follow(followed, last_moving, since) or (
+                fresh and follows(target_qd, previous_qd, commands[replaced >= since])):
+            followed = now  # nothing to follow, or the arm follows
         discrete_state.set_value(self._seen, np.concatenate(
             ([serial, arrived, stamp, followed, last_moving], target_qd, previous_qd)))
         discrete_state.set_value(self._recent, np.concatenate((commands.ravel(), replaced)))
@@ -177,11 +178,9 @@ class Ur5StatusReceiver(LeafSystem):
 
     def _keep_time(self, context, discrete_state, now, seen) -> None:
         """The poll when neither the status nor the command changed: the full poll's rule
-        without a new status (the gap after the one before is zero). A non-zero command is
-        in effect while it was replaced at most ``window`` ago, so there is nothing to follow
-        once the newest non-zero one was replaced longer ago than that."""
+        without a new status (the gap after the one before is zero)."""
         arrived, stamp, followed, last_moving = seen[1], seen[2], seen[3], seen[4]
-        if math.isnan(followed) or last_moving < now - self.window:
+        if _nothing_to_follow(followed, last_moving, now - self.window):
             followed = now
             discrete_state.get_mutable_value(self._seen)[3] = now
         self._set_status(discrete_state, now, arrived, stamp, followed)
