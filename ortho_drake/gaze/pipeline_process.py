@@ -100,24 +100,15 @@ class PipelineProcess:
             try:
                 out.extend(self.connection.recv())
             except EOFError:
-                raise RuntimeError(f"the fixation pipeline's process ended (exit code "
-                                   f"{self.process.exitcode})") from None
+                raise self._ended() from None
             self.outstanding -= 1
         if self.outstanding and not self.process.is_alive():
-            raise RuntimeError(f"the fixation pipeline's process ended (exit code "
-                               f"{self.process.exitcode})")
+            raise self._ended()
         return out
 
-    def wait(self, timeout: float = 10.0) -> list:
-        """``finished`` once every push sent is done (each waited for up to ``timeout``)."""
-        out = []
-        while self.outstanding:
-            before = self.outstanding
-            out.extend(self.finished(timeout))
-            if self.outstanding == before:
-                raise TimeoutError(f"the fixation pipeline's process did not answer within "
-                                   f"{timeout} s")
-        return out
+    def _ended(self) -> RuntimeError:
+        return RuntimeError(f"the fixation pipeline's process ended (exit code "
+                            f"{self.process.exitcode})")
 
     def close(self) -> None:
         """Ends the process."""
