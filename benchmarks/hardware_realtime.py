@@ -1,14 +1,18 @@
 """How a hardware trial keeps real time against the emulated kit, measured.
 
     python -m benchmarks.hardware_realtime [--duration 600] [--beside-study] [--json FILE]
-                                           [--setting robot]
+                                           [--setting robot] [--headset]
+                                           [--realtime-priority 0]
 
 Runs, inside a private network namespace it makes (``unshare -n``; root, as CI has), the
 emulator (``ortho-drake emulate``: drake-ur-driver's rules, the Net F/T box) and hardware-mode
 trials (``ortho-drake simulate``, the ``--setting``, robot by default: the whole 30 mm hole,
-about a minute each; ``shared`` adds the simulated surgeon's eyes and the gaze pipeline) one
-after the other, each against a freshly started emulator, until ``--duration`` s have been
-drilled, and records every
+about a minute each; ``shared`` adds the simulated surgeon's eyes and the gaze pipeline; with
+``--headset`` the eyes are served by the HoloLens 2 stand-in, ``ortho-drake emulate-headset``,
+in a process of its own, as the kit's headset is a device of its own, and the trial reads them
+over hl2ss) one after the other, each against a freshly started emulator, until ``--duration``
+s have been drilled, with ``hardware.realtime_priority`` set to ``--realtime-priority`` (0: the
+ordinary scheduler; the benchmark runs as root, so any priority is granted), and records every
 ``lcmt_ur_command`` as it arrives. Prints, as JSON: each trial's own report of its lag behind
 the wall clock at each 10 ms chunk (p50, p99, max; over the trials: the median p50, the worst
 p99 and max), its overruns (chunks that took more than 1.5 times their simulated time) and its
@@ -37,9 +41,11 @@ import numpy as np
 URL = "udpm://239.255.76.67:7667?ttl=0"
 
 
-def _scenario(setting: str) -> str:
+def _scenario(setting: str, headset: bool, priority: int) -> str:
+    gaze = ", gaze: !Hl2ssGazeDriver {host: 127.0.0.1}" if headset else ""
     return (f"{{setting: {setting}, hardware: {{ur5: !LcmUr5Driver {{lcm_url: '{URL}'}}, ft: "
-            "!NetFtDriver {address: 127.0.0.1, port: 49152}}}")
+            f"!NetFtDriver {{address: 127.0.0.1, port: 49152}}{gaze}, "
+            f"realtime_priority: {priority}}}}}")
 
 
 def _listen(times: list[float], stop: threading.Event) -> None:
@@ -55,7 +61,7 @@ def _inside(args: argparse.Namespace) -> dict:
     """The measurement, once inside the namespace."""
     subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
     subprocess.run(["ip", "route", "add", "224.0.0.0/4", "dev", "lo"], check=True)
-    text = _scenario(args.setting)
+    text = _scenario(args.setting, args.headset, args.realtime_priority)
     cli = [sys.executable, "-m", "ortho_drake.cli"]
     out = Path(tempfile.mkdtemp(prefix="hardware_realtime_"))
     emulator = None
@@ -64,6 +70,18 @@ def _inside(args: argparse.Namespace) -> dict:
         study = subprocess.Popen([*cli, "study", "-n", "30", "--workers", "1", "--quiet",
                                   "--out", str(out / "study")],
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    headset = None
+    if args.headset:
+        # The simulated participant's eyes for as long as a trial lasts, served in a loop.
+        log = open(out / "headset.log", "w")
+        headset = subprocess.Popen([*cli, "emulate-headset", "--simulated-eyes", "100",
+                                    "--scenario_text", text], stdout=log, stderr=log)
+        deadline = time.monotonic() + 600
+        while "in a loop" not in (out / "headset.log").read_text():
+            if headset.poll() is not None or time.monotonic() > deadline:
+                raise SystemExit("the headset stand-in did not start:\n"
+                                 + (out / "headset.log").read_text())
+            time.sleep(0.5)
     times, stop = [], threading.Event()
     listener = threading.Thread(target=_listen, args=(times, stop), daemon=True)
     listener.start()
@@ -89,7 +107,7 @@ def _inside(args: argparse.Namespace) -> dict:
             drilled += summary["simulated_s"]
     finally:
         stop.set()
-        for process in (emulator, study):
+        for process in (emulator, study, headset):
             if process is not None:
                 process.terminate()
                 process.wait(timeout=30)
@@ -110,7 +128,8 @@ def _inside(args: argparse.Namespace) -> dict:
                     "python": platform.python_version()},
         "date": time.strftime("%Y-%m-%d %H:%M"),
         "setting": args.setting, "drilled_s": drilled, "trials": len(trials),
-        "beside_study": args.beside_study,
+        "beside_study": args.beside_study, "headset": args.headset,
+        "realtime_priority": args.realtime_priority,
         "lag_ms": {"p50": 1e3 * float(np.median([s["lag_p50_s"] for s in summaries])),
                    "p99": 1e3 * max(s["lag_p99_s"] for s in summaries),
                    "max": 1e3 * max(s["max_lag_s"] for s in summaries)},
@@ -142,12 +161,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     parser.add_argument("--setting", choices=("robot", "shared"), default="robot",
                         help="the trials' setting (robot)")
+    parser.add_argument("--headset", action="store_true",
+                        help="shared: the eyes from the HoloLens 2 stand-in over hl2ss")
+    parser.add_argument("--realtime-priority", type=int, default=0,
+                        help="hardware.realtime_priority of the trials (0: off)")
     parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.headset and args.setting != "shared":
+        parser.error("--headset: the headset's eyes are used in --setting shared only")
     if not args.inside:
         command = ["unshare", "-n", sys.executable, "-m", "benchmarks.hardware_realtime",
                    "--inside", "--duration", str(args.duration), "--setting", args.setting]
         command += ["--beside-study"] if args.beside_study else []
+        command += ["--headset"] if args.headset else []
+        command += ["--realtime-priority", str(args.realtime_priority)]
         command += ["--json", str(args.json)] if args.json else []
         return subprocess.run(command).returncode
     figures = _inside(args)

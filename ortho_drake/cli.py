@@ -63,6 +63,7 @@ class UsageError(ValueError):
 def _user_errors() -> tuple[type[BaseException], ...]:
     """The exceptions that are the user's mistakes, not the program's."""
     from ortho_drake.config.resources import MissingFileError
+    from ortho_drake.framework.realtime_scheduling import RealtimePriorityError
     from ortho_drake.hardware.hl2ss_si import HandNotTrackedError
     from ortho_drake.hardware.omega_sdk import HardwareUnavailableError
     from ortho_drake.hardware.raw_lcm import LcmUnavailableError
@@ -76,7 +77,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
     return (ScenarioError, GazeCsvError, StudyError, UnreachablePlanError, MissingFileError,
             UsageError, HardwareUnavailableError, ResultsError, SchedulerError, HardwareError,
-            LcmUnavailableError, RegistrationError, HandNotTrackedError)
+            LcmUnavailableError, RegistrationError, HandNotTrackedError, RealtimePriorityError)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -3,16 +3,19 @@
 ``config.scenario.validate`` checks each field and the rules between fields; this checks what
 needs more than the scenario: the fiducials' registration (they must determine a rigid
 transform), the CT (it loads, and the plan stays in its bone: ``patient/plan_check.py``), a
-far-cortex fault's depth against the bone's entry cortex, and the gaze recording (it parses,
-and its time range covers the run). The command line and the study, sweep and campaign entry
-points call it once per scenario; a script that builds a trial from its own scenario calls it
-too, to get these errors as a ``ScenarioError`` naming the field.
+far-cortex fault's depth against the bone's entry cortex, the gaze recording (it parses, and its
+time range covers the run), and, for a run with real devices, that the operating system gives
+the loop the real-time priority the scenario asks for (refused here, before the arm is sent
+anything, rather than when the run starts). The command line and the study, sweep and campaign
+entry points call it once per scenario; a script that builds a trial from its own scenario
+calls it too, to get these errors as a ``ScenarioError`` naming the field.
 """
 
 from __future__ import annotations
 
 from ortho_drake.builders.faults import entry_cortex
 from ortho_drake.config.scenario import Scenario, ScenarioError, check_depth_in_bone
+from ortho_drake.framework.realtime_scheduling import RealtimePriorityError, realtime_priority
 from ortho_drake.patient.patient import PatientError, bone_layers
 from ortho_drake.patient.registration import RegistrationError, register_fiducials
 from ortho_drake.systems.station.gaze_replay import GazeCsvError, load_gaze_csv
@@ -47,4 +50,10 @@ def preflight(s: Scenario) -> Scenario:
             load_gaze_csv(s.gaze_replay)
         except GazeCsvError as e:
             raise ScenarioError(f"gaze_replay = {s.gaze_replay!r}: {e}") from None
+    if s.hardware.any_real():
+        try:
+            with realtime_priority(s.hardware.realtime_priority):
+                pass
+        except RealtimePriorityError as e:
+            raise ScenarioError(str(e)) from None
     return s

@@ -34,6 +34,7 @@ from pydrake.systems.framework import Context, Diagram
 
 from ortho_drake.config.scenario import Scenario
 from ortho_drake.framework.ports import GRID
+from ortho_drake.framework.realtime_scheduling import realtime_priority
 
 
 def simulate(diagram: Diagram, scenario: Scenario, duration: float,
@@ -49,10 +50,23 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
     context holds the logs)."""
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
+    priority = 0
     if scenario.hardware.any_real():
         simulator.set_target_realtime_rate(1.0)  # real devices: the loop runs at their time
+        priority = scenario.hardware.realtime_priority
+    with realtime_priority(priority):
+        _run(simulator, scenario, duration, check, progress, check_every, progress_every,
+             realtime, before_start)
+    return simulator
+
+
+def _run(simulator: Simulator, scenario: Scenario, duration: float,
+         check: Callable[[Context], bool] | None, progress: Callable[[float], None] | None,
+         check_every: float, progress_every: float, realtime: dict | None,
+         before_start: Callable[[], None] | None) -> None:
+    """``simulate``'s run, from the context's sampling to the end."""
     context = simulator.get_mutable_context()
-    diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+    simulator.get_system().SetRandomContext(context, RandomGenerator(scenario.seed))
     if before_start is not None:  # last thing before the run's clock starts
         before_start()
     simulator.Initialize()
@@ -62,7 +76,7 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
         simulator.ResetStatistics()
     if check is None and progress is None and realtime is None:
         simulator.AdvanceTo(duration)
-        return simulator
+        return
     chunk = check_every if check is not None or realtime is not None else progress_every
     ticks = max(round(chunk / GRID), 1)
     report = max(round(progress_every / GRID), 1)
@@ -89,4 +103,3 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
                         overruns=float(overruns), lag_p50_s=float(np.percentile(lags, 50)),
                         lag_p99_s=float(np.percentile(lags, 99)), max_lag_s=float(lags.max()),
                         cpu_load=(time.process_time() - cpu0) / wall)
-    return simulator

@@ -773,6 +773,10 @@ class HardwareConfig:
     gaze: SimGaze | LcmGazeDriver | Hl2ssGazeDriver = dc.field(default_factory=SimGaze)
     omega: SimOmega | OmegaSdkDriver = dc.field(default_factory=SimOmega)
     operator: OperatorConfig = dc.field(default_factory=OperatorConfig)
+    # The SCHED_FIFO priority of the loop's thread in a run paced at real time (1-99; 0: the
+    # ordinary scheduler). Needs CAP_SYS_NICE or an rtprio limit (framework/realtime_scheduling.py):
+    # without it the run refuses to start.
+    realtime_priority: int = _num(0, "SCHED_FIFO priority", lo=0, hi=99)
 
     def any_real(self) -> bool:
         """Whether any device is real (then the run is paced at real time and watched)."""
@@ -877,8 +881,8 @@ def _validate_fields(obj: Any, prefix: str) -> None:
                         f"{path} = {value!r}: must have {f.metadata['n']} elements")
                 for i, v in enumerate(value):
                     _check_bound(f"{path}[{i}]", float(v), f.metadata)
-            else:
-                _check_bound(path, float(value), f.metadata)
+            else:  # an int field's value is shown as the int it is
+                _check_bound(path, value if isinstance(value, int) else float(value), f.metadata)
 
 
 MM_LIKE = 3.0  # m: farther from a scanner's or the robot's origin than any patient lies

@@ -1,5 +1,5 @@
 """What the systems are built with: events on the 1 ms grid, algorithm handles in a context, noise
-from the seed."""
+from the seed, the real-time priority of a loop paced at real time."""
 
 from ortho_drake.framework.exports import lazy_exports
 
@@ -20,6 +20,10 @@ EXPORTS = {
     # The port contract
     "ports": (
         "Port", "size",
+    ),
+    # Real-time scheduling (SCHED_FIFO) for the thread of a loop paced at real time
+    "realtime_scheduling": (
+        "realtime_priority", "ordinary_policy", "RealtimePriorityError",
     ),
     # A handle for a Python algorithm object kept in a Drake context's abstract state
     "shared_state": (

@@ -21,6 +21,7 @@ import multiprocessing
 import os
 
 from ortho_drake.config.scenario import SegmenterConfig
+from ortho_drake.framework.realtime_scheduling import ordinary_policy
 from ortho_drake.gaze.fixation import FixationPipeline
 
 # The pipeline process's niceness above its parent's: when both want a core, the loop gets
@@ -34,6 +35,7 @@ def _serve(connection, config: SegmenterConfig, seed: int) -> None:
     """The process: pushes every sample it receives through its pipeline, in order, and
     sends back each push's list; on ``RESET`` starts a fresh pipeline and says ``READY``; ends
     on ``None`` or when the parent's end closes."""
+    ordinary_policy()  # spawned by a loop under SCHED_FIFO it would be ahead of the loop
     os.nice(NICENESS)
     pipeline = FixationPipeline(config, seed)
     connection.send(READY)
