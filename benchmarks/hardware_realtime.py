@@ -15,12 +15,14 @@ s have been drilled, with ``hardware.realtime_priority`` set to ``--realtime-pri
 ordinary scheduler; the benchmark runs as root, so any priority is granted), and records every
 ``lcmt_ur_command`` as it arrives. Prints, as JSON: each trial's own report of its lag behind
 the wall clock at each 10 ms chunk (p50, p99, max; over the trials: the median p50, the worst
-p99 and max), its overruns (chunks that took more than 1.5 times their simulated time) and its
-CPU load (the share of a core its process took while it ran), and
-the commands' intervals on the wire within the trials (p50, p99, max, how many exceed 12 ms,
-each trial's first ten after its start-up check). With ``--beside-study`` a one-worker study
-runs in the same namespace the whole time, as a loaded PC would be. Nothing leaves the
-namespace (LCM ``ttl=0`` on its own loopback).
+p99 and max), its overruns (chunks that took more than 1.5 times their simulated time), its
+CPU load (the share of a core its process took while it ran) and the steal time while it ran
+(the share of the machine's cores a hypervisor gave other guests), and
+the intervals between the commands the trials published, from their ``utime`` (p50, p99, max,
+how many exceed 12 ms, each trial's first ten after its start-up check), and between their
+arrivals at the benchmark's own listener (an ordinary process: its delays are in these).
+With ``--beside-study`` a one-worker study runs in the same namespace the whole time, as a
+loaded PC would be. Nothing leaves the namespace (LCM ``ttl=0`` on its own loopback).
 """
 
 from __future__ import annotations
@@ -48,13 +50,28 @@ def _scenario(setting: str, headset: bool, priority: int) -> str:
             f"realtime_priority: {priority}}}}}")
 
 
-def _listen(times: list[float], stop: threading.Event) -> None:
+def _listen(times: list[tuple[float, float]], stop: threading.Event) -> None:
+    """Records each command's arrival here and its ``utime`` (s: when the trial published it,
+    on its wall clock): this listener is an ordinary process, whose own delays are in the
+    arrival times but not in the utimes."""
     import lcm
 
+    from ortho_drake.hardware.lcmtypes.drake_ur_driver import lcmt_ur_command
+
+    def heard(channel: str, data: bytes) -> None:
+        times.append((time.time(), lcmt_ur_command.decode(data).utime * 1e-6))
+
     link = lcm.LCM(URL)
-    link.subscribe("UR_ROBOT_COMMAND", lambda channel, data: times.append(time.time()))
+    link.subscribe("UR_ROBOT_COMMAND", heard)
     while not stop.is_set():
         link.handle_timeout(50)
+
+
+def _steal_jiffies() -> int:
+    """The machine's CPU time taken by its hypervisor for other guests so far (``/proc/stat``'s
+    steal column, in jiffies): on a VM the part of the lags no code here can remove."""
+    with open("/proc/stat") as f:
+        return int(f.readline().split()[8])
 
 
 def _inside(args: argparse.Namespace) -> dict:
@@ -97,12 +114,15 @@ def _inside(args: argparse.Namespace) -> dict:
                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             time.sleep(3.0)  # the emulator's world is built
             folder = out / f"hw{len(trials)}"
-            start = time.time()
+            start, steal0 = time.time(), _steal_jiffies()
             trial = subprocess.run([*cli, "simulate", "--quiet", "--scenario_text", text,
                                     "--out", str(folder)], capture_output=True, text=True)
             if trial.returncode != 0:
                 raise SystemExit(f"hardware trial {len(trials)} failed:\n{trial.stderr}")
             summary = json.loads((folder / "summary.json").read_text())
+            # The share of the machine's cores the hypervisor took while the trial ran.
+            summary["steal"] = ((_steal_jiffies() - steal0) / os.sysconf("SC_CLK_TCK")
+                                / ((time.time() - start) * os.cpu_count()))
             trials.append((start, time.time(), summary))
             drilled += summary["simulated_s"]
     finally:
@@ -111,17 +131,18 @@ def _inside(args: argparse.Namespace) -> dict:
             if process is not None:
                 process.terminate()
                 process.wait(timeout=30)
-    arrivals = np.array(times)
-    gaps, first_tens = [], []
+    heard = np.array(times).reshape(-1, 2)
+    gaps, arrival_gaps, first_tens = [], [], []
     for start, end, _ in trials:
-        mine = arrivals[(arrivals >= start) & (arrivals <= end)]
-        intervals = np.diff(mine) * 1e3
+        mine = heard[(heard[:, 0] >= start) & (heard[:, 0] <= end)]
+        intervals = np.diff(mine[:, 1]) * 1e3
         # The start-up check's probe comes first: the run begins after the largest gap of
         # its first few hundred commands (the check ends, the run's Initialize).
         first = int(np.argmax(intervals[:300])) + 1
         gaps.append(intervals[first:])
+        arrival_gaps.append(np.diff(mine[first:, 0]) * 1e3)
         first_tens.append([round(float(g), 2) for g in intervals[first:first + 10]])
-    gaps = np.concatenate(gaps)
+    gaps, arrival_gaps = np.concatenate(gaps), np.concatenate(arrival_gaps)
     summaries = [s for _, _, s in trials]
     return {
         "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
@@ -139,6 +160,7 @@ def _inside(args: argparse.Namespace) -> dict:
         "per_trial": [{"lag_p99_ms": round(1e3 * s["lag_p99_s"], 2),
                        "max_lag_ms": round(1e3 * s["max_lag_s"], 2),
                        "overruns": s["overruns"], "cpu_load": round(s["cpu_load"], 3),
+                       "steal": round(s["steal"], 4),
                        # NaN: the hole was not finished (a latched safe state stops the arm,
                        # and a loop with the arm stopped is not the one to measure).
                        "completion_time_s": s["completion_time_s"]}
@@ -149,6 +171,9 @@ def _inside(args: argparse.Namespace) -> dict:
                                 "max": float(gaps.max()),
                                 "over_12ms": int((gaps > 12.0).sum()),
                                 "first_ten": first_tens},
+        "arrival_interval_ms": {"p50": float(np.percentile(arrival_gaps, 50)),
+                                "p99": float(np.percentile(arrival_gaps, 99)),
+                                "max": float(arrival_gaps.max())},
     }
 
 
