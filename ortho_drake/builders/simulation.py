@@ -4,8 +4,10 @@ One function so that a trial, the haptic demo and the gaze-only run start alike:
 Simulator configured by the scenario's ``SimulatorConfig`` (``ApplySimulatorConfig``), any
 Drake random element sampled from the scenario's seed (``Diagram.SetRandomContext``; the
 project's own noise is drawn from the seed when the Diagram is built, ``framework/noise.py``),
-then ``AdvanceTo``. With real devices (``hardware``) the run is paced at real time, and a
-``realtime`` dict, if given, receives how well it kept up: ``realtime_rate`` (simulated over
+then ``AdvanceTo``. With real devices (``hardware``) the run is paced at real time, its thread
+under SCHED_FIFO when ``hardware.realtime_priority`` asks for it
+(``framework/realtime_scheduling.py``), and a ``realtime`` dict, if given, receives how well it
+kept up: ``realtime_rate`` (simulated over
 wall time), ``overruns`` (chunks that took more than 1.5 times their simulated time of wall
 time), the run's lag behind the wall clock at the end of each chunk (10 ms):
 ``lag_p50_s``, ``lag_p99_s`` and ``max_lag_s``, and ``cpu_load``, the CPU time of the run's
@@ -54,52 +56,43 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
     if scenario.hardware.any_real():
         simulator.set_target_realtime_rate(1.0)  # real devices: the loop runs at their time
         priority = scenario.hardware.realtime_priority
-    with realtime_priority(priority):
-        _run(simulator, scenario, duration, check, progress, check_every, progress_every,
-             realtime, before_start)
-    return simulator
-
-
-def _run(simulator: Simulator, scenario: Scenario, duration: float,
-         check: Callable[[Context], bool] | None, progress: Callable[[float], None] | None,
-         check_every: float, progress_every: float, realtime: dict | None,
-         before_start: Callable[[], None] | None) -> None:
-    """``simulate``'s run, from the context's sampling to the end."""
-    context = simulator.get_mutable_context()
-    simulator.get_system().SetRandomContext(context, RandomGenerator(scenario.seed))
-    if before_start is not None:  # last thing before the run's clock starts
-        before_start()
-    simulator.Initialize()
-    if scenario.hardware.any_real():
-        # Pace from here: the time Initialize took is not owed to the devices (the Simulator
-        # would catch it up in a burst of commands).
-        simulator.ResetStatistics()
-    if check is None and progress is None and realtime is None:
-        simulator.AdvanceTo(duration)
-        return
-    chunk = check_every if check is not None or realtime is not None else progress_every
-    ticks = max(round(chunk / GRID), 1)
-    report = max(round(progress_every / GRID), 1)
-    end = math.inf if math.isinf(duration) else round(duration / GRID)
-    k, overruns, lags = 0, 0, []
-    wall0 = last = time.perf_counter()
-    cpu0 = time.process_time()
-    while k < end:
-        k = min(k + ticks, end)
-        t_before = context.get_time()
-        simulator.AdvanceTo(duration if k == end else k * GRID)
-        now = time.perf_counter()
-        overruns += (now - last) > 1.5 * (context.get_time() - t_before)
-        lags.append((now - wall0) - context.get_time())
-        last = now
-        if progress is not None and (k % report == 0 or k == end):
-            progress(context.get_time())
-        if check is not None and check(context):
-            break
-    if realtime is not None:
-        lags = np.array(lags or [0.0])
-        wall = max(time.perf_counter() - wall0, 1e-9)
-        realtime.update(realtime_rate=context.get_time() / wall,
-                        overruns=float(overruns), lag_p50_s=float(np.percentile(lags, 50)),
-                        lag_p99_s=float(np.percentile(lags, 99)), max_lag_s=float(lags.max()),
-                        cpu_load=(time.process_time() - cpu0) / wall)
+    with realtime_priority(priority):  # the run's thread, for the run (0: as it is)
+        context = simulator.get_mutable_context()
+        diagram.SetRandomContext(context, RandomGenerator(scenario.seed))
+        if before_start is not None:  # last thing before the run's clock starts
+            before_start()
+        simulator.Initialize()
+        if scenario.hardware.any_real():
+            # Pace from here: the time Initialize took is not owed to the devices (the Simulator
+            # would catch it up in a burst of commands).
+            simulator.ResetStatistics()
+        if check is None and progress is None and realtime is None:
+            simulator.AdvanceTo(duration)
+            return simulator
+        chunk = check_every if check is not None or realtime is not None else progress_every
+        ticks = max(round(chunk / GRID), 1)
+        report = max(round(progress_every / GRID), 1)
+        end = math.inf if math.isinf(duration) else round(duration / GRID)
+        k, overruns, lags = 0, 0, []
+        wall0 = last = time.perf_counter()
+        cpu0 = time.process_time()
+        while k < end:
+            k = min(k + ticks, end)
+            t_before = context.get_time()
+            simulator.AdvanceTo(duration if k == end else k * GRID)
+            now = time.perf_counter()
+            overruns += (now - last) > 1.5 * (context.get_time() - t_before)
+            lags.append((now - wall0) - context.get_time())
+            last = now
+            if progress is not None and (k % report == 0 or k == end):
+                progress(context.get_time())
+            if check is not None and check(context):
+                break
+        if realtime is not None:
+            lags = np.array(lags or [0.0])
+            wall = max(time.perf_counter() - wall0, 1e-9)
+            realtime.update(realtime_rate=context.get_time() / wall,
+                            overruns=float(overruns), lag_p50_s=float(np.percentile(lags, 50)),
+                            lag_p99_s=float(np.percentile(lags, 99)), max_lag_s=float(lags.max()),
+                            cpu_load=(time.process_time() - cpu0) / wall)
+        return simulator
