@@ -2,7 +2,7 @@
 
     python -m benchmarks.hardware_realtime [--duration 600] [--beside-study] [--json FILE]
                                            [--setting robot] [--headset]
-                                           [--realtime-priority 0]
+                                           [--realtime-priority 0] [--own-core]
 
 Runs, inside a private network namespace it makes (``unshare -n``; root, as CI has), the
 emulator (``ortho-drake emulate``: drake-ur-driver's rules, the Net F/T box) and hardware-mode
@@ -12,15 +12,16 @@ about a minute each; ``shared`` adds the simulated surgeon's eyes and the gaze p
 in a process of its own, as the kit's headset is a device of its own, and the trial reads them
 over hl2ss) one after the other, each against a freshly started emulator, until ``--duration``
 s have been drilled, with ``hardware.realtime_priority`` set to ``--realtime-priority`` (0: the
-ordinary scheduler; the benchmark runs as root, so any priority is granted), and records every
-``lcmt_ur_command`` as it arrives. Prints, as JSON: each trial's own report of its lag behind
-the wall clock at each 10 ms chunk (p50, p99, max; over the trials: the median p50, the worst
-p99 and max), its overruns (chunks that took more than 1.5 times their simulated time), its
-CPU load (the share of a core its process took while it ran) and the steal time while it ran
-(the share of the machine's cores a hypervisor gave other guests), and
-the intervals between the commands the trials published, from their ``utime`` (p50, p99, max,
-how many exceed 12 ms, each trial's first ten after its start-up check), and between their
-arrivals at the benchmark's own listener (an ordinary process: its delays are in these).
+ordinary scheduler; the benchmark runs as root, so any priority is granted), with
+``--own-core`` the trial alone on the last core and every other process on the others, and
+records every ``lcmt_ur_command`` as it arrives. Prints, as JSON: each trial's own report of its
+lag behind the wall clock at each 10 ms chunk (p50, p99, max; over the trials: the median p50,
+the worst p99 and max), its overruns (chunks that took more than 1.5 times their simulated
+time), its CPU load (the share of a core its process took while it ran) and the steal time while
+it ran (the share of the machine's cores a hypervisor gave other guests), and the intervals
+between the commands the trials published, from their ``utime`` (p50, p99, max, how many exceed
+12 ms, each trial's first ten after its start-up check), and between their arrivals at the
+benchmark's own listener (an ordinary process: its delays are in these).
 With ``--beside-study`` a one-worker study runs in the same namespace the whole time, as a
 loaded PC would be. Nothing leaves the namespace (LCM ``ttl=0`` on its own loopback).
 """
@@ -80,6 +81,11 @@ def _inside(args: argparse.Namespace) -> dict:
     subprocess.run(["ip", "route", "add", "224.0.0.0/4", "dev", "lo"], check=True)
     text = _scenario(args.setting, args.headset, args.realtime_priority)
     cli = [sys.executable, "-m", "ortho_drake.cli"]
+    # --own-core: the trial on the last core, every other process here on the rest.
+    last = os.cpu_count() - 1
+    if args.own_core:
+        os.sched_setaffinity(0, set(range(last)))  # inherited by all but the trial
+    trial_cli = (["taskset", "-c", str(last)] if args.own_core else []) + cli
     out = Path(tempfile.mkdtemp(prefix="hardware_realtime_"))
     emulator = None
     study = None
@@ -115,7 +121,7 @@ def _inside(args: argparse.Namespace) -> dict:
             time.sleep(3.0)  # the emulator's world is built
             folder = out / f"hw{len(trials)}"
             start, steal0 = time.time(), _steal_jiffies()
-            trial = subprocess.run([*cli, "simulate", "--quiet", "--scenario_text", text,
+            trial = subprocess.run([*trial_cli, "simulate", "--quiet", "--scenario_text", text,
                                     "--out", str(folder)], capture_output=True, text=True)
             if trial.returncode != 0:
                 raise SystemExit(f"hardware trial {len(trials)} failed:\n{trial.stderr}")
@@ -150,7 +156,7 @@ def _inside(args: argparse.Namespace) -> dict:
         "date": time.strftime("%Y-%m-%d %H:%M"),
         "setting": args.setting, "drilled_s": drilled, "trials": len(trials),
         "beside_study": args.beside_study, "headset": args.headset,
-        "realtime_priority": args.realtime_priority,
+        "realtime_priority": args.realtime_priority, "own_core": args.own_core,
         "lag_ms": {"p50": 1e3 * float(np.median([s["lag_p50_s"] for s in summaries])),
                    "p99": 1e3 * max(s["lag_p99_s"] for s in summaries),
                    "max": 1e3 * max(s["max_lag_s"] for s in summaries)},
@@ -190,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="shared: the eyes from the HoloLens 2 stand-in over hl2ss")
     parser.add_argument("--realtime-priority", type=int, default=0,
                         help="hardware.realtime_priority of the trials (0: off)")
+    parser.add_argument("--own-core", action="store_true",
+                        help="the trial alone on the last core, everything else on the others")
     parser.add_argument("--inside", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.headset and args.setting != "shared":
@@ -199,6 +207,7 @@ def main(argv: list[str] | None = None) -> int:
                    "--inside", "--duration", str(args.duration), "--setting", args.setting]
         command += ["--beside-study"] if args.beside_study else []
         command += ["--headset"] if args.headset else []
+        command += ["--own-core"] if args.own_core else []
         command += ["--realtime-priority", str(args.realtime_priority)]
         command += ["--json", str(args.json)] if args.json else []
         return subprocess.run(command).returncode
