@@ -166,3 +166,55 @@ def test_bad_rates_and_a_missing_folder_are_refused(tmp_path, capsys):
     assert stop.value.code == 2 and "'thirty': expected numbers" in capsys.readouterr().err
     assert main(["--data", str(tmp_path / "none")]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def _participants(tmp_path, n: int = 5, shuffled: bool = False, second_coder=None):
+    """``n`` participants' free viewing in img/ (P<i>_img_labelled_RA.mat); ``shuffled``: the
+    labels in a random order, nothing to do with the gaze."""
+    rng = np.random.default_rng(7)
+    for i in range(n):
+        x, y, labels = _viewing(seed=20 + i)
+        if shuffled:
+            labels = rng.permutation(labels)
+        _write(tmp_path / "img" / f"P{i}_img_labelled_RA.mat", x, y, labels)
+        if second_coder is not None:
+            _write(tmp_path / "img" / f"P{i}_img_labelled_MN.mat", x, y, second_coder(labels))
+
+
+def test_the_bound_learns_the_coders_labels_from_the_gaze_and_nothing_from_noise(tmp_path):
+    """The learner, trained on the other participants, finds the fixations of labels that
+    follow the gaze, and none of labels that do not: it learns from the samples."""
+    from ortho_drake.gaze.fixation_bound import bound
+
+    _participants(tmp_path / "real")
+    _participants(tmp_path / "shuffled", shuffled=True)
+    learned = bound(load_recordings(tmp_path / "real"), 30.0, 0.1, look_ahead=1)["img"]
+    chance = bound(load_recordings(tmp_path / "shuffled"), 30.0, 0.1, look_ahead=1)["img"]
+    assert learned > 0.8 and abs(chance) < 0.15, (learned, chance)
+
+
+def test_the_coders_agreement_is_their_kappa_on_the_samples_the_rate_keeps(tmp_path):
+    from ortho_drake.gaze.fixation_bound import coder_agreement
+
+    flip = np.zeros(10000, bool)
+    flip[::7] = True  # the second coder differs on every 7th sample at 500 Hz
+    _participants(tmp_path, n=2, second_coder=lambda labels: np.where(
+        flip[:len(labels)], np.where(labels == 1, 2, 1), labels))
+    expected, n = 0.0, 0
+    for rec in load_recordings(tmp_path):
+        index = np.arange(0, len(rec.t), 17)
+        keep = rec.valid[index]
+        a, b = (rec.labels[c][index][keep] == 1 for c in ("MN", "RA"))
+        expected += cohen_kappa_score(a, b) * keep.sum()
+        n += keep.sum()
+    agreement = coder_agreement(load_recordings(tmp_path), 30.0)["img"]
+    assert agreement == pytest.approx(expected / n) and 0.3 < agreement < 0.95
+
+
+def test_the_bound_needs_a_participant_for_each_fold_and_says_how_many_it_has(tmp_path, capsys):
+    from ortho_drake.gaze.fixation_bound import main as bound_main
+
+    _participants(tmp_path, n=3)
+    assert bound_main(["--data", str(tmp_path), "--noises", "0.1"]) == 2
+    err = capsys.readouterr().err
+    assert "img: 3 participants (['P0', 'P1', 'P2'])" in err and "at least 4" in err

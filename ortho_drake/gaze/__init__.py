@@ -15,9 +15,14 @@ EXPORTS = {
         "IvtSegmenter", "without_filters", "FixationPipeline", "segment_fixations",
         "AttentionLevel", "allocation_weight",
     ),
+    # How far any per-sample classifier gets on labelled recordings: a bound for the pipeline
+    "fixation_bound": (
+        "features", "participant", "bound", "coder_agreement",
+    ),
     # How well the fixation pipeline finds fixations in eye data it was not tuned on
     "fixation_evaluation": (
         "kappa", "variants", "table", "format_table", "data_table", "format_data_table",
+        "number_list",
     ),
     # The event filters around the fixation classifier, as streaming stages (Olsen 2012)
     "fixation_filters": (

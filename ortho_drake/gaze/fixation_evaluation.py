@@ -114,7 +114,8 @@ def format_data_table(rows: list[dict], ivt_threshold: float = DATA_IVT_THRESHOL
                      lambda r: f"{r['stimulus']}, {detector[r['method']]}")
 
 
-def _numbers(text: str) -> tuple[float, ...]:
+def number_list(text: str) -> tuple[float, ...]:
+    """An argparse type: numbers >= 0 separated by commas ("30,60,90")."""
     try:
         values = tuple(float(v) for v in text.split(","))
     except ValueError:
@@ -131,9 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=str, default=None,
                         help="a folder of labelled recordings (<kind>/<name>_labelled_<coder>"
                              ".mat); without it, the synthetic eye's table")
-    parser.add_argument("--rates", type=_numbers, default=(30.0, 60.0, 90.0),
+    parser.add_argument("--rates", type=number_list, default=(30.0, 60.0, 90.0),
                         help="headset rates, Hz (30,60,90)")
-    parser.add_argument("--noises", type=_numbers, default=(0.1, 0.3, 0.5),
+    parser.add_argument("--noises", type=number_list, default=(0.1, 0.3, 0.5),
                         help="added noise, deg RMS per axis (0.1,0.3,0.5)")
     parser.add_argument("--ivt-threshold", type=float, default=DATA_IVT_THRESHOLD,
                         help="the I-VT baseline's threshold on --data, deg/s "

@@ -1,0 +1,184 @@
+"""How far any per-sample classifier gets on labelled recordings: a bound for the fixation pipeline.
+
+The pipeline (``fixation.py``) is unsupervised: a GMM on the gaze speed, with event filters
+around it. To see how much of a data set's fixations the samples themselves carry at a headset's
+rate and noise, a supervised learner is given more: for each sample of a recording as the
+headset would see it (``labelled_recordings.headset_view``), the gaze speed over 1 to 5 samples
+back, the one-sample speeds of its neighbours up to ``look_ahead`` samples on either side, the
+turn of the gaze path at it (the cosine between the steps into and out of it) and the
+dispersion of the three samples up to it and around it. scikit-learn's
+``HistGradientBoostingClassifier`` learns the coders' labels from the other participants'
+recordings (grouped k-fold: a participant's recordings are never in the fold it is trained on;
+the participant is the recording name's part before its first ``_``, the Lund set's code), its
+probability threshold chosen for kappa on the training folds, and is scored by the data set's
+rule (``labelled_recordings.score``'s). What it cannot reach with ``look_ahead`` samples of
+future, the pipeline cannot reach from the same samples either (its filters look ahead one to
+three samples at 30 Hz). ``coder_agreement`` is the other bound: the two coders' kappa on the
+samples the headset's rate keeps.
+
+``python -m ortho_drake.gaze.fixation_bound --data DIR`` prints both, per stimulus kind, at
+``--rates`` and ``--noises``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import sys
+
+import numpy as np
+from sklearn.ensemble import HistGradientBoostingClassifier
+from sklearn.metrics import cohen_kappa_score
+
+from ortho_drake.gaze.labelled_recordings import (
+    CODER_FIXATION,
+    LabelledRecording,
+    RecordingError,
+    headset_view,
+    load_recordings,
+)
+
+BACK = 5  # samples: the longest window a speed is taken over
+THRESHOLDS = np.arange(0.20, 0.81, 0.05)  # the learner's probability thresholds tried
+
+
+def _shifted(x: np.ndarray, k: int) -> np.ndarray:
+    """x[i + k] at i (NaN where that is outside)."""
+    out = np.full_like(x, np.nan)
+    if k >= 0:
+        out[:len(x) - k] = x[k:]
+    else:
+        out[-k:] = x[:len(x) + k]
+    return out
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)))
+
+
+def _dispersion(*rows: np.ndarray) -> np.ndarray:
+    """The largest angle (deg, for small angles) of a set of samples from their mean."""
+    stack = np.stack(rows)
+    return np.degrees(np.max(np.linalg.norm(stack - stack.mean(axis=0), axis=2), axis=0))
+
+
+def _turn(before: np.ndarray, here: np.ndarray, after: np.ndarray) -> np.ndarray:
+    into, out = here - before, after - here
+    return np.sum(into * out, axis=1) / (np.linalg.norm(into, axis=1)
+                                         * np.linalg.norm(out, axis=1) + 1e-12)
+
+
+def features(directions: np.ndarray, valid: np.ndarray, rate: float,
+             look_ahead: int) -> np.ndarray:
+    """N x F features of each sample (the module docstring's; NaN where a neighbour is
+    missing or lost: the learner takes NaN as its own value)."""
+    d = np.where(valid[:, None], directions, np.nan)
+    at = {k: _shifted(d, k) for k in range(-BACK, look_ahead + 1)}
+    columns = [_angle(d, at[-k]) * rate / k for k in range(1, BACK + 1)]
+    speed = columns[0]
+    columns += [_shifted(speed, k) for k in range(-3, look_ahead + 1) if k != 0]
+    columns += [_turn(at[-2], at[-1], d), _dispersion(at[-2], at[-1], d)]
+    if look_ahead:
+        columns += [_turn(at[-1], d, at[1]), _dispersion(at[-1], d, at[1])]
+    return np.column_stack(columns)
+
+
+def _defined(kappas: list[float]) -> list[float]:
+    # Kappa is undefined (NaN) where both sides have one class only (a coder who called no
+    # sample of a moving-dot recording a fixation, and a learner who agrees): left out.
+    return [k for k in kappas if not np.isnan(k)]
+
+
+def participant(recording: LabelledRecording) -> str:
+    """The recording's participant: its name's part before the first ``_``."""
+    return recording.name.split("_", 1)[0]
+
+
+def bound(recordings: list[LabelledRecording], rate: float, noise: float, look_ahead: int,
+          folds: int = 4, seed: int = 0) -> dict[str, float]:
+    """Kappa per stimulus kind of the supervised learner (module docstring) at ``rate`` Hz and
+    ``noise`` deg RMS, trained on the other participants in ``folds`` groups."""
+    kinds = collections.defaultdict(list)
+    for rec in recordings:
+        index, _, d, valid = headset_view(rec, rate, noise, seed)
+        labels = {coder: lab[index] == CODER_FIXATION for coder, lab in rec.labels.items()}
+        kinds[rec.stimulus].append((participant(rec), features(d, valid, rate, look_ahead),
+                                    valid, labels))
+    out = {}
+    for stimulus, data in sorted(kinds.items()):
+        people = sorted({p for p, *_ in data})
+        if len(people) < folds:
+            raise RecordingError(f"{stimulus}: {len(people)} participants ({people}); the "
+                                 f"bound trains on the others in {folds} groups, so it needs "
+                                 f"at least {folds}")
+        total = n_total = 0.0
+        for k in range(folds):
+            held = set(people[k::folds])
+            train = [r for r in data if r[0] not in held]
+            x = np.concatenate([f[v] for _, f, v, labels in train for _ in labels])
+            y = np.concatenate([lab[v] for _, _, v, labels in train for lab in labels.values()])
+            model = HistGradientBoostingClassifier(max_iter=200, random_state=seed).fit(x, y)
+            p = model.predict_proba(x)[:, 1]
+            threshold = max(THRESHOLDS, key=lambda t: cohen_kappa_score(y, p > t))
+            for _, f, v, labels in (r for r in data if r[0] in held):
+                found = model.predict_proba(f[v])[:, 1] > threshold
+                kappas = _defined([cohen_kappa_score(lab[v], found) for lab in labels.values()])
+                if kappas:
+                    total += float(np.mean(kappas)) * v.sum()
+                    n_total += v.sum()
+        out[stimulus] = total / n_total if n_total else float("nan")
+    return out
+
+
+def coder_agreement(recordings: list[LabelledRecording], rate: float) -> dict[str, float]:
+    """The two coders' kappa per stimulus kind on the samples kept at ``rate`` (recordings
+    with two coders, weighted by their valid samples; kinds and recordings where it is
+    undefined are left out)."""
+    sums = collections.defaultdict(lambda: [0.0, 0])
+    for rec in recordings:
+        if len(rec.labels) != 2:
+            continue
+        index = np.arange(0, len(rec.t), max(int(round(rec.rate / rate)), 1))
+        keep = rec.valid[index]
+        first, second = (lab[index][keep] == CODER_FIXATION for lab in rec.labels.values())
+        for kappa in _defined([cohen_kappa_score(first, second)]):
+            sums[rec.stimulus][0] += kappa * keep.sum()
+            sums[rec.stimulus][1] += keep.sum()
+    return {stimulus: total / n for stimulus, (total, n) in sorted(sums.items())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    from ortho_drake.gaze.fixation_evaluation import number_list
+
+    parser = argparse.ArgumentParser(prog="python -m ortho_drake.gaze.fixation_bound",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", required=True,
+                        help="a folder of labelled recordings (<kind>/<name>_labelled_<coder>"
+                             ".mat)")
+    parser.add_argument("--rates", type=number_list, default=(30.0,), help="Hz (30)")
+    parser.add_argument("--noises", type=number_list, default=(0.1, 0.3, 0.5),
+                        help="added noise, deg RMS per axis (0.1,0.3,0.5)")
+    parser.add_argument("--look-ahead", type=int, default=3,
+                        help="samples of future the learner sees (3)")
+    args = parser.parse_args(argv)
+    if not all(r > 0 for r in args.rates):
+        parser.error(f"--rates {args.rates}: every rate must be > 0 Hz")
+    if args.look_ahead < 0:
+        parser.error(f"--look-ahead {args.look_ahead}: must be >= 0 samples")
+    try:
+        recordings = load_recordings(args.data)
+        for rate in args.rates:
+            agreement = coder_agreement(recordings, rate)
+            for noise in args.noises:
+                for stimulus, kappa in bound(recordings, rate, noise, args.look_ahead).items():
+                    coders = agreement.get(stimulus, float("nan"))
+                    print(f"{stimulus}, {rate:g} Hz, {noise:g} deg: learner {kappa:.2f}, "
+                          f"coders {coders:.2f}")
+    except RecordingError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
