@@ -231,6 +231,10 @@ def test_a_shared_trial_takes_its_gaze_from_the_headset_over_tcp():
             trial.close()
         left = dict(emulator.objects)
         updates = emulator.display_lists[2:-1]
+    # The fixation pipeline's own process (a run paced at real time) ended with the trial.
+    pipeline = trial.subsystem("controller").GetSubsystemByName("attention").segmenter.process
+    pipeline.process.join(timeout=10)
+    assert not pipeline.process.is_alive()
     assert wall >= 1.9  # paced at real time: a device is real
     late = logs["t"] > 0.5  # connected and streaming by then
     assert np.all(logs["gaze_status"][late, 0] < s.hardware.gaze.timeout)

@@ -53,6 +53,11 @@ class AttentionPipeline(Diagram):
         builder.ExportOutput(caster.GetOutputPort("gaze"), "gaze")
         builder.ExportOutput(segmenter.GetOutputPort("classified"), "classified")
         builder.BuildInto(self)
+        self.segmenter = segmenter
+
+    def close(self) -> None:
+        """Ends the fixation pipeline's process, if it has one (a run paced at real time)."""
+        self.segmenter.close()
 
 
 def run_gaze_only(scenario: Scenario, duration: float, log_period: float | None = None,

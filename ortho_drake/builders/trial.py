@@ -91,10 +91,14 @@ class Trial:
         return self.diagram.GetSubsystemByName(name)
 
     def close(self) -> None:
-        """Ends the drivers' client threads; the AR overlay removes what it drew."""
+        """Ends the drivers' client threads and the fixation pipeline's process; the AR
+        overlay removes what it drew."""
         if self.overlay is not None:
             self.overlay.close()
         self.station.close()
+        controller = self.subsystem("controller")
+        if controller.HasSubsystemNamed("attention"):
+            controller.GetSubsystemByName("attention").close()
 
 
 def connect_by_name(builder: DiagramBuilder, source: Diagram, sink: Diagram,

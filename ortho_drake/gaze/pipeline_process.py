@@ -120,4 +120,7 @@ class PipelineProcess:
             except OSError:
                 pass
             self.process.join(timeout=5.0)
+            if self.process.is_alive():  # busy past its time: it is ended all the same
+                self.process.terminate()
+                self.process.join(timeout=5.0)
         self.connection.close()
