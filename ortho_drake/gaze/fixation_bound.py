@@ -30,6 +30,7 @@ import numpy as np
 from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.metrics import cohen_kappa_score
 
+from ortho_drake.gaze.fixation_evaluation import number_list
 from ortho_drake.gaze.labelled_recordings import (
     CODER_FIXATION,
     LabelledRecording,
@@ -138,8 +139,7 @@ def coder_agreement(recordings: list[LabelledRecording], rate: float) -> dict[st
     for rec in recordings:
         if len(rec.labels) != 2:
             continue
-        index = np.arange(0, len(rec.t), max(int(round(rec.rate / rate)), 1))
-        keep = rec.valid[index]
+        index, _, _, keep = headset_view(rec, rate, 0.0)  # the samples the rate keeps
         first, second = (lab[index][keep] == CODER_FIXATION for lab in rec.labels.values())
         for kappa in _defined([cohen_kappa_score(first, second)]):
             sums[rec.stimulus][0] += kappa * keep.sum()
@@ -148,8 +148,6 @@ def coder_agreement(recordings: list[LabelledRecording], rate: float) -> dict[st
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ortho_drake.gaze.fixation_evaluation import number_list
-
     parser = argparse.ArgumentParser(prog="python -m ortho_drake.gaze.fixation_bound",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", required=True,
