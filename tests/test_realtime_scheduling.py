@@ -57,31 +57,32 @@ def test_a_run_with_real_devices_runs_its_loop_under_sched_fifo_and_gives_it_bac
 
 
 def test_a_priority_the_system_refuses_stops_the_run_before_anything_is_sent(tmp_path):
-    """Without CAP_SYS_NICE (root's uid given up) and with an rtprio limit of 0, the preflight
-    names the field, the limit and how to grant it."""
+    """Without CAP_SYS_NICE and with an rtprio limit of 0, the preflight names the field, the
+    limit and how to grant it."""
     script = (
-        "import os, resource\n"
+        "import resource\n"
         "from ortho_drake.builders.preflight_checks import preflight\n"
         "from ortho_drake.config.scenario import ScenarioError, load_scenario\n"
         f"s = load_scenario(scenario_text={'{' + REAL % 50 + '}'!r})\n"
-        # Everything imported first: the unprivileged user may not read the interpreter's files.
         "resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))\n"
-        "if os.geteuid() == 0:\n"
-        "    os.setgid(65534); os.setuid(65534)\n"
         "try:\n"
         "    preflight(s)\n"
         "except ScenarioError as e:\n"
         "    print(e)\n"
         "    raise SystemExit(3)\n")
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                            cwd=tmp_path, timeout=120)
+    # Root keeps its uid (a checkout in a 0700 folder stays readable for lazy imports) and
+    # loses only CAP_SYS_NICE (util-linux's setpriv: out of the bounding and inheritable sets).
+    drop = (["setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice"]
+            if os.geteuid() == 0 else [])
+    result = subprocess.run([*drop, sys.executable, "-c", script], capture_output=True,
+                            text=True, cwd=tmp_path, timeout=120)
     assert result.returncode == 3, result.stderr
     message = result.stdout
     assert "hardware.realtime_priority = 50" in message
     assert "RLIMIT_RTPRIO is 0" in message and "rtprio" in message and ": 0" in message
     # A simulated run asks for nothing, so nothing is refused.
     script_simulated = script.replace(REAL % 50, "hardware: {realtime_priority: 50}")
-    assert subprocess.run([sys.executable, "-c", script_simulated], cwd=tmp_path,
+    assert subprocess.run([*drop, sys.executable, "-c", script_simulated], cwd=tmp_path,
                           timeout=120).returncode == 0
 
 
