@@ -16,6 +16,7 @@ from ortho_drake.gaze.labelled_recordings import (
     headset_view,
     load_recordings,
     score,
+    stimulus_means,
 )
 
 SCREEN = dict(sampFreq=500.0, screenDim=np.array([0.38, 0.30]),
@@ -164,6 +165,13 @@ def test_bad_rates_and_a_missing_folder_are_refused(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         main(["--data", str(tmp_path), "--rates", "thirty"])
     assert stop.value.code == 2 and "'thirty': expected numbers" in capsys.readouterr().err
+    from ortho_drake.gaze.fixation_bound import main as bound_main
+
+    for command in (main, bound_main):  # a rate of 0 Hz keeps no sample: refused by both
+        with pytest.raises(SystemExit) as stop:
+            command(["--data", str(tmp_path), "--rates", "30,0"])
+        assert stop.value.code == 2
+        assert "'30,0': every rate must be > 0 Hz" in capsys.readouterr().err
     assert main(["--data", str(tmp_path / "none")]) == 2
     assert "not a folder" in capsys.readouterr().err
 
@@ -218,3 +226,13 @@ def test_the_bound_needs_a_participant_for_each_fold_and_says_how_many_it_has(tm
     assert bound_main(["--data", str(tmp_path), "--noises", "0.1"]) == 2
     err = capsys.readouterr().err
     assert "img: 3 participants (['P0', 'P1', 'P2'])" in err and "at least 4" in err
+
+
+def test_the_scoring_rule_weights_recordings_by_samples_and_leaves_undefined_kappas_out():
+    rows = [("img", [0.5, math.nan], 100), ("img", [0.8, 0.6], 300), ("dots", [math.nan], 50),
+            ("dots", [0.2], 10), ("video", [math.nan, math.nan], 20)]
+    means = stimulus_means(rows)
+    assert list(means) == ["dots", "img", "video"]
+    assert means["img"] == pytest.approx((100 * 0.5 + 300 * 0.7) / 400)
+    assert means["dots"] == pytest.approx(0.2)  # the undefined recording weighs nothing
+    assert math.isnan(means["video"])

@@ -30,13 +30,14 @@ import numpy as np
 from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.metrics import cohen_kappa_score
 
-from ortho_drake.gaze.fixation_evaluation import number_list
+from ortho_drake.gaze.fixation_evaluation import number_list, rate_list
 from ortho_drake.gaze.labelled_recordings import (
     CODER_FIXATION,
     LabelledRecording,
     RecordingError,
     headset_view,
     load_recordings,
+    stimulus_means,
 )
 
 BACK = 5  # samples: the longest window a speed is taken over
@@ -84,12 +85,6 @@ def features(directions: np.ndarray, valid: np.ndarray, rate: float,
     return np.column_stack(columns)
 
 
-def _defined(kappas: list[float]) -> list[float]:
-    # Kappa is undefined (NaN) where both sides have one class only (a coder who called no
-    # sample of a moving-dot recording a fixation, and a learner who agrees): left out.
-    return [k for k in kappas if not np.isnan(k)]
-
-
 def participant(recording: LabelledRecording) -> str:
     """The recording's participant: its name's part before the first ``_``."""
     return recording.name.split("_", 1)[0]
@@ -105,14 +100,13 @@ def bound(recordings: list[LabelledRecording], rate: float, noise: float, look_a
         labels = {coder: lab[index] == CODER_FIXATION for coder, lab in rec.labels.items()}
         kinds[rec.stimulus].append((participant(rec), features(d, valid, rate, look_ahead),
                                     valid, labels))
-    out = {}
+    rows = []
     for stimulus, data in sorted(kinds.items()):
         people = sorted({p for p, *_ in data})
         if len(people) < folds:
             raise RecordingError(f"{stimulus}: {len(people)} participants ({people}); the "
                                  f"bound trains on the others in {folds} groups, so it needs "
                                  f"at least {folds}")
-        total = n_total = 0.0
         for k in range(folds):
             held = set(people[k::folds])
             train = [r for r in data if r[0] not in held]
@@ -123,28 +117,22 @@ def bound(recordings: list[LabelledRecording], rate: float, noise: float, look_a
             threshold = max(THRESHOLDS, key=lambda t: cohen_kappa_score(y, p > t))
             for _, f, v, labels in (r for r in data if r[0] in held):
                 found = model.predict_proba(f[v])[:, 1] > threshold
-                kappas = _defined([cohen_kappa_score(lab[v], found) for lab in labels.values()])
-                if kappas:
-                    total += float(np.mean(kappas)) * v.sum()
-                    n_total += v.sum()
-        out[stimulus] = total / n_total if n_total else float("nan")
-    return out
+                rows.append((stimulus, [cohen_kappa_score(lab[v], found)
+                                        for lab in labels.values()], int(v.sum())))
+    return stimulus_means(rows)
 
 
 def coder_agreement(recordings: list[LabelledRecording], rate: float) -> dict[str, float]:
     """The two coders' kappa per stimulus kind on the samples kept at ``rate`` (recordings
-    with two coders, weighted by their valid samples; kinds and recordings where it is
-    undefined are left out)."""
-    sums = collections.defaultdict(lambda: [0.0, 0])
+    with two coders, by the scoring rule's ``stimulus_means``)."""
+    rows = []
     for rec in recordings:
         if len(rec.labels) != 2:
             continue
         index, _, _, keep = headset_view(rec, rate, 0.0)  # the samples the rate keeps
         first, second = (lab[index][keep] == CODER_FIXATION for lab in rec.labels.values())
-        for kappa in _defined([cohen_kappa_score(first, second)]):
-            sums[rec.stimulus][0] += kappa * keep.sum()
-            sums[rec.stimulus][1] += keep.sum()
-    return {stimulus: total / n for stimulus, (total, n) in sorted(sums.items())}
+        rows.append((rec.stimulus, [cohen_kappa_score(first, second)], int(keep.sum())))
+    return stimulus_means(rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -153,14 +141,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", required=True,
                         help="a folder of labelled recordings (<kind>/<name>_labelled_<coder>"
                              ".mat)")
-    parser.add_argument("--rates", type=number_list, default=(30.0,), help="Hz (30)")
+    parser.add_argument("--rates", type=rate_list, default=(30.0,), help="Hz (30)")
     parser.add_argument("--noises", type=number_list, default=(0.1, 0.3, 0.5),
                         help="added noise, deg RMS per axis (0.1,0.3,0.5)")
     parser.add_argument("--look-ahead", type=int, default=3,
                         help="samples of future the learner sees (3)")
     args = parser.parse_args(argv)
-    if not all(r > 0 for r in args.rates):
-        parser.error(f"--rates {args.rates}: every rate must be > 0 Hz")
     if args.look_ahead < 0:
         parser.error(f"--look-ahead {args.look_ahead}: must be >= 0 samples")
     try:

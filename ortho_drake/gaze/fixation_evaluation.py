@@ -126,13 +126,21 @@ def number_list(text: str) -> tuple[float, ...]:
     return values
 
 
+def rate_list(text: str) -> tuple[float, ...]:
+    """An argparse type: headset rates, numbers > 0 Hz separated by commas ("30,60,90")."""
+    rates = number_list(text)
+    if not all(r > 0 for r in rates):
+        raise argparse.ArgumentTypeError(f"{text!r}: every rate must be > 0 Hz")
+    return rates
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m ortho_drake.gaze.fixation_evaluation",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=str, default=None,
                         help="a folder of labelled recordings (<kind>/<name>_labelled_<coder>"
                              ".mat); without it, the synthetic eye's table")
-    parser.add_argument("--rates", type=number_list, default=(30.0, 60.0, 90.0),
+    parser.add_argument("--rates", type=rate_list, default=(30.0, 60.0, 90.0),
                         help="headset rates, Hz (30,60,90)")
     parser.add_argument("--noises", type=number_list, default=(0.1, 0.3, 0.5),
                         help="added noise, deg RMS per axis (0.1,0.3,0.5)")
@@ -143,8 +151,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.data is None:
         print(format_table(table()))
         return 0
-    if not all(r > 0 for r in args.rates):
-        parser.error(f"--rates {args.rates}: every rate must be > 0 Hz")
     try:
         recordings = load_recordings(args.data)
     except RecordingError as e:

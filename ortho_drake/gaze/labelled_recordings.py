@@ -20,7 +20,10 @@ scored the same way.
 Scoring (the data set's own rule, so figures compare with the paper's): Cohen's kappa of
 "fixation" (label 1) against everything else, on the samples the tracker did not lose, for each
 coder of a recording, averaged over its coders; per stimulus kind, the recordings' kappas
-averaged weighted by their samples. A headset's rate is mimicked by keeping every k-th sample
+averaged weighted by their samples (``stimulus_means``). A kappa that is undefined (both sides
+gave one class only: a coder who called no sample of a moving-dot recording a fixation, and a
+detector that agrees) is left out of its recording's mean, a recording with none defined out
+of its kind's. A headset's rate is mimicked by keeping every k-th sample
 (k = round(sampFreq / rate): 30 Hz from 500 is every 17th, 29.4 Hz), its precision by Gaussian
 noise added to both angles of each direction (``noise`` deg RMS per axis), seeded.
 """
@@ -154,6 +157,19 @@ def headset_view(recording: LabelledRecording, rate: float, noise: float, seed: 
         recording.valid[index]
 
 
+def stimulus_means(rows) -> dict[str, float]:
+    """The scoring rule's means (module docstring) of ``rows``, (stimulus, the coders' kappas of
+    one recording, its valid samples) each: per stimulus kind, sorted by name (NaN for a kind
+    with no defined kappa)."""
+    sums = collections.defaultdict(lambda: [0.0, 0])
+    for stimulus, kappas, n in rows:
+        defined = [k for k in kappas if not math.isnan(k)]
+        sums[stimulus][1] += n if defined else 0
+        sums[stimulus][0] += n * float(np.mean(defined)) if defined else 0.0
+    return {stimulus: total / n if n else math.nan
+            for stimulus, (total, n) in sorted(sums.items())}
+
+
 def score(recordings: list[LabelledRecording], rate: float, noise: float, method: str = "gmm",
           config: SegmenterConfig | None = None, ivt_threshold: float = DATA_IVT_THRESHOLD,
           seed: int = 0) -> dict[str, float]:
@@ -161,16 +177,14 @@ def score(recordings: list[LabelledRecording], rate: float, noise: float, method
     ``method`` ("gmm", or "ivt" at ``ivt_threshold`` deg/s) on every recording at ``rate`` and
     ``noise``."""
     config = config or SegmenterConfig()
-    sums = collections.defaultdict(lambda: [0.0, 0])
+    rows = []
     for rec in recordings:
         index, t, d, valid = headset_view(rec, rate, noise, seed)
         classes = segment_fixations(t, d, valid, config, seed=seed, method=method,
                                     ivt_threshold=ivt_threshold)
         found = (classes == FIXATION)[valid]
-        kappas = [cohen_kappa_score(labels[index][valid] == CODER_FIXATION, found)
-                  for labels in rec.labels.values()]
-        n = int(valid.sum())
-        sums[rec.stimulus][0] += n * float(np.mean(kappas))
-        sums[rec.stimulus][1] += n
-    return {stimulus: total / n for stimulus, (total, n) in sorted(sums.items()) if n}
+        rows.append((rec.stimulus, [cohen_kappa_score(labels[index][valid] == CODER_FIXATION,
+                                                      found) for labels in rec.labels.values()],
+                     int(valid.sum())))
+    return stimulus_means(rows)
 
