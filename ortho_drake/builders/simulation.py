@@ -10,7 +10,11 @@ under SCHED_FIFO when ``hardware.realtime_priority`` asks for it
 kept up: ``realtime_rate`` (simulated over
 wall time), ``overruns`` (chunks that took more than 1.5 times their simulated time of wall
 time), the run's lag behind the wall clock at the end of each chunk (10 ms):
-``lag_p50_s``, ``lag_p99_s`` and ``max_lag_s``, and ``cpu_load``, the CPU time of the run's
+``lag_p50_s``, ``lag_p99_s`` and ``max_lag_s``, ``overrun_times`` (s, the simulated time at
+the end of each chunk that overran: when to look in the logs) with ``overrun_lags_s`` (the lag
+then), ``run_start_unix`` (the wall clock when the run started, s since the epoch: a chunk
+ended at ``run_start_unix`` + its time + its lag, to line up with what else the machine
+recorded), and ``cpu_load``, the CPU time of the run's
 process (all its threads) over the run's wall time: the share of a core the loop takes, the
 figure the lags depend on (a chunk late by half is a chunk whose work grew by half) and far
 steadier than they are from one run to the next on a shared machine.
@@ -73,7 +77,8 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
         ticks = max(round(chunk / GRID), 1)
         report = max(round(progress_every / GRID), 1)
         end = math.inf if math.isinf(duration) else round(duration / GRID)
-        k, overruns, lags = 0, 0, []
+        k, overrun_times, lags = 0, [], []  # overruns: (time, lag)
+        start_unix = time.time()
         wall0 = last = time.perf_counter()
         cpu0 = time.process_time()
         while k < end:
@@ -81,8 +86,9 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
             t_before = context.get_time()
             simulator.AdvanceTo(duration if k == end else k * GRID)
             now = time.perf_counter()
-            overruns += (now - last) > 1.5 * (context.get_time() - t_before)
             lags.append((now - wall0) - context.get_time())
+            if (now - last) > 1.5 * (context.get_time() - t_before):
+                overrun_times.append((context.get_time(), lags[-1]))
             last = now
             if progress is not None and (k % report == 0 or k == end):
                 progress(context.get_time())
@@ -92,7 +98,11 @@ def simulate(diagram: Diagram, scenario: Scenario, duration: float,
             lags = np.array(lags or [0.0])
             wall = max(time.perf_counter() - wall0, 1e-9)
             realtime.update(realtime_rate=context.get_time() / wall,
-                            overruns=float(overruns), lag_p50_s=float(np.percentile(lags, 50)),
+                            overruns=float(len(overrun_times)),
+                            overrun_times=np.array([t for t, _ in overrun_times]),
+                            overrun_lags_s=np.array([lag for _, lag in overrun_times]),
+                            run_start_unix=start_unix,
+                            lag_p50_s=float(np.percentile(lags, 50)),
                             lag_p99_s=float(np.percentile(lags, 99)), max_lag_s=float(lags.max()),
                             cpu_load=(time.process_time() - cpu0) / wall)
         return simulator

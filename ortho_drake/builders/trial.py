@@ -256,7 +256,7 @@ def simulate_trial(trial: Trial, scenario: Scenario, duration: float | None = No
     logs = read_logs(trial.loggers, simulator.get_context())
     logs["completion_time"] = np.array([done_at[0] if done_at else np.nan])
     for name, value in (realtime or {}).items():  # how a hardware run kept real time
-        logs[name] = np.array([value])
+        logs[name] = np.atleast_1d(value)
     return logs
 
 
