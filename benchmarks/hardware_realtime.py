@@ -18,7 +18,10 @@ records every ``lcmt_ur_command`` as it arrives. Prints, as JSON: each trial's o
 lag behind the wall clock at each 10 ms chunk (p50, p99, max; over the trials: the median p50,
 the worst p99 and max), its overruns (chunks that took more than 1.5 times their simulated
 time), its CPU load (the share of a core its process took while it ran) and the steal time while
-it ran (the share of the machine's cores a hypervisor gave other guests), and the intervals
+it ran (the share of the machine's cores a hypervisor gave other guests), how many of its
+overruns had steal counted around them (sampled every 10 ms) against the share of all such
+windows that had, and what latched (the safety supervisor's stops) with the steal in the second
+before, and the intervals
 between the commands the trials published, from their ``utime`` (p50, p99, max, how many exceed
 12 ms, each trial's first ten after its start-up check), and between their arrivals at the
 benchmark's own listener (an ordinary process: its delays are in these).
@@ -68,6 +71,53 @@ def _listen(times: list[tuple[float, float]], stop: threading.Event) -> None:
         link.handle_timeout(50)
 
 
+def _sample_steal(samples: list[tuple[float, int]], stop: threading.Event) -> None:
+    """The machine's steal time every 10 ms (the resolution of ``/proc/stat``'s jiffies), with
+    the wall clock when read: which overruns had the hypervisor in them."""
+    while not stop.is_set():
+        samples.append((time.time(), _steal_jiffies()))
+        time.sleep(0.01)
+
+
+# An overrun is put down to the hypervisor when steal was counted in the window ending this
+# long after its chunk ended and starting WINDOW[0] before (its chunk took 15 ms or more, and
+# a jiffy is counted up to 10 ms after the time it stands for).
+WINDOW = (0.05, 0.02)
+
+
+def steal_in_windows(samples: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Steal jiffies counted in the window around each of ``ends`` (unix s)."""
+    t, jiffies = samples[:, 0], samples[:, 1]
+    before = np.interp(ends - WINDOW[0], t, jiffies)
+    after = np.interp(ends + WINDOW[1], t, jiffies)
+    return after - before
+
+
+def _hypervisor_share(folder: Path, steal: np.ndarray, start: float, end: float) -> dict:
+    """Of a trial's overruns, how many had steal in their window, against the share of all such
+    windows over the trial that had; and what latched, when, with the steal in the second
+    before."""
+    from ortho_drake.systems.controller.safety import LIMITING, REASONS
+
+    logs = np.load(folder / "trial.npz")
+    mine = steal[(steal[:, 0] >= start) & (steal[:, 0] <= end)]
+    run_start = float(logs["run_start_unix"][0])
+    overruns = run_start + logs["overrun_times"] + logs["overrun_lags_s"]  # when they ended
+    grid = np.arange(run_start + WINDOW[0], min(end, mine[-1, 0]) - WINDOW[1],
+                     sum(WINDOW))
+    latched = {}
+    for i, name in enumerate(REASONS):
+        on = np.flatnonzero(logs["safety_reasons"][:, i] > 0.5)
+        if name not in LIMITING and on.size:
+            at = float(logs["t"][on[0]])
+            second = run_start + at - np.array([1.0, 0.0])
+            latched[name] = {"t_s": round(at, 3), "steal_jiffies_in_the_second_before":
+                             float(np.diff(np.interp(second, mine[:, 0], mine[:, 1]))[0])}
+    return {"overruns_with_steal": int((steal_in_windows(mine, overruns) > 0).sum()),
+            "windows_with_steal": round(float((steal_in_windows(mine, grid) > 0).mean()), 4),
+            "latched": latched}
+
+
 def _steal_jiffies() -> int:
     """The machine's CPU time taken by its hypervisor for other guests so far (``/proc/stat``'s
     steal column, in jiffies): on a VM the part of the lags no code here can remove."""
@@ -105,9 +155,10 @@ def _inside(args: argparse.Namespace) -> dict:
                 raise SystemExit("the headset stand-in did not start:\n"
                                  + (out / "headset.log").read_text())
             time.sleep(0.5)
-    times, stop = [], threading.Event()
+    times, steal, stop = [], [], threading.Event()
     listener = threading.Thread(target=_listen, args=(times, stop), daemon=True)
     listener.start()
+    threading.Thread(target=_sample_steal, args=(steal, stop), daemon=True).start()
     trials, drilled = [], 0.0
     try:
         while drilled < args.duration:
@@ -129,6 +180,7 @@ def _inside(args: argparse.Namespace) -> dict:
             # The share of the machine's cores the hypervisor took while the trial ran.
             summary["steal"] = ((_steal_jiffies() - steal0) / os.sysconf("SC_CLK_TCK")
                                 / ((time.time() - start) * os.cpu_count()))
+            summary.update(_hypervisor_share(folder, np.array(steal), start, time.time()))
             trials.append((start, time.time(), summary))
             drilled += summary["simulated_s"]
     finally:
@@ -167,6 +219,11 @@ def _inside(args: argparse.Namespace) -> dict:
                        "max_lag_ms": round(1e3 * s["max_lag_s"], 2),
                        "overruns": s["overruns"], "cpu_load": round(s["cpu_load"], 3),
                        "steal": round(s["steal"], 4),
+                       # Overruns with steal counted in their window (WINDOW), against the
+                       # share of the trial's windows with any: the hypervisor's part.
+                       "overruns_with_steal": s["overruns_with_steal"],
+                       "windows_with_steal": s["windows_with_steal"],
+                       "latched": s["latched"],
                        # NaN: the hole was not finished (a latched safe state stops the arm,
                        # and a loop with the arm stopped is not the one to measure).
                        "completion_time_s": s["completion_time_s"]}

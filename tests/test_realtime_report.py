@@ -42,3 +42,15 @@ def test_a_slow_chunk_is_reported_as_an_overrun_at_its_time():
     assert np.allclose(np.round(times / 0.01), times / 0.01) and np.all(times <= 0.1 + 1e-9)
     assert before <= report["run_start_unix"] <= time.time()
     assert report["realtime_rate"] == pytest.approx(1.0, abs=0.5)
+
+
+def test_the_benchmark_counts_steal_only_in_the_window_around_an_overrun():
+    """benchmarks/hardware_realtime.py puts an overrun down to the hypervisor when steal was
+    counted from WINDOW[0] before the chunk ended to WINDOW[1] after."""
+    from benchmarks.hardware_realtime import WINDOW, steal_in_windows
+
+    t = np.arange(0.0, 10.0, 0.01)
+    samples = np.column_stack([t, np.where(t >= 5.0 - 1e-9, 3.0, 0.0)])  # 3 jiffies at 5 s
+    ends = np.array([5.0 - WINDOW[1] + 0.005, 5.0 + WINDOW[0] - 0.01,  # the step inside
+                     5.0 - WINDOW[1] - 0.015, 5.0 + WINDOW[0] + 0.015])  # just outside
+    assert steal_in_windows(samples, ends).tolist() == [3.0, 3.0, 0.0, 0.0]
