@@ -22,7 +22,7 @@ EXPORTS = {
     # How well the fixation pipeline finds fixations in eye data it was not tuned on
     "fixation_evaluation": (
         "kappa", "variants", "table", "format_table", "data_table", "format_data_table",
-        "number_list",
+        "number_list", "rate_list",
     ),
     # The event filters around the fixation classifier, as streaming stages (Olsen 2012)
     "fixation_filters": (
@@ -39,7 +39,7 @@ EXPORTS = {
     # Hand-labelled eye recordings, and how well a fixation detector agrees with their coders
     "labelled_recordings": (
         "RecordingError", "LabelledRecording", "read_coder_file", "load_recordings",
-        "headset_view", "score",
+        "headset_view", "stimulus_means", "score",
     ),
     # The eye tracker's sample
     "sample": (
