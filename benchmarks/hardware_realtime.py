@@ -97,7 +97,7 @@ def _hypervisor_share(folder: Path, steal: np.ndarray, start: float, end: float)
     """Of a trial's overruns, how many had steal in their window, against the share of all such
     windows over the trial that had; and what latched, when, with the steal in the second
     before."""
-    from ortho_drake.systems.controller.safety import LIMITING, REASONS
+    from ortho_drake.analysis.metrics import latched
 
     logs = np.load(folder / "trial.npz")
     mine = steal[(steal[:, 0] >= start) & (steal[:, 0] <= end)]
@@ -105,17 +105,12 @@ def _hypervisor_share(folder: Path, steal: np.ndarray, start: float, end: float)
     overruns = run_start + logs["overrun_times"] + logs["overrun_lags_s"]  # when they ended
     grid = np.arange(run_start + WINDOW[0], min(end, mine[-1, 0]) - WINDOW[1],
                      sum(WINDOW))
-    latched = {}
-    for i, name in enumerate(REASONS):
-        on = np.flatnonzero(logs["safety_reasons"][:, i] > 0.5)
-        if name not in LIMITING and on.size:
-            at = float(logs["t"][on[0]])
-            second = run_start + at - np.array([1.0, 0.0])
-            latched[name] = {"t_s": round(at, 3), "steal_jiffies_in_the_second_before":
-                             float(np.diff(np.interp(second, mine[:, 0], mine[:, 1]))[0])}
+    stops = {name: {"t_s": round(at, 3), "steal_jiffies_in_the_second_before": float(
+        np.diff(np.interp(run_start + at - np.array([1.0, 0.0]), mine[:, 0], mine[:, 1]))[0])}
+        for name, at in latched(logs).items()}
     return {"overruns_with_steal": int((steal_in_windows(mine, overruns) > 0).sum()),
             "windows_with_steal": round(float((steal_in_windows(mine, grid) > 0).mean()), 4),
-            "latched": latched}
+            "latched": stops}
 
 
 def _steal_jiffies() -> int:

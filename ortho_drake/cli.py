@@ -905,14 +905,11 @@ def _safety_report(logs: dict) -> list[str]:
     bit by bit (hardware/netft_rdt.py)."""
     import numpy as np
 
+    from ortho_drake.analysis.metrics import latched
     from ortho_drake.hardware.netft_rdt import describe_status
-    from ortho_drake.systems.controller.safety import LIMITING, REASONS
 
-    t, lines = logs["t"], []
-    for i, name in enumerate(REASONS):
-        on = np.flatnonzero(logs["safety_reasons"][:, i] > 0.5)
-        if name not in LIMITING and on.size:
-            lines.append(f"{name} from {t[on[0]]:.3f} s")
+    t = logs["t"]
+    lines = [f"{name} from {at:.3f} s" for name, at in latched(logs).items()]
     for i, what in ((3, "the HoloLens 2's eye calibration was not valid (run its eye "
                         "calibration for this wearer)"),
                     (4, "the HoloLens 2 could not locate itself (tracking lost)")):

@@ -7,7 +7,8 @@ EXPORTS = {
     # The user study's metrics (paper Sec. IV.B), the one summary of a trial, and the smoothing the
     # plots use
     "metrics": (
-        "distraction_window", "hand_impulse", "trial_metrics", "trial_summary", "smooth",
+        "distraction_window", "hand_impulse", "trial_metrics", "trial_summary", "latched",
+        "smooth",
     ),
     # The study's figures
     "plots": (

@@ -79,6 +79,20 @@ def trial_summary(logs: dict[str, np.ndarray]) -> dict[str, float]:
     return summary
 
 
+def latched(logs: dict[str, np.ndarray]) -> dict[str, float]:
+    """The reasons that latched the safe state in a run's logs (``safety_reasons``; not the
+    limiting ones, which only hold the feed back), each with the first time it was on (s), in
+    the supervisor's order."""
+    from ortho_drake.systems.controller.safety import LIMITING, REASONS
+
+    first = {}
+    for i, name in enumerate(REASONS):
+        on = np.flatnonzero(logs["safety_reasons"][:, i] > 0.5)
+        if name not in LIMITING and on.size:
+            first[name] = float(logs["t"][on[0]])
+    return first
+
+
 def smooth(y: np.ndarray, dt: float, window: float = 1.0, deriv: int = 0) -> np.ndarray:
     """Savitzky-Golay smoothing (order 2) over ``window`` seconds; ``deriv`` = 1 gives the
     smoothed rate of change (per second)."""
