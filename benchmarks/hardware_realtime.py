@@ -85,12 +85,12 @@ def _sample_steal(samples: list[tuple[float, int]], stop: threading.Event) -> No
 WINDOW = (0.05, 0.02)
 
 
-def steal_in_windows(samples: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """Steal jiffies counted in the window around each of ``ends`` (unix s)."""
+def steal_in_windows(samples: np.ndarray, ends: np.ndarray,
+                     window: tuple[float, float] = WINDOW) -> np.ndarray:
+    """Steal jiffies counted from ``window[0]`` s before each of ``ends`` (unix s) to
+    ``window[1]`` s after."""
     t, jiffies = samples[:, 0], samples[:, 1]
-    before = np.interp(ends - WINDOW[0], t, jiffies)
-    after = np.interp(ends + WINDOW[1], t, jiffies)
-    return after - before
+    return np.interp(ends + window[1], t, jiffies) - np.interp(ends - window[0], t, jiffies)
 
 
 def _hypervisor_share(folder: Path, steal: np.ndarray, start: float, end: float) -> dict:
@@ -106,7 +106,7 @@ def _hypervisor_share(folder: Path, steal: np.ndarray, start: float, end: float)
     grid = np.arange(run_start + WINDOW[0], min(end, mine[-1, 0]) - WINDOW[1],
                      sum(WINDOW))
     stops = {name: {"t_s": round(at, 3), "steal_jiffies_in_the_second_before": float(
-        np.diff(np.interp(run_start + at - np.array([1.0, 0.0]), mine[:, 0], mine[:, 1]))[0])}
+        steal_in_windows(mine, np.array([run_start + at]), (1.0, 0.0))[0])}
         for name, at in latched(logs).items()}
     return {"overruns_with_steal": int((steal_in_windows(mine, overruns) > 0).sum()),
             "windows_with_steal": round(float((steal_in_windows(mine, grid) > 0).mean()), 4),
