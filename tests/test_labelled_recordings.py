@@ -2,6 +2,7 @@
 rule, the command line; on files the tests write with scipy.io.savemat."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -15,6 +16,8 @@ from ortho_drake.gaze.labelled_recordings import (
     RecordingError,
     headset_view,
     load_recordings,
+    one_class_labellings,
+    recording_kappa,
     score,
     stimulus_means,
 )
@@ -236,3 +239,34 @@ def test_the_scoring_rule_weights_recordings_by_samples_and_leaves_undefined_kap
     assert means["img"] == pytest.approx((100 * 0.5 + 300 * 0.7) / 400)
     assert means["dots"] == pytest.approx(0.2)  # the undefined recording weighs nothing
     assert math.isnan(means["video"])
+
+
+def test_a_kappa_is_sklearns_where_defined_and_quietly_nan_where_both_give_one_class():
+    rng = np.random.default_rng(3)
+    a, b = rng.random(200) < 0.6, rng.random(200) < 0.4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no warning from scikit-learn on any of these
+        assert recording_kappa(a, b) == pytest.approx(cohen_kappa_score(a, b), abs=1e-15)
+        none, every = np.zeros(50, bool), np.ones(50, bool)
+        assert math.isnan(recording_kappa(none, none)) and math.isnan(recording_kappa(every, every))
+        assert math.isnan(recording_kappa(none[:0], none[:0]))
+        # One class each but not the same one: the expected agreement is 0, kappa is 0.
+        assert recording_kappa(none, every) == 0.0
+        assert recording_kappa(none, a[:50]) == pytest.approx(cohen_kappa_score(none, a[:50]))
+
+
+def test_the_command_line_names_the_labellings_with_one_class_only(tmp_path, capsys):
+    x, y, labels = _viewing(21, 6.0)
+    _write(tmp_path / "img" / "K_img_labelled_RA.mat", x, y, labels)
+    # A coder who called nothing a fixation (as in moving-dot recordings): a detector that
+    # finds none either has an undefined kappa there, which the rule leaves out and says.
+    _write(tmp_path / "dots" / "L_dots_labelled_MN.mat", x, y, np.where(labels == 1, 4, labels))
+    recordings = load_recordings(tmp_path)
+    assert one_class_labellings(recordings, 30.0) == [("dots", "L_dots", "MN")]
+    assert main(["--data", str(tmp_path), "--rates", "30", "--noises", "0.3"]) == 0
+    out = capsys.readouterr().out
+    assert "At 30 Hz, 1 labelling(s) hold one class only" in out and "dots/L_dots (MN)" in out
+    _write(tmp_path / "dots" / "L_dots_labelled_MN.mat", x, y, labels)
+    assert one_class_labellings(load_recordings(tmp_path), 30.0) == []
+    assert main(["--data", str(tmp_path), "--rates", "30", "--noises", "0.3"]) == 0
+    assert "one class only" not in capsys.readouterr().out

@@ -39,7 +39,8 @@ EXPORTS = {
     # Hand-labelled eye recordings, and how well a fixation detector agrees with their coders
     "labelled_recordings": (
         "RecordingError", "LabelledRecording", "read_coder_file", "load_recordings",
-        "headset_view", "stimulus_means", "score",
+        "headset_view", "stimulus_means", "score", "recording_kappa", "one_class_labellings",
+        "one_class_note",
     ),
     # The eye tracker's sample
     "sample": (

@@ -28,7 +28,6 @@ import sys
 
 import numpy as np
 from sklearn.ensemble import HistGradientBoostingClassifier
-from sklearn.metrics import cohen_kappa_score
 
 from ortho_drake.gaze.fixation_evaluation import number_list, rate_list
 from ortho_drake.gaze.labelled_recordings import (
@@ -37,6 +36,8 @@ from ortho_drake.gaze.labelled_recordings import (
     RecordingError,
     headset_view,
     load_recordings,
+    one_class_note,
+    recording_kappa,
     stimulus_means,
 )
 
@@ -114,10 +115,10 @@ def bound(recordings: list[LabelledRecording], rate: float, noise: float, look_a
             y = np.concatenate([lab[v] for _, _, v, labels in train for lab in labels.values()])
             model = HistGradientBoostingClassifier(max_iter=200, random_state=seed).fit(x, y)
             p = model.predict_proba(x)[:, 1]
-            threshold = max(THRESHOLDS, key=lambda t: cohen_kappa_score(y, p > t))
+            threshold = max(THRESHOLDS, key=lambda t: recording_kappa(y, p > t))
             for _, f, v, labels in (r for r in data if r[0] in held):
                 found = model.predict_proba(f[v])[:, 1] > threshold
-                rows.append((stimulus, [cohen_kappa_score(lab[v], found)
+                rows.append((stimulus, [recording_kappa(lab[v], found)
                                         for lab in labels.values()], int(v.sum())))
     return stimulus_means(rows)
 
@@ -131,7 +132,7 @@ def coder_agreement(recordings: list[LabelledRecording], rate: float) -> dict[st
             continue
         index, _, _, keep = headset_view(rec, rate, 0.0)  # the samples the rate keeps
         first, second = (lab[index][keep] == CODER_FIXATION for lab in rec.labels.values())
-        rows.append((rec.stimulus, [cohen_kappa_score(first, second)], int(keep.sum())))
+        rows.append((rec.stimulus, [recording_kappa(first, second)], int(keep.sum())))
     return stimulus_means(rows)
 
 
@@ -158,6 +159,9 @@ def main(argv: list[str] | None = None) -> int:
                     coders = agreement.get(stimulus, float("nan"))
                     print(f"{stimulus}, {rate:g} Hz, {noise:g} deg: learner {kappa:.2f}, "
                           f"coders {coders:.2f}")
+        note = one_class_note(recordings, args.rates)
+        if note:
+            print(f"\n{note}")
     except RecordingError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -33,6 +33,7 @@ from ortho_drake.gaze.labelled_recordings import (
     LabelledRecording,
     RecordingError,
     load_recordings,
+    one_class_note,
     score,
 )
 
@@ -158,6 +159,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(format_data_table(data_table(recordings, args.rates, args.noises,
                                        ivt_threshold=args.ivt_threshold), args.ivt_threshold))
+    note = one_class_note(recordings, args.rates)
+    if note:
+        print(f"\n{note}")
     return 0
 
 

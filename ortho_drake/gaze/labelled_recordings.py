@@ -157,6 +157,45 @@ def headset_view(recording: LabelledRecording, rate: float, noise: float, seed: 
         recording.valid[index]
 
 
+def recording_kappa(truth: np.ndarray, found: np.ndarray) -> float:
+    """Cohen's kappa of two boolean series (scikit-learn's), NaN where it is undefined: both
+    give the one same class throughout (the expected agreement is 1). Quietly: the scoring rule
+    leaves such a kappa out, and ``one_class_labellings`` says where it can happen."""
+    truth, found = np.asarray(truth, bool), np.asarray(found, bool)
+    if truth.size == 0 or (np.all(truth == truth[0]) and np.all(found == truth[0])):
+        return math.nan
+    return float(cohen_kappa_score(truth, found))
+
+
+def one_class_labellings(recordings: list[LabelledRecording], rate: float
+                         ) -> list[tuple[str, str, str]]:
+    """(stimulus, recording, coder) of every coder who gave one class only on the valid samples
+    ``rate`` keeps: where a detector gives that class too, the kappa is undefined and the rule
+    leaves it out (the command lines say so below their figures)."""
+    out = []
+    for rec in recordings:
+        index, _, _, valid = headset_view(rec, rate, 0.0)
+        for coder, labels in rec.labels.items():
+            fixation = labels[index][valid] == CODER_FIXATION
+            if fixation.size == 0 or fixation.all() or not fixation.any():
+                out.append((rec.stimulus, rec.name, coder))
+    return out
+
+
+def one_class_note(recordings: list[LabelledRecording], rates) -> str:
+    """A line per rate naming the coders' one-class labellings (``one_class_labellings``), or
+    an empty string when there are none."""
+    lines = []
+    for rate in rates:
+        found = one_class_labellings(recordings, rate)
+        if found:
+            names = ", ".join(f"{stimulus}/{name} ({coder})" for stimulus, name, coder in found)
+            lines.append(f"At {rate:g} Hz, {len(found)} labelling(s) hold one class only, so a "
+                         f"detector that agrees has an undefined kappa there, left out by the "
+                         f"scoring rule: {names}")
+    return "\n".join(lines)
+
+
 def stimulus_means(rows) -> dict[str, float]:
     """The scoring rule's means (module docstring) of ``rows``, (stimulus, the coders' kappas of
     one recording, its valid samples) each: per stimulus kind, sorted by name (NaN for a kind
@@ -183,8 +222,8 @@ def score(recordings: list[LabelledRecording], rate: float, noise: float, method
         classes = segment_fixations(t, d, valid, config, seed=seed, method=method,
                                     ivt_threshold=ivt_threshold)
         found = (classes == FIXATION)[valid]
-        rows.append((rec.stimulus, [cohen_kappa_score(labels[index][valid] == CODER_FIXATION,
-                                                      found) for labels in rec.labels.values()],
+        rows.append((rec.stimulus, [recording_kappa(labels[index][valid] == CODER_FIXATION,
+                                                    found) for labels in rec.labels.values()],
                      int(valid.sum())))
     return stimulus_means(rows)
 
