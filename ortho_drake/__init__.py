@@ -18,4 +18,5 @@ LAYERS = (
     "builders",   # the Diagrams, the preflight, simulating
     "study",      # many trials: study, sweep, fault campaign, workers, results
     "cli",        # the command line
+    "fixation_evaluation",  # python -m ortho_drake.fixation_evaluation: gaze's, by a short name
 )

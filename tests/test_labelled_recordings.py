@@ -270,3 +270,16 @@ def test_the_command_line_names_the_labellings_with_one_class_only(tmp_path, cap
     assert one_class_labellings(load_recordings(tmp_path), 30.0) == []
     assert main(["--data", str(tmp_path), "--rates", "30", "--noises", "0.3"]) == 0
     assert "one class only" not in capsys.readouterr().out
+
+
+def test_the_evaluation_runs_by_its_short_name_too(tmp_path, capsys, monkeypatch):
+    import runpy
+
+    x, y, labels = _viewing(22, 6.0)
+    _write(tmp_path / "img" / "M_img_labelled_RA.mat", x, y, labels)
+    monkeypatch.setattr("sys.argv", ["fixation_evaluation", "--data", str(tmp_path), "--rates",
+                                     "30", "--noises", "0.3"])
+    with pytest.raises(SystemExit) as stop:
+        runpy.run_module("ortho_drake.fixation_evaluation", run_name="__main__")
+    assert stop.value.code == 0
+    assert "| img, GMM pipeline |" in capsys.readouterr().out
