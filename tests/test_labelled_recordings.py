@@ -283,3 +283,16 @@ def test_the_evaluation_runs_by_its_short_name_too(tmp_path, capsys, monkeypatch
         runpy.run_module("ortho_drake.fixation_evaluation", run_name="__main__")
     assert stop.value.code == 0
     assert "| img, GMM pipeline |" in capsys.readouterr().out
+
+
+def test_features_of_a_recording_shorter_than_the_look_ahead_are_missing_not_an_error():
+    from ortho_drake.gaze.fixation_bound import features
+
+    d = np.tile([0.0, 0.0, 1.0], (5, 1))
+    d[:, 0] = np.linspace(0, 0.01, 5)
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    f = features(d, np.ones(5, bool), 30.0, look_ahead=10)
+    near = features(d, np.ones(5, bool), 30.0, look_ahead=2)
+    # The speeds 5 to 10 samples ahead: none in 5 samples; the nearer ones as with 2 ahead.
+    assert f.shape[0] == 5 and np.isnan(f[:, 5 + 3 + 4:5 + 3 + 10]).all()
+    np.testing.assert_array_equal(f[:, :5 + 3 + 2], near[:, :5 + 3 + 2])

@@ -48,6 +48,8 @@ THRESHOLDS = np.arange(0.20, 0.81, 0.05)  # the learner's probability thresholds
 def _shifted(x: np.ndarray, k: int) -> np.ndarray:
     """x[i + k] at i (NaN where that is outside)."""
     out = np.full_like(x, np.nan)
+    if abs(k) >= len(x):  # a recording shorter than the shift: no neighbour that far
+        return out
     if k >= 0:
         out[:len(x) - k] = x[k:]
     else:
