@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import difflib
 import json
 import logging
 import os
@@ -87,12 +88,17 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 def _common(out: str) -> argparse.ArgumentParser:
     """The options every sub-command takes: the scenario, the output folder, verbosity."""
     parser = argparse.ArgumentParser(add_help=False)
-    parser.add_argument("--scenario_file", type=Path, default=None,
+    # Spelled with underscores as Drake's hardware_sim spells them, and with hyphens as this
+    # command line's other options are: a user types either.
+    parser.add_argument("--scenario_file", "--scenario-file", dest="scenario_file", type=Path,
+                        default=None, metavar="FILE",
                         help="YAML file of named scenarios (the shipped diagrams/scenarios.yaml "
                              "is found by that name from any folder)")
-    parser.add_argument("--scenario_name", default=None,
+    parser.add_argument("--scenario_name", "--scenario-name", dest="scenario_name",
+                        default=None, metavar="NAME",
                         help="scenario name in the file (needs --scenario_file)")
-    parser.add_argument("--scenario_text", default="{}",
+    parser.add_argument("--scenario_text", "--scenario-text", dest="scenario_text",
+                        default="{}", metavar="YAML",
                         help="YAML overriding scenario fields, e.g. \"{haptic: {v_drill: 0.002}}\"")
     parser.add_argument("--out", type=Path, default=Path(out),
                         help=f"output folder (default: {out}); checked writable before running")
@@ -931,8 +937,35 @@ COMMANDS = {"simulate": _simulate, "haptic-demo": _haptic_demo, "study": _study,
             "register-headset": _register_headset, "export-ar-scene": _export_ar_scene}
 
 
+def _unrecognized(parser: argparse.ArgumentParser, command: str, extra: list[str]) -> str:
+    """argparse's "unrecognized arguments" message, with, for each unknown option, the
+    commands that take it or the command's options spelled like it."""
+    # argparse has no public listing of a parser's options; its _actions is what it prints.
+    commands = next(a for a in parser._actions
+                    if isinstance(a, argparse._SubParsersAction)).choices
+    takes = {name: {o: a.option_strings[0] for a in sub._actions for o in a.option_strings}
+             for name, sub in commands.items()}
+    hints = []
+    for word in (w.split("=", 1)[0] for w in extra if w.startswith("--")):
+        elsewhere = [name for name, options in takes.items() if word in options]
+        close = list(dict.fromkeys(  # an option's first spelling, once
+            takes[command][o] for o in difflib.get_close_matches(
+                word, sorted(takes[command]), n=3, cutoff=0.75)))
+        if elsewhere:
+            hints.append(f"{command} has no {word}; it is an option of {', '.join(elsewhere)}")
+        elif close:
+            hints.append(f"{command} has no {word}; did you mean {' or '.join(close)}?")
+        else:
+            hints.append(f"{command} has no {word} (ortho-drake {command} --help lists its "
+                         "options)")
+    return f"unrecognized arguments: {' '.join(extra)}" + "".join(f"\n  {h}" for h in hints)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        parser.error(_unrecognized(parser, args.command, extra))
     _MADE.clear()
     try:
         return COMMANDS[args.command](args)

@@ -2,6 +2,7 @@
 field or file, the row and the rule, with no traceback, before any simulation; progress."""
 
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -231,14 +232,35 @@ def test_debug_shows_the_traceback(capsys, no_simulation):
     assert "Traceback" in err and "haptic.k_x = -1.0" in err
 
 
-@pytest.mark.parametrize("argv", [["haptic-demo", "--record", "x.html"],
-                                  ["haptic-demo", "--meshcat"],
-                                  ["simulate", "--participants", "3"]])
-def test_options_a_command_does_not_take_are_refused(argv, capsys):
+@pytest.mark.parametrize("argv, hint", [
+    (["haptic-demo", "--record", "x.html"], "haptic-demo has no --record; it is an option of "
+                                            "simulate"),
+    (["haptic-demo", "--meshcat"], "haptic-demo has no --meshcat; it is an option of simulate"),
+    (["simulate", "--participants", "3"], "simulate has no --participants; it is an option of "
+                                          "study, sweep"),
+    (["simulate", "--scenario_fle", "s.yaml"], "simulate has no --scenario_fle; did you mean "
+                                               "--scenario_file"),
+    (["study", "--wrkers=2"], "study has no --wrkers; did you mean --workers?"),
+    (["simulate", "--zzz"], "simulate has no --zzz (ortho-drake simulate --help lists its "
+                            "options)"),
+])
+def test_options_a_command_does_not_take_are_refused_with_where_they_are(argv, hint, capsys):
     with pytest.raises(SystemExit) as stopped:
         main(argv)
     assert stopped.value.code == 2
-    assert "unrecognized arguments" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"unrecognized arguments: {' '.join(argv[1:])}" in err and hint in err
+
+
+def test_the_scenario_options_take_hyphens_as_the_other_options_do(no_simulation, tmp_path):
+    """--scenario-file as --scenario_file (Drake's hardware_sim spelling): the same run."""
+    import ortho_drake.cli as cli
+
+    parsed = [cli._parser().parse_args(["simulate", f"--scenario{sep}file", "a.yaml",
+                                        f"--scenario{sep}name", "n", f"--scenario{sep}text",
+                                        "{seed: 2}"]) for sep in "_-"]
+    assert vars(parsed[0]) == vars(parsed[1])
+    assert parsed[1].scenario_file == Path("a.yaml") and parsed[1].scenario_text == "{seed: 2}"
 
 
 def test_graphviz_alone_writes_the_wiring_and_stops(tmp_path, capsys, no_simulation):
