@@ -192,16 +192,37 @@ def _participants(tmp_path, n: int = 5, shuffled: bool = False, second_coder=Non
             _write(tmp_path / "img" / f"P{i}_img_labelled_MN.mat", x, y, second_coder(labels))
 
 
-def test_the_bound_learns_the_coders_labels_from_the_gaze_and_nothing_from_noise(tmp_path):
+@pytest.mark.parametrize("rate", [30.0, 120.0])
+def test_the_bound_learns_the_coders_labels_from_the_gaze_and_nothing_from_noise(tmp_path, rate):
     """The learner, trained on the other participants, finds the fixations of labels that
     follow the gaze, and none of labels that do not: it learns from the samples."""
     from ortho_drake.gaze.fixation_bound import bound
 
     _participants(tmp_path / "real")
     _participants(tmp_path / "shuffled", shuffled=True)
-    learned = bound(load_recordings(tmp_path / "real"), 30.0, 0.1, look_ahead=1)["img"]
-    chance = bound(load_recordings(tmp_path / "shuffled"), 30.0, 0.1, look_ahead=1)["img"]
+    learned = bound(load_recordings(tmp_path / "real"), rate, 0.1, look_ahead=1 / 30)["img"]
+    chance = bound(load_recordings(tmp_path / "shuffled"), rate, 0.1, look_ahead=1 / 30)["img"]
     assert learned > 0.8 and abs(chance) < 0.15, (learned, chance)
+
+
+@pytest.mark.parametrize("rate", [30.0, 90.0, 150.0])
+def test_the_learners_context_is_the_same_span_of_time_at_every_rate(rate):
+    """A gaze that jumps once: the speed over the longest window back stays raised for five
+    periods of 33 ms after the jump at every rate (not five samples), the neighbour two periods
+    ahead sees it 67 ms early; above 30 Hz the one-sample speeds are columns too."""
+    from ortho_drake.gaze.fixation_bound import features
+
+    n, jump = int(rate), int(rate) // 2  # one second, the jump half-way
+    d = np.tile([0.0, 0.0, 1.0], (n, 1))
+    d[jump:, 0] = 0.01
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    unit = round(rate / 30)
+    f = features(d, np.ones(n, bool), rate, look_ahead=0.1)
+    raised = np.flatnonzero(np.nan_to_num(f[:, 4]) > 1.0)  # speed over 5 periods back
+    assert (raised[0], len(raised)) == (jump, 5 * unit)
+    ahead_2 = np.flatnonzero(np.nan_to_num(f[:, 5 + 3 + 1]) > 1.0)  # 33 ms speed 2 periods on
+    assert ahead_2[0] == jump - 2 * unit
+    assert f.shape[1] == 15 + (2 * unit + 1 + 2 if unit > 1 else 0)
 
 
 def test_the_coders_agreement_is_their_kappa_on_the_samples_the_rate_keeps(tmp_path):
@@ -291,8 +312,8 @@ def test_features_of_a_recording_shorter_than_the_look_ahead_are_missing_not_an_
     d = np.tile([0.0, 0.0, 1.0], (5, 1))
     d[:, 0] = np.linspace(0, 0.01, 5)
     d /= np.linalg.norm(d, axis=1)[:, None]
-    f = features(d, np.ones(5, bool), 30.0, look_ahead=10)
-    near = features(d, np.ones(5, bool), 30.0, look_ahead=2)
+    f = features(d, np.ones(5, bool), 30.0, look_ahead=10 / 30)
+    near = features(d, np.ones(5, bool), 30.0, look_ahead=2 / 30)
     # The speeds 5 to 10 samples ahead: none in 5 samples; the nearer ones as with 2 ahead.
     assert f.shape[0] == 5 and np.isnan(f[:, 5 + 3 + 4:5 + 3 + 10]).all()
     np.testing.assert_array_equal(f[:, :5 + 3 + 2], near[:, :5 + 3 + 2])

@@ -3,18 +3,21 @@
 The pipeline (``fixation.py``) is unsupervised: a GMM on the gaze speed, with event filters
 around it. To see how much of a data set's fixations the samples themselves carry at a headset's
 rate and noise, a supervised learner is given more: for each sample of a recording as the
-headset would see it (``labelled_recordings.headset_view``), the gaze speed over 1 to 5 samples
-back, the one-sample speeds of its neighbours up to ``look_ahead`` samples on either side, the
-turn of the gaze path at it (the cosine between the steps into and out of it) and the
-dispersion of the three samples up to it and around it. scikit-learn's
+headset would see it (``labelled_recordings.headset_view``), the gaze speed over 1 to 5 periods
+of 33 ms back, the 33 ms speeds of its neighbours up to 3 periods back and ``look_ahead``
+seconds ahead, the turn of the gaze path at it (the cosine between the steps into and out of it)
+and the dispersion of the three samples a period apart up to it and around it; above 30 Hz also
+the one-sample speeds within a period of it and their peaks before and after it. Its context is
+a span of time, the same at every rate: a fixed number of samples would see 167 ms at 30 Hz but
+10 ms at 500 Hz, and learn less at higher rates than a plain threshold finds. scikit-learn's
 ``HistGradientBoostingClassifier`` learns the coders' labels from the other participants'
 recordings (grouped k-fold: a participant's recordings are never in the fold it is trained on;
 the participant is the recording name's part before its first ``_``, the Lund set's code), its
 probability threshold chosen for kappa on the training folds, and is scored by the data set's
-rule (``labelled_recordings.score``'s). What it cannot reach with ``look_ahead`` samples of
-future, the pipeline cannot reach from the same samples either (its filters look ahead one to
-three samples at 30 Hz). ``coder_agreement`` is the other bound: the two coders' kappa on the
-samples the headset's rate keeps.
+rule (``labelled_recordings.score``'s). What it cannot reach with ``look_ahead`` of future,
+the pipeline cannot reach from the same samples either (its filters look ahead one to three
+samples at 30 Hz, 33–100 ms). ``coder_agreement`` is the other bound: the two coders' kappa on
+the samples the headset's rate keeps.
 
 ``python -m ortho_drake.gaze.fixation_bound --data DIR`` prints both, per stimulus kind, at
 ``--rates`` and ``--noises``.
@@ -41,7 +44,9 @@ from ortho_drake.gaze.labelled_recordings import (
     stimulus_means,
 )
 
-BACK = 5  # samples: the longest window a speed is taken over
+PERIOD_RATE = 30.0  # Hz: the features' lags are periods of this rate (33 ms) at every rate
+BACK = 5  # periods: the longest window a speed is taken over
+NEIGHBOURS_BACK = 3  # periods: the neighbours' speeds before a sample
 THRESHOLDS = np.arange(0.20, 0.81, 0.05)  # the learner's probability thresholds tried
 
 
@@ -74,18 +79,36 @@ def _turn(before: np.ndarray, here: np.ndarray, after: np.ndarray) -> np.ndarray
 
 
 def features(directions: np.ndarray, valid: np.ndarray, rate: float,
-             look_ahead: int) -> np.ndarray:
-    """N x F features of each sample (the module docstring's; NaN where a neighbour is
-    missing or lost: the learner takes NaN as its own value)."""
+             look_ahead: float) -> np.ndarray:
+    """N x F features of each sample at ``rate`` Hz with ``look_ahead`` s of future (the module
+    docstring's; NaN where a neighbour is missing or lost: the learner takes NaN as its own
+    value). The same columns at 30 Hz and below; more above it."""
+    unit = max(int(round(rate / PERIOD_RATE)), 1)  # samples per period
+    ahead = int(round(look_ahead * PERIOD_RATE))  # periods
     d = np.where(valid[:, None], directions, np.nan)
-    at = {k: _shifted(d, k) for k in range(-BACK, look_ahead + 1)}
-    columns = [_angle(d, at[-k]) * rate / k for k in range(1, BACK + 1)]
+    at = {k: _shifted(d, k * unit) for k in range(-BACK, ahead + 1)}
+    columns = [_angle(d, at[-k]) * rate / (k * unit) for k in range(1, BACK + 1)]
     speed = columns[0]
-    columns += [_shifted(speed, k) for k in range(-3, look_ahead + 1) if k != 0]
+    columns += [_shifted(speed, k * unit) for k in range(-NEIGHBOURS_BACK, ahead + 1) if k != 0]
     columns += [_turn(at[-2], at[-1], d), _dispersion(at[-2], at[-1], d)]
-    if look_ahead:
+    if ahead:
         columns += [_turn(at[-1], d, at[1]), _dispersion(at[-1], d, at[1])]
+    if unit > 1:
+        # A period's speed smooths over a saccade's edge, which the samples within it show.
+        one = _angle(d, _shifted(d, -1)) * rate
+        fine_ahead = min(unit, int(round(look_ahead * rate)))
+        columns += [_shifted(one, k) for k in range(-unit, fine_ahead + 1)]
+        columns.append(_peak([_shifted(one, -k) for k in range(unit)]))
+        if fine_ahead:
+            columns.append(_peak([_shifted(one, k) for k in range(1, fine_ahead + 1)]))
     return np.column_stack(columns)
+
+
+def _peak(rows: list[np.ndarray]) -> np.ndarray:
+    """The largest of ``rows`` at each sample, NaN where all are."""
+    stack = np.stack(rows)
+    seen = ~np.isnan(stack)
+    return np.where(seen.any(axis=0), np.max(np.where(seen, stack, -np.inf), axis=0), np.nan)
 
 
 def participant(recording: LabelledRecording) -> str:
@@ -93,10 +116,11 @@ def participant(recording: LabelledRecording) -> str:
     return recording.name.split("_", 1)[0]
 
 
-def bound(recordings: list[LabelledRecording], rate: float, noise: float, look_ahead: int,
+def bound(recordings: list[LabelledRecording], rate: float, noise: float, look_ahead: float,
           folds: int = 4, seed: int = 0) -> dict[str, float]:
     """Kappa per stimulus kind of the supervised learner (module docstring) at ``rate`` Hz and
-    ``noise`` deg RMS, trained on the other participants in ``folds`` groups."""
+    ``noise`` deg RMS with ``look_ahead`` s of future, trained on the other participants in
+    ``folds`` groups."""
     kinds = collections.defaultdict(list)
     for rec in recordings:
         index, _, d, valid = headset_view(rec, rate, noise, seed)
@@ -147,17 +171,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates", type=rate_list, default=(30.0,), help="Hz (30)")
     parser.add_argument("--noises", type=number_list, default=(0.1, 0.3, 0.5),
                         help="added noise, deg RMS per axis (0.1,0.3,0.5)")
-    parser.add_argument("--look-ahead", type=int, default=3,
-                        help="samples of future the learner sees (3)")
+    parser.add_argument("--look-ahead-ms", type=float, default=100.0,
+                        help="ms of future the learner sees, in 33 ms periods (100)")
     args = parser.parse_args(argv)
-    if args.look_ahead < 0:
-        parser.error(f"--look-ahead {args.look_ahead}: must be >= 0 samples")
+    if not args.look_ahead_ms >= 0:
+        parser.error(f"--look-ahead-ms {args.look_ahead_ms:g}: must be >= 0 ms")
     try:
         recordings = load_recordings(args.data)
         for rate in args.rates:
             agreement = coder_agreement(recordings, rate)
             for noise in args.noises:
-                for stimulus, kappa in bound(recordings, rate, noise, args.look_ahead).items():
+                kappas = bound(recordings, rate, noise, args.look_ahead_ms / 1e3)
+                for stimulus, kappa in kappas.items():
                     coders = agreement.get(stimulus, float("nan"))
                     print(f"{stimulus}, {rate:g} Hz, {noise:g} deg: learner {kappa:.2f}, "
                           f"coders {coders:.2f}")
