@@ -317,3 +317,17 @@ def test_features_of_a_recording_shorter_than_the_look_ahead_are_missing_not_an_
     # The speeds 5 to 10 samples ahead: none in 5 samples; the nearer ones as with 2 ahead.
     assert f.shape[0] == 5 and np.isnan(f[:, 5 + 3 + 4:5 + 3 + 10]).all()
     np.testing.assert_array_equal(f[:, :5 + 3 + 2], near[:, :5 + 3 + 2])
+
+
+def test_the_bound_prints_a_table_row_per_kind_and_bound(tmp_path, capsys):
+    from ortho_drake.gaze.fixation_bound import main as bound_main
+
+    _participants(tmp_path, n=4, second_coder=lambda labels: labels)
+    assert bound_main(["--data", str(tmp_path), "--noises", "0.1,0.3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "| stimulus | 30 Hz, 0.1° | 30 Hz, 0.3° |"
+    assert [line.split(" |")[0] for line in lines[2:4]] == ["| img, the learner",
+                                                            "| img, the coders"]
+    # Two coders who agree on every sample: kappa 1 in both columns; the learner well above 0.
+    assert lines[3] == "| img, the coders | 1.00 | 1.00 |"
+    assert all(float(v) > 0.8 for v in lines[2].strip(" |").split(" | ")[1:])

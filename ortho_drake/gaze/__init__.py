@@ -22,7 +22,7 @@ EXPORTS = {
     # How well the fixation pipeline finds fixations in eye data it was not tuned on
     "fixation_evaluation": (
         "kappa", "variants", "table", "format_table", "data_table", "format_data_table",
-        "number_list", "rate_list",
+        "markdown_table", "number_list", "rate_list",
     ),
     # The event filters around the fixation classifier, as streaming stages (Olsen 2012)
     "fixation_filters": (

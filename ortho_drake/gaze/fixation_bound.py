@@ -19,20 +19,23 @@ the pipeline cannot reach from the same samples either (its filters look ahead o
 samples at 30 Hz, 33–100 ms). ``coder_agreement`` is the other bound: the two coders' kappa on
 the samples the headset's rate keeps.
 
-``python -m ortho_drake.gaze.fixation_bound --data DIR`` prints both, per stimulus kind, at
-``--rates`` and ``--noises``.
+``python -m ortho_drake.gaze.fixation_bound --data DIR`` prints both as a markdown table (the
+rows of docs/fixations.md's), a row per stimulus kind and bound, a column per ``--rates`` and
+``--noises`` (the coders' agreement is the same in every noise column: the added noise is the
+headset's, not theirs).
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import math
 import sys
 
 import numpy as np
 from sklearn.ensemble import HistGradientBoostingClassifier
 
-from ortho_drake.gaze.fixation_evaluation import number_list, rate_list
+from ortho_drake.gaze.fixation_evaluation import markdown_table, number_list, rate_list
 from ortho_drake.gaze.labelled_recordings import (
     CODER_FIXATION,
     LabelledRecording,
@@ -178,14 +181,18 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--look-ahead-ms {args.look_ahead_ms:g}: must be >= 0 ms")
     try:
         recordings = load_recordings(args.data)
+        rows = []
         for rate in args.rates:
             agreement = coder_agreement(recordings, rate)
             for noise in args.noises:
                 kappas = bound(recordings, rate, noise, args.look_ahead_ms / 1e3)
                 for stimulus, kappa in kappas.items():
-                    coders = agreement.get(stimulus, float("nan"))
-                    print(f"{stimulus}, {rate:g} Hz, {noise:g} deg: learner {kappa:.2f}, "
-                          f"coders {coders:.2f}")
+                    rows += [dict(stimulus=stimulus, who=who, rate=rate, noise=noise, kappa=k)
+                             for who, k in (("the learner", kappa),
+                                            ("the coders", agreement.get(stimulus, math.nan)))]
+        # The coders' agreement is on the samples the rate keeps, without the added noise.
+        rows.sort(key=lambda r: (r["stimulus"], r["who"] != "the learner"))
+        print(markdown_table("stimulus", rows, lambda r: f"{r['stimulus']}, {r['who']}"))
         note = one_class_note(recordings, args.rates)
         if note:
             print(f"\n{note}")

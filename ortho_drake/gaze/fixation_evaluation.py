@@ -74,9 +74,9 @@ def table(config: SegmenterConfig | None = None, duration: float = 120.0, seed: 
     return rows
 
 
-def _markdown(title: str, rows: list[dict], name) -> str:
+def markdown_table(title: str, rows: list[dict], name) -> str:
     """A markdown table of ``rows`` (rate, noise, kappa): a row per ``name(row)``, in the order
-    first met, a column per rate and noise."""
+    first met, a column per rate and noise (the fixation tables of the README and its pages)."""
     cols = sorted({(r["rate"], r["noise"]) for r in rows})
     head = f"| {title} | " + " | ".join(f"{rate:g} Hz, {noise:g}°" for rate, noise in cols)
     lines = [head + " |", "|---|" + "---:|" * len(cols)]
@@ -88,8 +88,8 @@ def _markdown(title: str, rows: list[dict], name) -> str:
 
 def format_table(rows: list[dict]) -> str:
     """A markdown table: a row per variant and method, a column per rate and noise."""
-    return _markdown("pipeline", rows, lambda r: f"{'GMM' if r['method'] == 'gmm' else 'I-VT'}, "
-                                                 f"{r['variant']}")
+    return markdown_table("pipeline", rows,
+                          lambda r: f"{'GMM' if r['method'] == 'gmm' else 'I-VT'}, {r['variant']}")
 
 
 def data_table(recordings: list[LabelledRecording], rates, noises,
@@ -111,8 +111,8 @@ def format_data_table(rows: list[dict], ivt_threshold: float = DATA_IVT_THRESHOL
     """A markdown table: a row per stimulus kind and detector, a column per rate and noise."""
     detector = {"gmm": "GMM pipeline", "ivt": f"I-VT {ivt_threshold:g} deg/s"}
     rows = sorted(rows, key=lambda r: (r["stimulus"], r["method"] != "gmm"))
-    return _markdown("stimulus, detector", rows,
-                     lambda r: f"{r['stimulus']}, {detector[r['method']]}")
+    return markdown_table("stimulus, detector", rows,
+                          lambda r: f"{r['stimulus']}, {detector[r['method']]}")
 
 
 def number_list(text: str) -> tuple[float, ...]:
