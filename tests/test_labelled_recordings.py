@@ -331,3 +331,25 @@ def test_the_bound_prints_a_table_row_per_kind_and_bound(tmp_path, capsys):
     # Two coders who agree on every sample: kappa 1 in both columns; the learner well above 0.
     assert lines[3] == "| img, the coders | 1.00 | 1.00 |"
     assert all(float(v) > 0.8 for v in lines[2].strip(" |").split(" | ")[1:])
+
+
+def test_the_learner_is_given_the_pipelines_answer_and_so_starts_from_it(tmp_path):
+    """Coders who labelled exactly what the pipeline finds (at the kept samples, through the same
+    headset view): the learner, which sees the pipeline's answer, agrees with them (kappa ~ 1),
+    whatever the gaze features alone would make of it."""
+    from ortho_drake.gaze.fixation_bound import bound, pipeline_columns
+
+    for i in range(4):
+        x, y, labels = _viewing(seed=40 + i)
+        _write(tmp_path / "img" / f"Q{i}_img_labelled_RA.mat", x, y, labels)
+    for rec in load_recordings(tmp_path):
+        index, t, d, valid = headset_view(rec, 30.0, 0.3)
+        found = segment_fixations(t, d, valid, SegmenterConfig()) == FIXATION
+        x, y, labels = _viewing(seed=40 + int(rec.name[1]))
+        labels[index] = np.where(found, 1, 2)  # the pipeline's answer where the view looks
+        _write(tmp_path / "img" / f"{rec.name}_labelled_RA.mat", x, y, labels)
+    assert bound(load_recordings(tmp_path), 30.0, 0.3, look_ahead=0.0)["img"] > 0.99
+    # Its columns: the answer two samples back to (here) two ahead, NaN past the ends.
+    columns = pipeline_columns(np.array([True, False, True, True]), 30.0, look_ahead=0.1)
+    np.testing.assert_array_equal(columns[1], [np.nan, 1.0, 0.0, 1.0, 1.0])
+    assert pipeline_columns(np.ones(4, bool), 30.0, look_ahead=0.0).shape == (4, 3)

@@ -17,7 +17,7 @@ EXPORTS = {
     ),
     # How far any per-sample classifier gets on labelled recordings: a bound for the pipeline
     "fixation_bound": (
-        "features", "participant", "bound", "coder_agreement",
+        "features", "pipeline_columns", "participant", "bound", "coder_agreement",
     ),
     # How well the fixation pipeline finds fixations in eye data it was not tuned on
     "fixation_evaluation": (

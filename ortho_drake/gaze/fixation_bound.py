@@ -7,7 +7,10 @@ headset would see it (``labelled_recordings.headset_view``), the gaze speed over
 of 33 ms back, the 33 ms speeds of its neighbours up to 3 periods back and ``look_ahead``
 seconds ahead, the turn of the gaze path at it (the cosine between the steps into and out of it)
 and the dispersion of the three samples a period apart up to it and around it; above 30 Hz also
-the one-sample speeds within a period of it and their peaks before and after it. Its context is
+the one-sample speeds within a period of it and their peaks before and after it; and the
+pipeline's own answer at it and its neighbours (``pipeline_columns``), so that it starts from
+what the pipeline finds (where it adds nothing it is within about 0.01 of the pipeline, either
+side: it is fit on other participants than it is scored on). Its context is
 a span of time, the same at every rate: a fixed number of samples would see 167 ms at 30 Hz but
 10 ms at 500 Hz, and learn less at higher rates than a plain threshold finds. scikit-learn's
 ``HistGradientBoostingClassifier`` learns the coders' labels from the other participants'
@@ -35,6 +38,8 @@ import sys
 import numpy as np
 from sklearn.ensemble import HistGradientBoostingClassifier
 
+from ortho_drake.config.scenario import SegmenterConfig
+from ortho_drake.gaze.fixation import FIXATION, segment_fixations
 from ortho_drake.gaze.fixation_evaluation import markdown_table, number_list, rate_list
 from ortho_drake.gaze.labelled_recordings import (
     CODER_FIXATION,
@@ -119,17 +124,29 @@ def participant(recording: LabelledRecording) -> str:
     return recording.name.split("_", 1)[0]
 
 
+def pipeline_columns(found: np.ndarray, rate: float, look_ahead: float) -> np.ndarray:
+    """N x F: the pipeline's answer (1 fixation, 0 not) at each sample and at its neighbours up
+    to two samples back and as far ahead as ``look_ahead`` s allows, up to two (NaN outside)."""
+    found = found.astype(float)
+    ahead = min(2, int(round(look_ahead * rate)))
+    return np.column_stack([_shifted(found, k) for k in range(-2, ahead + 1)])
+
+
 def bound(recordings: list[LabelledRecording], rate: float, noise: float, look_ahead: float,
-          folds: int = 4, seed: int = 0) -> dict[str, float]:
+          folds: int = 4, seed: int = 0, config: SegmenterConfig | None = None
+          ) -> dict[str, float]:
     """Kappa per stimulus kind of the supervised learner (module docstring) at ``rate`` Hz and
     ``noise`` deg RMS with ``look_ahead`` s of future, trained on the other participants in
-    ``folds`` groups."""
+    ``folds`` groups; the pipeline's answers it is given are ``segment_fixations``' with
+    ``config`` (the defaults)."""
     kinds = collections.defaultdict(list)
     for rec in recordings:
-        index, _, d, valid = headset_view(rec, rate, noise, seed)
+        index, t, d, valid = headset_view(rec, rate, noise, seed)
         labels = {coder: lab[index] == CODER_FIXATION for coder, lab in rec.labels.items()}
-        kinds[rec.stimulus].append((participant(rec), features(d, valid, rate, look_ahead),
-                                    valid, labels))
+        found = segment_fixations(t, d, valid, config or SegmenterConfig(), seed=seed) == FIXATION
+        x = np.column_stack([features(d, valid, rate, look_ahead),
+                             pipeline_columns(found, rate, look_ahead)])
+        kinds[rec.stimulus].append((participant(rec), x, valid, labels))
     rows = []
     for stimulus, data in sorted(kinds.items()):
         people = sorted({p for p, *_ in data})
