@@ -946,7 +946,7 @@ def _unrecognized(parser: argparse.ArgumentParser, command: str, extra: list[str
     takes = {name: {o: a.option_strings[0] for a in sub._actions for o in a.option_strings}
              for name, sub in commands.items()}
     hints = []
-    for word in (w.split("=", 1)[0] for w in extra if w.startswith("--")):
+    for word in (w.split("=", 1)[0] for w in extra if w.startswith("-")):
         elsewhere = [name for name, options in takes.items() if word in options]
         close = list(dict.fromkeys(  # an option's first spelling, once
             takes[command][o] for o in difflib.get_close_matches(

@@ -243,6 +243,7 @@ def test_debug_shows_the_traceback(capsys, no_simulation):
     (["study", "--wrkers=2"], "study has no --wrkers; did you mean --workers?"),
     (["simulate", "--zzz"], "simulate has no --zzz (ortho-drake simulate --help lists its "
                             "options)"),
+    (["simulate", "-n", "3"], "simulate has no -n; it is an option of study, sweep"),
 ])
 def test_options_a_command_does_not_take_are_refused_with_where_they_are(argv, hint, capsys):
     with pytest.raises(SystemExit) as stopped:
