@@ -12,15 +12,15 @@ pipeline's own answer at it and its neighbours (``pipeline_columns``), so that i
 what the pipeline finds (where it adds nothing it is within about 0.01 of the pipeline, either
 side: it is fit on other participants than it is scored on). Its context is
 a span of time, the same at every rate: a fixed number of samples would see 167 ms at 30 Hz but
-10 ms at 500 Hz, and learn less at higher rates than a plain threshold finds. scikit-learn's
+10 ms at 500 Hz, and learn less at higher rates than at 30 Hz. scikit-learn's
 ``HistGradientBoostingClassifier`` learns the coders' labels from the other participants'
 recordings (grouped k-fold: a participant's recordings are never in the fold it is trained on;
 the participant is the recording name's part before its first ``_``, the Lund set's code), its
 probability threshold chosen for kappa on the training folds, and is scored by the data set's
-rule (``labelled_recordings.score``'s). What it cannot reach with ``look_ahead`` of future,
-the pipeline cannot reach from the same samples either (its filters look ahead one to three
-samples at 30 Hz, 33–100 ms). ``coder_agreement`` is the other bound: the two coders' kappa on
-the samples the headset's rate keeps.
+rule (``labelled_recordings.score``'s). What it reaches with ``look_ahead`` of future
+measures what the pipeline could reach from the same samples (its filters look ahead one to
+three samples at 30 Hz, 33–100 ms): a measurement, not a proof. ``coder_agreement`` is the
+other bound: the two coders' kappa on the samples the headset's rate keeps.
 
 ``python -m ortho_drake.gaze.fixation_bound --data DIR`` prints both as a markdown table (the
 rows of docs/fixations.md's), a row per stimulus kind and bound, a column per ``--rates`` and
