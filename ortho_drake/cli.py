@@ -951,7 +951,10 @@ def _unrecognized(parser: argparse.ArgumentParser, command: str, extra: list[str
         close = list(dict.fromkeys(  # an option's first spelling, once
             takes[command][o] for o in difflib.get_close_matches(
                 word, sorted(takes[command]), n=3, cutoff=0.75)))
-        if elsewhere:
+        if word in takes[command]:  # given before the command, where only --version is
+            hints.append(f"{word} is an option of {command}: it goes after the command "
+                         f"(ortho-drake {command} {word} ...)")
+        elif elsewhere:
             hints.append(f"{command} has no {word}; it is an option of {', '.join(elsewhere)}")
         elif close:
             hints.append(f"{command} has no {word}; did you mean {' or '.join(close)}?")

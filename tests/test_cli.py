@@ -244,13 +244,16 @@ def test_debug_shows_the_traceback(capsys, no_simulation):
     (["simulate", "--zzz"], "simulate has no --zzz (ortho-drake simulate --help lists its "
                             "options)"),
     (["simulate", "-n", "3"], "simulate has no -n; it is an option of study, sweep"),
+    (["--quiet", "simulate"], "--quiet is an option of simulate: it goes after the command "
+                              "(ortho-drake simulate --quiet ...)"),
 ])
 def test_options_a_command_does_not_take_are_refused_with_where_they_are(argv, hint, capsys):
     with pytest.raises(SystemExit) as stopped:
         main(argv)
     assert stopped.value.code == 2
     err = capsys.readouterr().err
-    assert f"unrecognized arguments: {' '.join(argv[1:])}" in err and hint in err
+    given = [w for w in argv if w not in ("simulate", "study", "haptic-demo")]
+    assert f"unrecognized arguments: {' '.join(given)}" in err and hint in err
 
 
 def test_the_scenario_options_take_hyphens_as_the_other_options_do(no_simulation, tmp_path):
