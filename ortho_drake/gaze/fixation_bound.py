@@ -23,9 +23,9 @@ three samples at 30 Hz, 33–100 ms): a measurement, not a proof. ``coder_agreem
 other bound: the two coders' kappa on the samples the headset's rate keeps.
 
 ``python -m ortho_drake.gaze.fixation_bound --data DIR`` prints both as a markdown table (the
-rows of docs/fixations.md's), a row per stimulus kind and bound, a column per ``--rates`` and
-``--noises`` (the coders' agreement is the same in every noise column: the added noise is the
-headset's, not theirs).
+figures of docs/fixations.md's bound table), a row per stimulus kind and bound, a column per
+``--rates`` and ``--noises`` (the coders' agreement is the same in every noise column: the
+added noise is the headset's, not theirs).
 """
 
 from __future__ import annotations
